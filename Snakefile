@@ -1,0 +1,26 @@
+"""lemsim study pipeline: packing -> lattice -> runs -> study.nc -> figures."""
+
+from snakemake.utils import min_version, validate
+
+min_version("8.0")
+
+
+configfile: "config/config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/packing.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        packing_files(),
+
+
+rule packings:
+    input:
+        packing_files(),

@@ -1,0 +1,13 @@
+# Reduced grid for CI: the same rules on small samples.
+packing:
+  diameter_ratio: 2.0
+  pressure: 5.0e-5
+  contact_stiffness: 1.0
+  friction: 0.0
+  samples:
+    stress:
+      n_particles: 200
+      seeds: [1, 2]
+    dem:
+      n_particles: 500
+      seeds: [1]

@@ -1,0 +1,13 @@
+# The paper's full grid (Topin, Radjai & Delenne, PRE 79, 051302, 2009).
+packing:
+  diameter_ratio: 2.0
+  pressure: 5.0e-5
+  contact_stiffness: 1.0
+  friction: 0.0
+  samples:
+    stress:
+      n_particles: 500
+      seeds: [1, 2, 3, 4, 5]
+    dem:
+      n_particles: 5000
+      seeds: [1]

@@ -1,0 +1,5 @@
+import sys
+
+from lemsim.cli import main
+
+sys.exit(main())

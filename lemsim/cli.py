@@ -1,0 +1,132 @@
+"""The ``lemsim`` command line: one subcommand per pipeline step.
+
+Each subcommand reads and writes netCDF files of the data contract; options are the config
+keys with ``-`` for ``_``. Errors print one line naming the parameter or file and exit 2,
+leaving no output file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import logging
+import re
+import sys
+import time
+from collections.abc import Sequence
+
+from lemsim import __version__
+from lemsim import io as lio
+from lemsim.packing import PackingError, make_packing, to_dataset
+from lemsim.params import PackingParams
+
+log = logging.getLogger("lemsim")
+
+
+def _param_help(cls: type) -> dict[str, str]:
+    """Descriptions of the fields from the numpydoc Parameters section of ``cls``."""
+    doc = inspect.getdoc(cls) or ""
+    section = doc.split("Parameters\n----------\n", 1)[-1]
+    helps: dict[str, str] = {}
+    for match in re.finditer(r"^(\w+)\n((?:    .*\n?)+)", section, flags=re.M):
+        helps[match.group(1)] = " ".join(line.strip() for line in match.group(2).splitlines())
+    return helps
+
+
+def _add_dataclass_options(parser: argparse.ArgumentParser, cls: type) -> None:
+    helps = _param_help(cls)
+    for field in dataclasses.fields(cls):
+        default = field.default
+        parser.add_argument(
+            "--" + field.name.replace("_", "-"),
+            dest=field.name,
+            type=type(default),
+            default=default,
+            metavar=type(default).__name__.upper(),
+            help=f"{helps.get(field.name, '')} (default: {default})",
+        )
+
+
+def _dataclass_from_args(cls: type, args: argparse.Namespace):
+    return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
+
+
+def _cmd_pack(args: argparse.Namespace) -> None:
+    params = _dataclass_from_args(PackingParams, args)
+    out = lio.check_output_path(args.out)
+    start = time.perf_counter()
+
+    def progress(stage: int, steps: int, residual: float, p_ratio: float, phi: float) -> None:
+        log.info(
+            "pack: stage %d, %d steps, residual %.2e, P/P_stage %.4f, phi %.4f, %.1f s",
+            stage, steps, residual, p_ratio, phi, time.perf_counter() - start,
+        )  # fmt: skip
+
+    packing = make_packing(params, progress=progress)
+    ds = lio.with_provenance(
+        to_dataset(packing),
+        kind="packing",
+        title="Jammed disk packing by discrete-element isotropic compression",
+        history=f"lemsim pack (lemsim {__version__})",
+    )
+    lio.write_atomic(ds, out)
+    log.info(
+        "pack: wrote %s: phi %.4f, z %.3f, %d rattlers, max overlap %.2e, %.1f s",
+        out, packing.solid_fraction, packing.coordination, packing.n_rattlers,
+        packing.max_overlap, time.perf_counter() - start,
+    )  # fmt: skip
+
+
+def _cmd_info(args: argparse.Namespace) -> None:
+    print(lio.describe(args.file))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``lemsim`` command."""
+    parser = argparse.ArgumentParser(
+        prog="lemsim",
+        description="Lattice element method for cemented granular solids.",
+    )
+    parser.add_argument("--version", action="version", version=f"lemsim {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "-v", "--verbose", action="store_true", help="debug logging (default: progress lines)"
+    )
+    common.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    pack = sub.add_parser(
+        "pack",
+        parents=[common],
+        help="jammed disk packing by DEM isotropic compression",
+        description="Make a jammed periodic packing of polydisperse disks (MODEL.md §1).",
+    )
+    _add_dataclass_options(pack, PackingParams)
+    pack.add_argument("--out", required=True, help="output packing netCDF file")
+    pack.set_defaults(func=_cmd_pack)
+
+    info = sub.add_parser(
+        "info", parents=[common], help="provenance and parameters of a lemsim file"
+    )
+    info.add_argument("file", help="any netCDF file written by lemsim")
+    info.set_defaults(func=_cmd_info)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``lemsim`` command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
+    try:
+        args.func(args)
+    except (ValueError, OSError, PackingError) as exc:
+        print(f"lemsim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

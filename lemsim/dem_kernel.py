@@ -1,0 +1,426 @@
+"""Compiled discrete-element kernels for disks in a periodic square box.
+
+These numba-compiled functions are the inner loops shared by the packing generator
+(:mod:`lemsim.packing`) and the cohesive discrete-element model: a Verlet neighbour list
+built from a cell list, linear spring contact forces (normal, and tangential with a Coulomb
+limit), and a FIRE relaxation loop that can also move the box under a target pressure.
+
+Conventions
+-----------
+Positions ``x`` have shape ``(n, 2)`` and live in the periodic box ``[0, L)^2``; the minimum
+image is used for every pair, so the interaction range ``max(r_i + r_j) + skin`` must stay
+below ``L / 2``. A contact's overlap is ``delta = r_i + r_j - |x_j - x_i|`` (positive when
+the disks interpenetrate) and its normal force ``f_n = k_n * delta`` is repulsive
+(compression positive). The tangential spring ``xi`` of a pair is the accumulated relative
+tangential displacement of the contact points, ``f_t = k_t * xi`` acts on ``i`` along
+``t = (-n_y, n_x)`` with ``n`` the unit vector from ``i`` to ``j``, and ``|f_t| <= mu f_n``.
+
+All loops are serial and free of ``fastmath``: the same inputs give bit-identical results.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# FIRE 2.0 parameters (Guenole et al., Comput. Mater. Sci. 175, 109584, 2020).
+FIRE_N_DELAY = 5
+FIRE_F_INC = 1.1
+FIRE_F_DEC = 0.5
+FIRE_ALPHA0 = 0.1
+FIRE_F_ALPHA = 0.99
+
+# Indices into the float state vector carried between calls of ``fire_relax``.
+ST_DT, ST_ALPHA, ST_NPOS, ST_BOX, ST_BOX_V, ST_BOX_BUILD = range(6)
+STATE_SIZE = 6
+
+# Status codes returned by ``fire_relax``.
+STATUS_RUNNING = 0
+STATUS_CONVERGED = 1
+
+
+@njit(cache=True)
+def wrap_positions(x: np.ndarray, box: float) -> None:
+    """Fold positions back into ``[0, box)`` in place."""
+    for i in range(x.shape[0]):
+        for a in range(2):
+            x[i, a] -= box * np.floor(x[i, a] / box)
+
+
+@njit(cache=True)
+def build_pairs(
+    x: np.ndarray, radius: np.ndarray, box: float, skin: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Half neighbour list: every pair ``i < j`` closer than ``r_i + r_j + skin``.
+
+    Parameters
+    ----------
+    x
+        Positions, shape ``(n, 2)``, folded into ``[0, box)``.
+    radius
+        Disk radii, length ``n``.
+    box
+        Side of the periodic square box.
+    skin
+        Extra distance kept in the list so that it stays valid while particles move.
+
+    Returns
+    -------
+    pair_i, pair_j
+        Particle indices, sorted by ``i`` then ``j``.
+    """
+    n = x.shape[0]
+    cutoff = 2.0 * radius.max() + skin
+    ncell = int(box // cutoff)
+    cap = 8 * n + 16
+    pi = np.empty(cap, dtype=np.int64)
+    pj = np.empty(cap, dtype=np.int64)
+    count = 0
+    if ncell < 3:
+        for i in range(n):
+            for j in range(i + 1, n):
+                dx = x[j, 0] - x[i, 0]
+                dy = x[j, 1] - x[i, 1]
+                dx -= box * np.round(dx / box)
+                dy -= box * np.round(dy / box)
+                rc = radius[i] + radius[j] + skin
+                if dx * dx + dy * dy < rc * rc:
+                    if count == cap:
+                        cap *= 2
+                        pi = _grow(pi, cap)
+                        pj = _grow(pj, cap)
+                    pi[count] = i
+                    pj[count] = j
+                    count += 1
+    else:
+        cs = box / ncell
+        head = -np.ones(ncell * ncell, dtype=np.int64)
+        nxt = -np.ones(n, dtype=np.int64)
+        cell_of = np.empty(n, dtype=np.int64)
+        for i in range(n - 1, -1, -1):
+            cx = int(x[i, 0] / cs) % ncell
+            cy = int(x[i, 1] / cs) % ncell
+            c = cx + ncell * cy
+            cell_of[i] = c
+            nxt[i] = head[c]
+            head[c] = i
+        for i in range(n):
+            cx = cell_of[i] % ncell
+            cy = cell_of[i] // ncell
+            for oy in range(-1, 2):
+                for ox in range(-1, 2):
+                    c = (cx + ox) % ncell + ncell * ((cy + oy) % ncell)
+                    j = head[c]
+                    while j >= 0:
+                        if j > i:
+                            dx = x[j, 0] - x[i, 0]
+                            dy = x[j, 1] - x[i, 1]
+                            dx -= box * np.round(dx / box)
+                            dy -= box * np.round(dy / box)
+                            rc = radius[i] + radius[j] + skin
+                            if dx * dx + dy * dy < rc * rc:
+                                if count == cap:
+                                    cap *= 2
+                                    pi = _grow(pi, cap)
+                                    pj = _grow(pj, cap)
+                                pi[count] = i
+                                pj[count] = j
+                                count += 1
+                        j = nxt[j]
+    key = pi[:count] * n + pj[:count]
+    order = np.argsort(key, kind="mergesort")
+    return pi[:count][order].copy(), pj[:count][order].copy()
+
+
+@njit(cache=True)
+def _grow(a: np.ndarray, cap: int) -> np.ndarray:
+    b = np.empty(cap, dtype=a.dtype)
+    b[: a.shape[0]] = a
+    return b
+
+
+@njit(cache=True)
+def carry_history(
+    old_i: np.ndarray,
+    old_j: np.ndarray,
+    old_xi: np.ndarray,
+    new_i: np.ndarray,
+    new_j: np.ndarray,
+    n: int,
+) -> np.ndarray:
+    """Tangential springs of the pairs kept from an old sorted list into a new one."""
+    xi = np.zeros(new_i.shape[0])
+    a = 0
+    for b in range(new_i.shape[0]):
+        kb = new_i[b] * n + new_j[b]
+        while a < old_i.shape[0] and old_i[a] * n + old_j[a] < kb:
+            a += 1
+        if a < old_i.shape[0] and old_i[a] * n + old_j[a] == kb:
+            xi[b] = old_xi[a]
+    return xi
+
+
+@njit(cache=True)
+def contact_forces(
+    x: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    radius: np.ndarray,
+    box: float,
+    pair_i: np.ndarray,
+    pair_j: np.ndarray,
+    xi: np.ndarray,
+    k_n: float,
+    k_t: float,
+    mu: float,
+    dt: float,
+    force: np.ndarray,
+    torque: np.ndarray,
+) -> tuple[float, float, int, float, float]:
+    """Contact forces and torques of a soft frictional disk assembly.
+
+    With ``mu > 0`` the tangential springs ``xi`` are first advanced by the relative
+    tangential velocity times ``dt``, then capped by the Coulomb limit; springs of open
+    pairs are reset to zero. ``force`` and ``torque`` are overwritten.
+
+    Returns
+    -------
+    virial
+        ``sum f_n |r_ij|`` over contacts (the trace of ``sum f (x) r``), so the pressure
+        is ``virial / (2 L^2)``.
+    energy
+        Elastic energy ``sum k_n delta^2 / 2`` (normal springs only).
+    n_contacts
+        Number of pairs with positive overlap.
+    sum_fn
+        Sum of the normal forces.
+    max_overlap
+        Largest overlap.
+    """
+    force[:] = 0.0
+    torque[:] = 0.0
+    virial = 0.0
+    energy = 0.0
+    nc = 0
+    sum_fn = 0.0
+    max_ov = 0.0
+    for p in range(pair_i.shape[0]):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dx -= box * np.round(dx / box)
+        dy -= box * np.round(dy / box)
+        rs = radius[i] + radius[j]
+        d2 = dx * dx + dy * dy
+        if d2 >= rs * rs:
+            xi[p] = 0.0
+            continue
+        d = np.sqrt(d2)
+        nx = dx / d
+        ny = dy / d
+        ov = rs - d
+        fn = k_n * ov
+        fx = -fn * nx
+        fy = -fn * ny
+        if mu > 0.0:
+            vt = (
+                (v[j, 0] - v[i, 0]) * (-ny)
+                + (v[j, 1] - v[i, 1]) * nx
+                - w[i] * radius[i]
+                - w[j] * radius[j]
+            )
+            s = xi[p] + vt * dt
+            fmax = mu * fn
+            if k_t * abs(s) > fmax:
+                s = np.sign(s) * fmax / k_t
+            xi[p] = s
+            ft = k_t * s
+            fx += ft * (-ny)
+            fy += ft * nx
+            torque[i] += radius[i] * ft
+            torque[j] += radius[j] * ft
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        virial += fn * d
+        energy += 0.5 * k_n * ov * ov
+        nc += 1
+        sum_fn += fn
+        if ov > max_ov:
+            max_ov = ov
+    return virial, energy, nc, sum_fn, max_ov
+
+
+@njit(cache=True)
+def _max_residual(force: np.ndarray, torque: np.ndarray, radius: np.ndarray) -> float:
+    worst = 0.0
+    for i in range(force.shape[0]):
+        f = np.sqrt(force[i, 0] ** 2 + force[i, 1] ** 2)
+        t = abs(torque[i]) / radius[i]
+        if f > worst:
+            worst = f
+        if t > worst:
+            worst = t
+    return worst
+
+
+@njit(cache=True)
+def fire_relax(
+    x: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    radius: np.ndarray,
+    mass: np.ndarray,
+    inertia: np.ndarray,
+    state: np.ndarray,
+    x_build: np.ndarray,
+    pair_i: np.ndarray,
+    pair_j: np.ndarray,
+    xi: np.ndarray,
+    k_n: float,
+    k_t: float,
+    mu: float,
+    p_target: float,
+    box_mass: float,
+    skin: float,
+    dt_max: float,
+    force_tol: float,
+    pressure_tol: float,
+    max_steps: int,
+) -> tuple[int, int, float, float, np.ndarray, np.ndarray, np.ndarray]:
+    """Relax the assembly to static equilibrium with FIRE, optionally at a set pressure.
+
+    With ``p_target > 0`` the box is an extra degree of freedom (its log-strain, with
+    inertia ``box_mass``) driven by ``2 L^2 (P - p_target)``, so the relaxation minimises
+    the enthalpy ``U + p_target L^2`` (isotropic compression); with ``p_target <= 0`` the
+    box is fixed. FIRE mixes velocities in mass-weighted coordinates, with the semi-implicit
+    Euler step and the backtracking of FIRE 2.0.
+
+    Converged when every particle's residual force (and torque over radius) is at most
+    ``force_tol`` times the mean normal contact force and, under pressure control,
+    ``|P / p_target - 1| <= pressure_tol``.
+
+    ``x``, ``v``, ``w``, ``state`` and ``x_build`` (scaled positions at the last list
+    build) are updated in place; the neighbour list may be rebuilt and is returned.
+
+    Returns
+    -------
+    status, steps, residual, pressure, pair_i, pair_j, xi
+        ``status`` is ``STATUS_CONVERGED`` or ``STATUS_RUNNING`` (step budget spent);
+        ``residual`` is the largest residual force over the mean contact force.
+    """
+    n = x.shape[0]
+    force = np.zeros((n, 2))
+    torque = np.zeros(n)
+    box = state[ST_BOX]
+    dt = state[ST_DT]
+    alpha = state[ST_ALPHA]
+    npos = int(state[ST_NPOS])
+    ve = state[ST_BOX_V]
+    box_build = state[ST_BOX_BUILD]
+    control = p_target > 0.0
+    rmin = radius.min()
+    rmax = radius.max()
+    virial, energy, nc, sum_fn, max_ov = contact_forces(
+        x, v, w, radius, box, pair_i, pair_j, xi, k_n, k_t, mu, 0.0, force, torque
+    )
+    pressure = virial / (2.0 * box * box)
+    residual = np.inf
+    status = STATUS_RUNNING
+    steps = 0
+    for step in range(max_steps + 1):
+        fmean = sum_fn / nc if nc > 0 else 0.0
+        fe = 2.0 * box * box * (pressure - p_target) if control else 0.0
+        if fmean > 0.0:
+            residual = _max_residual(force, torque, radius) / fmean
+            ok = residual <= force_tol
+            if control:
+                ok = ok and abs(pressure / p_target - 1.0) <= pressure_tol
+            if ok:
+                status = STATUS_CONVERGED
+                break
+        if step == max_steps:
+            break
+        steps += 1
+        power = fe * ve
+        for i in range(n):
+            power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1] + torque[i] * w[i]
+        if power > 0.0:
+            npos += 1
+            if npos > FIRE_N_DELAY:
+                dt = min(dt * FIRE_F_INC, dt_max)
+                alpha *= FIRE_F_ALPHA
+        else:
+            npos = 0
+            dt *= FIRE_F_DEC
+            alpha = FIRE_ALPHA0
+            for i in range(n):
+                x[i, 0] -= 0.5 * dt * v[i, 0]
+                x[i, 1] -= 0.5 * dt * v[i, 1]
+                v[i, 0] = 0.0
+                v[i, 1] = 0.0
+                w[i] = 0.0
+            ve = 0.0
+        # Semi-implicit Euler velocities, then FIRE mixing in mass-weighted coordinates.
+        u2 = 0.0
+        g2 = 0.0
+        for i in range(n):
+            v[i, 0] += dt * force[i, 0] / mass[i]
+            v[i, 1] += dt * force[i, 1] / mass[i]
+            w[i] += dt * torque[i] / inertia[i]
+            u2 += mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2) + inertia[i] * w[i] ** 2
+            g2 += (force[i, 0] ** 2 + force[i, 1] ** 2) / mass[i] + torque[i] ** 2 / inertia[i]
+        if control:
+            ve += dt * fe / box_mass
+            u2 += box_mass * ve * ve
+            g2 += fe * fe / box_mass
+        if g2 > 0.0:
+            c = alpha * np.sqrt(u2 / g2)
+            for i in range(n):
+                v[i, 0] = (1.0 - alpha) * v[i, 0] + c * force[i, 0] / mass[i]
+                v[i, 1] = (1.0 - alpha) * v[i, 1] + c * force[i, 1] / mass[i]
+                w[i] = (1.0 - alpha) * w[i] + c * torque[i] / inertia[i]
+            if control:
+                ve = (1.0 - alpha) * ve + c * fe / box_mass
+        scale = np.exp(dt * ve) if control else 1.0
+        dmax = 0.0
+        for i in range(n):
+            x[i, 0] = (x[i, 0] + dt * v[i, 0]) * scale
+            x[i, 1] = (x[i, 1] + dt * v[i, 1]) * scale
+            ddx = x[i, 0] / (box * scale) - x_build[i, 0]
+            ddy = x[i, 1] / (box * scale) - x_build[i, 1]
+            dd = ddx * ddx + ddy * ddy
+            if dd > dmax:
+                dmax = dd
+        box *= scale
+        # The list stays valid while no pair outside it can have come into contact.
+        ratio = box / box_build
+        ds = 2.0 * box * np.sqrt(dmax)
+        if (
+            ratio * (2.0 * rmax + skin) - ds < 2.0 * rmax
+            or ratio * (2.0 * rmin + skin) - ds < 2.0 * rmin
+        ):
+            wrap_positions(x, box)
+            if 2.0 * rmax + skin >= 0.5 * box:
+                raise ValueError("periodic box too small for the interaction range")
+            new_i, new_j = build_pairs(x, radius, box, skin)
+            xi = carry_history(pair_i, pair_j, xi, new_i, new_j, n)
+            pair_i = new_i
+            pair_j = new_j
+            for i in range(n):
+                x_build[i, 0] = x[i, 0] / box
+                x_build[i, 1] = x[i, 1] / box
+            box_build = box
+        virial, energy, nc, sum_fn, max_ov = contact_forces(
+            x, v, w, radius, box, pair_i, pair_j, xi, k_n, k_t, mu, dt, force, torque
+        )
+        pressure = virial / (2.0 * box * box)
+    state[ST_BOX] = box
+    state[ST_DT] = dt
+    state[ST_ALPHA] = alpha
+    state[ST_NPOS] = npos
+    state[ST_BOX_V] = ve
+    state[ST_BOX_BUILD] = box_build
+    return status, steps, residual, pressure, pair_i, pair_j, xi

@@ -1,0 +1,127 @@
+"""netCDF files of the data contract: provenance, atomic writes, checked reads.
+
+Every file written by lemsim carries the global attributes ``Conventions``, ``title``,
+``source`` (the lemsim version), ``history`` (the command, no timestamp, so that reruns are
+byte-identical) and ``lemsim_kind`` (``packing``, ``lattice``, ...), which readers check.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import xarray as xr
+
+from lemsim import __version__
+
+CONVENTIONS = "CF-1.10"
+
+#: Variables and attributes each kind of file must hold.
+REQUIRED = {
+    "packing": (
+        ("x", "y", "radius"),
+        ("width", "height", "solid_fraction", "coordination", "n_rattlers", "max_overlap", "seed"),
+    ),
+}
+
+
+class InputFileError(ValueError):
+    """An input file is missing, unreadable, of the wrong kind or lacks a variable."""
+
+
+def check_output_path(path: str | os.PathLike) -> Path:
+    """Fail early, before any work, if ``path`` cannot be written.
+
+    Raises
+    ------
+    OSError
+        Naming the path and what is wrong with its directory.
+    """
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise OSError(f"--out {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OSError(f"--out {path}: directory {parent} is not writable")
+    if path.is_dir():
+        raise OSError(f"--out {path}: is a directory, expected a file path")
+    return path
+
+
+def with_provenance(ds: xr.Dataset, kind: str, title: str, history: str) -> xr.Dataset:
+    """A copy of ``ds`` with the global attributes of the data contract set first."""
+    out = ds.copy()
+    out.attrs = {
+        "Conventions": CONVENTIONS,
+        "title": title,
+        "source": f"lemsim {__version__}",
+        "history": history,
+        "lemsim_kind": kind,
+        **ds.attrs,
+    }
+    return out
+
+
+def write_atomic(ds: xr.Dataset, path: str | os.PathLike) -> None:
+    """Write ``ds`` to netCDF4 at ``path`` through a temporary file and a rename.
+
+    An interrupted or failed write leaves no file at ``path`` (nor the temporary one).
+    """
+    path = check_output_path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
+    """Load a lemsim netCDF file of the given kind into memory, checking its contents.
+
+    Raises
+    ------
+    InputFileError
+        If the file is missing or unreadable, was written for another kind, or lacks a
+        required variable or attribute; the message names the file and what was expected.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(f"{path}: no such file (expected a {kind} netCDF file)")
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            ds = ds.load()
+    except Exception as exc:  # netCDF4/HDF5 raise a variety of types for corrupt files
+        raise InputFileError(f"{path}: not a readable netCDF file ({exc})") from exc
+    found = ds.attrs.get("lemsim_kind")
+    if found != kind:
+        raise InputFileError(f"{path}: expected a {kind} file, got lemsim_kind={found!r}")
+    variables, attrs = REQUIRED[kind]
+    for name in variables:
+        if name not in ds.variables:
+            raise InputFileError(f"{path}: {kind} file lacks the variable {name!r}")
+    for name in attrs:
+        if name not in ds.attrs:
+            raise InputFileError(f"{path}: {kind} file lacks the attribute {name!r}")
+    return ds
+
+
+def describe(path: str | os.PathLike) -> str:
+    """Human-readable provenance and parameters of any lemsim file (``lemsim info``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(f"{path}: no such file")
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            attrs = dict(ds.attrs)
+            sizes = dict(ds.sizes)
+    except Exception as exc:
+        raise InputFileError(f"{path}: not a readable netCDF file ({exc})") from exc
+    lines = [f"{path}"]
+    lines.append("  dims: " + ", ".join(f"{k}={v}" for k, v in sizes.items()))
+    width = max((len(k) for k in attrs), default=0)
+    lines.extend(f"  {k:<{width}} : {v}" for k, v in attrs.items())
+    return "\n".join(lines)

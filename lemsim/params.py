@@ -1,0 +1,157 @@
+"""Frozen, validated parameter sets of each pipeline step.
+
+Every dataclass checks its values at construction and raises :class:`ValueError` naming the
+parameter and what was expected. The field names are the config keys of
+``workflow/schemas/config.schema.yaml`` and the CLI long options (with ``-`` for ``_``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+#: Neighbour-list skin of the packing DEM, in mean diameters.
+PACKING_SKIN = 0.25
+#: Densest solid fraction assumed when checking that the periodic box stays large enough.
+PHI_CHECK = 0.9
+
+
+def _require(ok: bool, name: str, expected: str, value: object) -> None:
+    if not ok:
+        raise ValueError(f"{name}: expected {expected}, got {value!r}")
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class PackingParams:
+    """Parameters of a jammed packing made by discrete-element isotropic compression.
+
+    Lengths are in mean particle diameters; forces and the pressure in units where the
+    contact stiffness ``contact_stiffness`` (a 2D spring constant, force per length) is
+    given explicitly, so ``pressure / contact_stiffness`` sets the typical overlap.
+
+    Parameters
+    ----------
+    n_particles
+        Number of disks N; at least :meth:`min_particles` (12 for the default ratio), so
+        that the periodic box is wider than twice the interaction range.
+    seed
+        Seed of ``numpy.random.default_rng`` for the diameters and the initial positions.
+    diameter_ratio
+        d_max / d_min of the uniform diameter distribution (mean diameter 1); 1 gives a
+        monodisperse packing.
+    pressure
+        Target confining pressure (force per length, 2D), > 0. Mean overlap is about
+        ``pressure / contact_stiffness``: 5e-5 gives about 5e-5 of the mean diameter.
+    contact_stiffness
+        Normal contact stiffness k_n, > 0. The tangential stiffness equals it.
+    friction
+        Coulomb friction coefficient between disks during compression, >= 0.
+    force_tolerance
+        Static equilibrium: largest residual force on any particle over the mean contact
+        force.
+    pressure_tolerance
+        Relative tolerance on the final pressure.
+    initial_solid_fraction
+        Solid fraction of the random dilute initial state, in (0, 0.8).
+    max_steps
+        Cap on the number of FIRE steps; exceeding it raises with the residual.
+    """
+
+    n_particles: int = 500
+    seed: int = 1
+    diameter_ratio: float = 2.0
+    pressure: float = 5e-5
+    contact_stiffness: float = 1.0
+    friction: float = 0.0
+    force_tolerance: float = 1e-7
+    pressure_tolerance: float = 1e-3
+    initial_solid_fraction: float = 0.4
+    max_steps: int = 2_000_000
+
+    def __post_init__(self) -> None:
+        for name in ("n_particles", "seed", "max_steps"):
+            value = getattr(self, name)
+            _require(
+                isinstance(value, int) and not isinstance(value, bool),
+                name,
+                "an integer",
+                value,
+            )
+        _require(self.n_particles >= 2, "n_particles", "an integer >= 2", self.n_particles)
+        _require(self.seed >= 0, "seed", "an integer >= 0", self.seed)
+        _require(self.max_steps >= 1, "max_steps", "an integer >= 1", self.max_steps)
+        _require(
+            _is_real(self.diameter_ratio) and self.diameter_ratio >= 1.0,
+            "diameter_ratio",
+            "a number >= 1",
+            self.diameter_ratio,
+        )
+        n_min = self.min_particles()
+        _require(
+            self.n_particles >= n_min,
+            "n_particles",
+            f"an integer >= {n_min} for diameter_ratio {self.diameter_ratio} (the periodic "
+            "box must exceed twice the interaction range)",
+            self.n_particles,
+        )
+        for name in (
+            "diameter_ratio",
+            "pressure",
+            "contact_stiffness",
+            "friction",
+            "force_tolerance",
+            "pressure_tolerance",
+            "initial_solid_fraction",
+        ):
+            _require(_is_real(getattr(self, name)), name, "a finite number", getattr(self, name))
+        _require(self.pressure > 0.0, "pressure", "a number > 0", self.pressure)
+        _require(
+            self.contact_stiffness > 0.0,
+            "contact_stiffness",
+            "a number > 0",
+            self.contact_stiffness,
+        )
+        _require(self.friction >= 0.0, "friction", "a number >= 0", self.friction)
+        _require(
+            self.force_tolerance > 0.0, "force_tolerance", "a number > 0", self.force_tolerance
+        )
+        _require(
+            self.pressure_tolerance > 0.0,
+            "pressure_tolerance",
+            "a number > 0",
+            self.pressure_tolerance,
+        )
+        _require(
+            0.0 < self.initial_solid_fraction < 0.8,
+            "initial_solid_fraction",
+            "a number in (0, 0.8)",
+            self.initial_solid_fraction,
+        )
+
+    def min_particles(self) -> int:
+        """Fewest disks for which the minimum image is unique.
+
+        At solid fraction 0.9 the periodic box must be wider than twice the interaction
+        range ``d_max + PACKING_SKIN``.
+        """
+        mean_area = math.pi / 4.0 * (1.0 + (self.d_max - self.d_min) ** 2 / 12.0)
+        need = 2.0 * (self.d_max + PACKING_SKIN)
+        return max(2, math.ceil(need * need * PHI_CHECK / mean_area))
+
+    @property
+    def d_min(self) -> float:
+        """Smallest diameter, ``2 / (1 + ratio)`` so that the mean diameter is 1."""
+        return 2.0 / (1.0 + self.diameter_ratio)
+
+    @property
+    def d_max(self) -> float:
+        """Largest diameter, ``2 ratio / (1 + ratio)``."""
+        return 2.0 * self.diameter_ratio / (1.0 + self.diameter_ratio)
+
+    def as_attrs(self) -> dict[str, int | float]:
+        """The parameters as netCDF global attributes."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}

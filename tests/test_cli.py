@@ -1,0 +1,112 @@
+"""The pack CLI: reproducible files, clear errors, no partial output."""
+
+import subprocess
+import sys
+
+import pytest
+import xarray as xr
+
+from lemsim.cli import main
+
+
+def run_pack(tmp_path, name, *args):
+    out = tmp_path / name
+    rc = main(["pack", "-q", "--out", str(out), *args])
+    return rc, out
+
+
+def test_same_seed_gives_byte_identical_file_and_other_seeds_differ(tmp_path):
+    rc1, a = run_pack(tmp_path, "a.nc", "--n-particles", "120", "--seed", "4")
+    rc2, b = run_pack(tmp_path, "b.nc", "--n-particles", "120", "--seed", "4")
+    rc3, c = run_pack(tmp_path, "c.nc", "--n-particles", "120", "--seed", "5")
+    assert rc1 == rc2 == rc3 == 0
+    assert a.read_bytes() == b.read_bytes()
+    with xr.open_dataset(a) as da, xr.open_dataset(c) as dc:
+        assert da.attrs["seed"] == 4 and dc.attrs["seed"] == 5
+        assert not (da["x"].values == dc["x"].values).any()
+
+
+def test_file_follows_the_data_contract(tmp_path):
+    rc, out = run_pack(tmp_path, "p.nc", "--n-particles", "120", "--seed", "2")
+    assert rc == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.sizes["particle"] == 120
+        for name in ("x", "y", "radius", "rattler"):
+            assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
+        for name in (
+            "width",
+            "height",
+            "solid_fraction",
+            "coordination",
+            "n_rattlers",
+            "max_overlap",
+            "mean_overlap",
+            "pressure_measured",
+            "unbalanced_force_ratio",
+            "seed",
+            "source",
+            "Conventions",
+        ):
+            assert name in ds.attrs, name
+        assert ds.attrs["lemsim_kind"] == "packing"
+        assert (ds["x"] >= 0).all() and (ds["x"] < ds.attrs["width"]).all()
+
+
+@pytest.mark.parametrize(
+    ("args", "names"),
+    [
+        (["--n-particles", "1"], "n_particles"),
+        (["--n-particles", "5"], "n_particles"),
+        (["--diameter-ratio", "0.5"], "diameter_ratio"),
+        (["--pressure=-1e-4"], "pressure"),
+        (["--pressure", "0"], "pressure"),
+        (["--contact-stiffness", "0"], "contact_stiffness"),
+        (["--friction=-0.1"], "friction"),
+        (["--seed=-3"], "seed"),
+        (["--pressure", "nan"], "pressure"),
+    ],
+)
+def test_bad_parameters_name_the_parameter_and_leave_no_file(tmp_path, capsys, args, names):
+    rc, out = run_pack(tmp_path, "bad.nc", *args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert names in err and "expected" in err
+    assert len(err.splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("where", ["missing_dir/out.nc", "a_file/out.nc"])
+def test_unwritable_output_path(tmp_path, capsys, where):
+    (tmp_path / "a_file").write_text("not a directory")
+    rc = main(["pack", "-q", "--n-particles", "50", "--out", str(tmp_path / where)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--out" in err and "does not exist" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_non_integer_option_is_rejected_by_name(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lemsim",
+            "pack",
+            "--n-particles",
+            "abc",
+            "--out",
+            str(tmp_path / "x.nc"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "--n-particles" in proc.stderr
+    assert not (tmp_path / "x.nc").exists()
+
+
+def test_info_prints_provenance(tmp_path, capsys):
+    rc, out = run_pack(tmp_path, "p.nc", "--n-particles", "60", "--seed", "9")
+    assert rc == 0
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "source" in text and "lemsim" in text and "seed" in text and ": 9" in text
+    assert main(["info", str(tmp_path / "nope.nc")]) == 2

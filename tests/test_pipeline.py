@@ -1,0 +1,103 @@
+"""The Snakemake workflow on the reduced grid, run from a clean directory."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+import yaml
+
+from lemsim.params import PackingParams
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
+# The rules call the `lemsim` entry point of the environment running the tests.
+ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+
+
+def snakemake(workdir, *args):
+    return subprocess.run(
+        [*SNAKEMAKE, "-d", str(workdir), *args], capture_output=True, text=True, env=ENV
+    )
+
+
+def test_ci_grid_makes_the_packings_and_a_rerun_does_nothing(tmp_path):
+    proc = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())["packing"]["samples"]
+    for sample in cfg.values():
+        for seed in sample["seeds"]:
+            path = tmp_path / f"results/packings/n{sample['n_particles']}_s{seed}.nc"
+            with xr.open_dataset(path) as ds:
+                assert ds.sizes["particle"] == sample["n_particles"]
+                assert ds.attrs["seed"] == seed
+                assert 0.82 <= ds.attrs["solid_fraction"] <= 0.85
+            assert (tmp_path / f"logs/pack/n{sample['n_particles']}_s{seed}.log").exists()
+    again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
+    assert again.returncode == 0
+    assert "Nothing to be done" in again.stdout + again.stderr
+
+
+def test_full_grid_plans(tmp_path):
+    proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())["packing"]["samples"]
+    n_jobs = len({(s["n_particles"], seed) for s in cfg.values() for seed in s["seeds"]})
+    out = proc.stdout + proc.stderr
+    assert f"pack{' ' * 9}{n_jobs}" in out or f"pack {n_jobs}" in " ".join(out.split())
+
+
+def test_lint_is_clean(tmp_path):
+    proc = subprocess.run(
+        [*SNAKEMAKE, "--lint", "--configfile", str(ROOT / "config/ci.yaml")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=ENV,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Congratulations" in proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("config", "key"),
+    [
+        ({"packing": {"presure": 1e-4}}, "presure"),
+        ({"pakcing": {}}, "pakcing"),
+        ({"packing": {"pressure": "high"}}, "pressure"),
+        ({"packing": {"pressure": -1.0}}, "pressure"),
+        ({"packing": {"friction": -0.2}}, "friction"),
+        ({"packing": {"diameter_ratio": 0.5}}, "diameter_ratio"),
+        ({"packing": {"samples": {"stress": {"n_particles": 3, "seeds": [1]}}}}, "n_particles"),
+        ({"packing": {"samples": {"stress": {"n_particles": 200, "seeds": []}}}}, "seeds"),
+        ({"packing": {"samples": {"stress": {"n_particles": 200.5, "seeds": [1]}}}}, "n_particles"),
+    ],
+)
+def test_bad_config_stops_before_any_job(tmp_path, config, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = snakemake(tmp_path, "-c1", "--configfile", str(path))
+    assert proc.returncode != 0
+    assert key in proc.stdout + proc.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def test_schema_defaults_agree_with_the_parameter_dataclass():
+    schema = yaml.safe_load((ROOT / "workflow/schemas/config.schema.yaml").read_text())
+    props = schema["properties"]["packing"]["properties"]
+    fields = PackingParams.__dataclass_fields__
+    for key, spec in props.items():
+        if key == "samples":
+            continue
+        assert key in fields, key
+        assert spec["default"] == fields[key].default, key
+        assert "description" in spec
+
+
+@pytest.fixture(autouse=True)
+def _no_leftover_snakemake_lock(tmp_path):
+    yield
+    shutil.rmtree(tmp_path / ".snakemake", ignore_errors=True)

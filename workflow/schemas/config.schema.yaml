@@ -1,0 +1,77 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: lemsim pipeline configuration
+description: >
+  Parameters of the lemsim study pipeline. Every key is checked before any job runs;
+  unknown keys are errors. Lengths in mean particle diameters, stiffnesses in units of
+  the packing's contact stiffness.
+type: object
+additionalProperties: false
+properties:
+  packing:
+    description: Jammed disk packings by discrete-element isotropic compression (MODEL.md §1).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      diameter_ratio:
+        description: d_max / d_min of the uniform diameter distribution (mean diameter 1).
+        type: number
+        minimum: 1
+        default: 2.0
+      pressure:
+        description: Target confining pressure (2D, force per length); sets the mean overlap, about pressure / contact_stiffness.
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0e-5
+      contact_stiffness:
+        description: Normal (and tangential) contact stiffness k_n of the packing DEM.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      friction:
+        description: Coulomb friction coefficient between disks during compression.
+        type: number
+        minimum: 0
+        default: 0.0
+      force_tolerance:
+        description: Static equilibrium criterion, largest residual force over the mean contact force.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-7
+      max_steps:
+        description: Cap on the FIRE steps of one packing; exceeding it fails the job with the residual.
+        type: integer
+        minimum: 1
+        default: 2000000
+      samples:
+        description: The packings to make, per study.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          stress:
+            description: Packings for the lattice stress studies (about 500 particles).
+            $ref: "#/$defs/sample_set"
+            default: {n_particles: 500, seeds: [1, 2, 3, 4, 5]}
+          dem:
+            description: Packings for the lattice-versus-DEM force comparison (5000 particles).
+            $ref: "#/$defs/sample_set"
+            default: {n_particles: 5000, seeds: [1]}
+$defs:
+  sample_set:
+    type: object
+    additionalProperties: false
+    required: [n_particles, seeds]
+    properties:
+      n_particles:
+        description: Number of disks in each packing.
+        type: integer
+        minimum: 2
+      seeds:
+        description: Random seeds, one packing each.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          type: integer
+          minimum: 0
