@@ -13,14 +13,23 @@ validate(config, "workflow/schemas/config.schema.yaml")
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/packing.smk"
+include: "workflow/rules/lattice.smk"
 
 
 rule all:
     default_target: True
     input:
         packing_files(),
+        lattice_files(),
+        lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
 
 
 rule packings:
     input:
         packing_files(),
+
+
+rule lattices:
+    input:
+        lattice_files(),
+        lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),

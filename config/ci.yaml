@@ -11,3 +11,10 @@ packing:
     dem:
       n_particles: 500
       seeds: [1]
+lattice:
+  stress:
+    nodes_per_diameter: 10
+    rho_m: [0.01, max]
+  dem:
+    nodes_per_diameter: 8
+    rho_m: [0.01]

@@ -11,3 +11,10 @@ packing:
     dem:
       n_particles: 5000
       seeds: [1]
+lattice:
+  stress:
+    nodes_per_diameter: 20
+    rho_m: [0.01, 0.06, 0.12, max]
+  dem:
+    nodes_per_diameter: 10
+    rho_m: [0.01]

@@ -15,11 +15,15 @@ import re
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
 
 from lemsim import __version__
 from lemsim import io as lio
+from lemsim import lattice as llat
 from lemsim.packing import PackingError, make_packing, to_dataset
-from lemsim.params import PackingParams
+from lemsim.params import LatticeParams, PackingParams
 
 log = logging.getLogger("lemsim")
 
@@ -78,6 +82,57 @@ def _cmd_pack(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
+def _rho_m(text: str) -> float | str:
+    if text == "max":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
+
+
+def _cmd_discretize(args: argparse.Namespace) -> None:
+    params = LatticeParams(
+        nodes_per_diameter=args.nodes_per_diameter,
+        rho_m=args.rho_m,
+        width=args.width,
+        height=args.height,
+    )
+    out = lio.check_output_path(args.out)
+    start = time.perf_counter()
+    packing = lio.read(args.packing, "packing")
+    x = np.column_stack([packing["x"].values, packing["y"].values])
+    lattice = llat.build_lattice(x, packing["radius"].values, float(packing.attrs["width"]), params)
+    ds = llat.to_dataset(lattice, params)
+    ds.attrs.update(
+        packing_seed=packing.attrs["seed"],
+        packing_n_particles=packing.sizes["particle"],
+        input_file=Path(args.packing).name,
+        input_sha256=lio.sha256(args.packing),
+    )
+    ds = lio.with_provenance(
+        ds,
+        kind="lattice",
+        title="Packing discretized on a triangular lattice: particles, matrix, voids",
+        history=f"lemsim discretize (lemsim {__version__})",
+    )
+    lio.write_atomic(ds, out)
+    log.info(
+        "discretize: wrote %s: %d nodes, rho_m %.4f (pore fraction %.4f), %d bonds, %.1f s",
+        out, lattice.node_x.size, lattice.rho_m, lattice.pore_fraction,
+        lattice.bond_i.size, time.perf_counter() - start,
+    )  # fmt: skip
+
+
+def _cmd_figure(args: argparse.Namespace) -> None:
+    from lemsim import figures
+
+    lio.check_output_path(args.out)
+    if args.kind == "phases":
+        fig = figures.phases_figure(lio.read(args.file, "lattice"))
+    figures.save(fig, args.out)
+
+
 def _cmd_info(args: argparse.Namespace) -> None:
     print(lio.describe(args.file))
 
@@ -105,6 +160,32 @@ def build_parser() -> argparse.ArgumentParser:
     _add_dataclass_options(pack, PackingParams)
     pack.add_argument("--out", required=True, help="output packing netCDF file")
     pack.set_defaults(func=_cmd_pack)
+
+    disc = sub.add_parser(
+        "discretize",
+        parents=[common],
+        help="discretize a packing on a triangular lattice",
+        description="Grains, matrix and voids on a triangular lattice (MODEL.md §2).",
+    )
+    helps = _param_help(LatticeParams)
+    disc.add_argument("packing", help="packing netCDF file (lemsim pack)")
+    disc.add_argument("--rho-m", type=_rho_m, default=LatticeParams.rho_m, help=helps["rho_m"])
+    disc.add_argument(
+        "--nodes-per-diameter",
+        type=int,
+        default=LatticeParams.nodes_per_diameter,
+        help=helps["nodes_per_diameter"],
+    )
+    disc.add_argument("--width", type=float, default=None, help=helps["width"])
+    disc.add_argument("--height", type=float, default=None, help=helps["height"])
+    disc.add_argument("--out", required=True, help="output lattice netCDF file")
+    disc.set_defaults(func=_cmd_discretize)
+
+    fig = sub.add_parser("figure", parents=[common], help="draw a figure")
+    fig.add_argument("kind", choices=["phases"], help="phases: quick look at a lattice")
+    fig.add_argument("file", help="input netCDF file (a lattice for 'phases')")
+    fig.add_argument("--out", required=True, help="output image (.png or .pdf)")
+    fig.set_defaults(func=_cmd_figure)
 
     info = sub.add_parser(
         "info", parents=[common], help="provenance and parameters of a lemsim file"

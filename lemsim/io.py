@@ -7,8 +7,11 @@ byte-identical) and ``lemsim_kind`` (``packing``, ``lattice``, ...), which reade
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import xarray as xr
@@ -23,7 +26,14 @@ REQUIRED = {
         ("x", "y", "radius"),
         ("width", "height", "solid_fraction", "coordination", "n_rattlers", "max_overlap", "seed"),
     ),
-}
+    "lattice": (
+        (
+            "node_x", "node_y", "node_phase", "node_particle", "node_bridge", "bond_i",
+            "bond_j", "bond_class", "particle_x", "particle_y", "particle_radius",
+        ),
+        ("spacing", "rho_m", "width", "height", "nx", "ny"),
+    ),
+}  # fmt: skip
 
 
 class InputFileError(ValueError):
@@ -49,6 +59,33 @@ def check_output_path(path: str | os.PathLike) -> Path:
     return path
 
 
+def sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 checksum of a file (the input-file provenance of every output)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it to ``path`` only on success.
+
+    On any exception (an interrupt included) the temporary file is removed and ``path``
+    is left as it was.
+    """
+    path = check_output_path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def with_provenance(ds: xr.Dataset, kind: str, title: str, history: str) -> xr.Dataset:
     """A copy of ``ds`` with the global attributes of the data contract set first."""
     out = ds.copy()
@@ -68,15 +105,8 @@ def write_atomic(ds: xr.Dataset, path: str | os.PathLike) -> None:
 
     An interrupted or failed write leaves no file at ``path`` (nor the temporary one).
     """
-    path = check_output_path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def read(path: str | os.PathLike, kind: str) -> xr.Dataset:

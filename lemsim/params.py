@@ -155,3 +155,51 @@ class PackingParams:
     def as_attrs(self) -> dict[str, int | float]:
         """The parameters as netCDF global attributes."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class LatticeParams:
+    """Parameters of the discretization of a packing on a triangular lattice.
+
+    Parameters
+    ----------
+    nodes_per_diameter
+        Lattice nodes per mean particle diameter n_d (spacing a = 1 / n_d), >= 2.
+    rho_m
+        Matrix area over the whole sample area, >= 0 and at most the pore fraction, or
+        ``"max"`` to fill every pore.
+    width
+        Width W of the sample rectangle [0, W] x [0, H] cut from the periodic packing,
+        in mean diameters, at most the box; None for the whole box.
+    height
+        Height H of the sample rectangle; None for the whole box.
+    """
+
+    nodes_per_diameter: int = 20
+    rho_m: float | str = 0.01
+    width: float | None = None
+    height: float | None = None
+
+    def __post_init__(self) -> None:
+        _require(
+            isinstance(self.nodes_per_diameter, int)
+            and not isinstance(self.nodes_per_diameter, bool)
+            and self.nodes_per_diameter >= 2,
+            "nodes_per_diameter",
+            "an integer >= 2",
+            self.nodes_per_diameter,
+        )
+        _require(
+            self.rho_m == "max" or (_is_real(self.rho_m) and self.rho_m >= 0.0),
+            "rho_m",
+            "a number >= 0 or 'max'",
+            self.rho_m,
+        )
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            _require(
+                value is None or (_is_real(value) and value > 0.0),
+                name,
+                "a positive number or None (the whole box)",
+                value,
+            )

@@ -110,3 +110,81 @@ def test_info_prints_provenance(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "source" in text and "lemsim" in text and "seed" in text and ": 9" in text
     assert main(["info", str(tmp_path / "nope.nc")]) == 2
+
+
+@pytest.fixture(scope="module")
+def packing_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pk") / "packing.nc"
+    assert main(["pack", "-q", "--n-particles", "150", "--seed", "3", "--out", str(out)]) == 0
+    return out
+
+
+def test_discretize_is_byte_identical_and_carries_provenance(tmp_path, packing_file):
+    outs = []
+    for name in ("a.nc", "b.nc"):
+        out = tmp_path / name
+        argv = ["discretize", "-q", str(packing_file), "--rho-m", "0.03", "--out", str(out)]
+        assert main(argv) == 0
+        outs.append(out)
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    from lemsim.io import sha256
+
+    with xr.open_dataset(outs[0]) as ds:
+        assert ds.attrs["lemsim_kind"] == "lattice"
+        assert ds.attrs["input_sha256"] == sha256(packing_file)
+        assert ds.attrs["rho_m"] == pytest.approx(0.03, abs=1e-4)
+        assert ds["node_bridge"].dtype.kind == "i" and ds["node_particle"].dtype.kind == "i"
+        for flag in ("node_phase", "bond_class"):
+            assert "flag_meanings" in ds[flag].attrs
+
+
+def test_phases_figure(tmp_path, packing_file):
+    lat = tmp_path / "l.nc"
+    assert main(["discretize", "-q", str(packing_file), "--rho-m", "max", "--out", str(lat)]) == 0
+    png = tmp_path / "phases.png"
+    assert main(["figure", "phases", str(lat), "--out", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["l.nc", "phases.png"]
+
+
+def _drop_radius(src, dst):
+    with xr.open_dataset(src) as ds:
+        ds.drop_vars("radius").to_netcdf(dst)
+
+
+def _truncate(src, dst):
+    dst.write_bytes(src.read_bytes()[:300])
+
+
+@pytest.mark.parametrize(
+    ("args", "expect"),
+    [
+        (["--rho-m=-0.01"], "rho_m"),
+        (["--rho-m", "0.9"], "rho_m: expected at most"),
+        (["--nodes-per-diameter", "1"], "nodes_per_diameter"),
+        (["--width", "1e6"], "width"),
+        ("missing-variable", "lacks the variable 'radius'"),
+        ("truncated", "not a readable netCDF file"),
+        ("wrong-kind", "expected a packing file"),
+        ("no-file", "no such file"),
+    ],
+)
+def test_discretize_bad_inputs(tmp_path, capsys, packing_file, args, expect):
+    src = packing_file
+    if args == "missing-variable":
+        src, args = tmp_path / "in.nc", []
+        _drop_radius(packing_file, src)
+    elif args == "truncated":
+        src, args = tmp_path / "in.nc", []
+        _truncate(packing_file, src)
+    elif args == "wrong-kind":
+        src, args = tmp_path / "in.nc", []
+        main(["discretize", "-q", str(packing_file), "--rho-m", "0", "--out", str(src)])
+    elif args == "no-file":
+        src, args = tmp_path / "in.nc", []
+    before = set(tmp_path.iterdir())
+    rc = main(["discretize", "-q", str(src), *args, "--out", str(tmp_path / "out.nc")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert expect in err and len(err.splitlines()) == 1
+    assert set(tmp_path.iterdir()) == before

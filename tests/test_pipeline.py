@@ -24,18 +24,28 @@ def snakemake(workdir, *args):
     )
 
 
-def test_ci_grid_makes_the_packings_and_a_rerun_does_nothing(tmp_path):
+def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_path):
     proc = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert proc.returncode == 0, proc.stderr[-3000:]
-    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())["packing"]["samples"]
-    for sample in cfg.values():
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
+    for study, sample in cfg["packing"]["samples"].items():
         for seed in sample["seeds"]:
-            path = tmp_path / f"results/packings/n{sample['n_particles']}_s{seed}.nc"
-            with xr.open_dataset(path) as ds:
+            stem = f"n{sample['n_particles']}_s{seed}"
+            with xr.open_dataset(tmp_path / f"results/packings/{stem}.nc") as ds:
                 assert ds.sizes["particle"] == sample["n_particles"]
                 assert ds.attrs["seed"] == seed
                 assert 0.82 <= ds.attrs["solid_fraction"] <= 0.85
-            assert (tmp_path / f"logs/pack/n{sample['n_particles']}_s{seed}.log").exists()
+            assert (tmp_path / f"logs/pack/{stem}.log").exists()
+            grid = cfg["lattice"][study]
+            for rho in grid["rho_m"]:
+                name = f"{stem}/nd{grid['nodes_per_diameter']}_rho_m{rho}"
+                with xr.open_dataset(tmp_path / f"results/lattices/{name}.nc") as ds:
+                    assert ds.attrs["nodes_per_diameter"] == grid["nodes_per_diameter"]
+                    if rho == "max":
+                        assert ds.attrs["rho_m"] == ds.attrs["pore_fraction"]
+                    else:
+                        assert abs(ds.attrs["rho_m"] - rho) <= 1.0 / ds.sizes["node"]
+                assert (tmp_path / f"results/figures/phases/{name}.png").stat().st_size > 0
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -44,10 +54,15 @@ def test_ci_grid_makes_the_packings_and_a_rerun_does_nothing(tmp_path):
 def test_full_grid_plans(tmp_path):
     proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"))
     assert proc.returncode == 0, proc.stderr[-3000:]
-    cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())["packing"]["samples"]
-    n_jobs = len({(s["n_particles"], seed) for s in cfg.values() for seed in s["seeds"]})
-    out = proc.stdout + proc.stderr
-    assert f"pack{' ' * 9}{n_jobs}" in out or f"pack {n_jobs}" in " ".join(out.split())
+    cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
+    samples = cfg["packing"]["samples"]
+    n_pack = len({(s["n_particles"], seed) for s in samples.values() for seed in s["seeds"]})
+    n_lat = sum(
+        len(s["seeds"]) * len(cfg["lattice"][study]["rho_m"]) for study, s in samples.items()
+    )
+    out = " ".join((proc.stdout + proc.stderr).split())
+    assert f"pack {n_pack}" in out
+    assert f"discretize {n_lat}" in out and f"phases_figure {n_lat}" in out
 
 
 def test_lint_is_clean(tmp_path):
@@ -74,6 +89,11 @@ def test_lint_is_clean(tmp_path):
         ({"packing": {"samples": {"stress": {"n_particles": 3, "seeds": [1]}}}}, "n_particles"),
         ({"packing": {"samples": {"stress": {"n_particles": 200, "seeds": []}}}}, "seeds"),
         ({"packing": {"samples": {"stress": {"n_particles": 200.5, "seeds": [1]}}}}, "n_particles"),
+        ({"lattice": {"stress": {"nodes_per_diameter": 1, "rho_m": [0.01]}}}, "nodes_per_diameter"),
+        ({"lattice": {"stress": {"nodes_per_diameter": 10, "rho_m": [-0.1]}}}, "rho_m"),
+        ({"lattice": {"stress": {"nodes_per_diameter": 10, "rho_m": ["full"]}}}, "rho_m"),
+        ({"lattice": {"stress": {"nodes_per_diameter": 10, "rho_m": []}}}, "rho_m"),
+        ({"lattice": {"stres": {"nodes_per_diameter": 10, "rho_m": [0.1]}}}, "stres"),
     ],
 )
 def test_bad_config_stops_before_any_job(tmp_path, config, key):

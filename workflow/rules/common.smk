@@ -2,7 +2,14 @@
 
 from snakemake.exceptions import WorkflowError
 
-from lemsim.params import PackingParams
+from lemsim.params import LatticeParams, PackingParams
+
+STUDIES = ("stress", "dem")
+
+
+def fmt(value):
+    """A grid value as it appears in file names: one spelling per value (0.1, never 0.10)."""
+    return value if isinstance(value, str) else f"{value:g}"
 
 
 def packing_params(n_particles, seed):
@@ -14,20 +21,44 @@ def packing_params(n_particles, seed):
 
 def check_config():
     """Stop before any job if the config values make no valid parameter set."""
-    for study, sample in config["packing"]["samples"].items():
+    for study in STUDIES:
+        sample = config["packing"]["samples"][study]
         for seed in sample["seeds"]:
             try:
                 packing_params(sample["n_particles"], seed)
             except ValueError as exc:
                 raise WorkflowError(f"config packing.samples.{study}: {exc}") from None
+        grid = config["lattice"][study]
+        for rho_m in grid["rho_m"]:
+            try:
+                LatticeParams(nodes_per_diameter=grid["nodes_per_diameter"], rho_m=rho_m)
+            except ValueError as exc:
+                raise WorkflowError(f"config lattice.{study}: {exc}") from None
 
 
 def packing_files():
     """Every packing the config asks for."""
     files = []
-    for sample in config["packing"]["samples"].values():
+    for study in STUDIES:
+        sample = config["packing"]["samples"][study]
         files += expand(
             "results/packings/n{n}_s{seed}.nc", n=sample["n_particles"], seed=sample["seeds"]
+        )
+    return sorted(set(files))
+
+
+def lattice_files(pattern="results/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"):
+    """Every lattice (or, with another pattern, every per-lattice output) of the grid."""
+    files = []
+    for study in STUDIES:
+        sample = config["packing"]["samples"][study]
+        grid = config["lattice"][study]
+        files += expand(
+            pattern,
+            n=sample["n_particles"],
+            seed=sample["seeds"],
+            nd=grid["nodes_per_diameter"],
+            rho=[fmt(r) for r in grid["rho_m"]],
         )
     return sorted(set(files))
 

@@ -57,7 +57,42 @@ properties:
             description: Packings for the lattice-versus-DEM force comparison (5000 particles).
             $ref: "#/$defs/sample_set"
             default: {n_particles: 5000, seeds: [1]}
+  lattice:
+    description: Discretization of each packing on a triangular lattice (MODEL.md §2).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      stress:
+        description: Lattices of the stress-study packings.
+        $ref: "#/$defs/lattice_set"
+        default: {nodes_per_diameter: 20, rho_m: [0.01, 0.06, 0.12, max]}
+      dem:
+        description: Lattices of the DEM-comparison packings.
+        $ref: "#/$defs/lattice_set"
+        default: {nodes_per_diameter: 10, rho_m: [0.01]}
 $defs:
+  lattice_set:
+    type: object
+    additionalProperties: false
+    required: [nodes_per_diameter, rho_m]
+    properties:
+      nodes_per_diameter:
+        description: Lattice nodes per mean particle diameter (spacing 1 / n_d).
+        type: integer
+        minimum: 2
+      rho_m:
+        description: >
+          Matrix fractions of the whole sample area; 'max' fills every pore. The thinnest
+          bridges (the paper's rho_m ~ 0) are a small positive value such as 0.01.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          oneOf:
+            - type: number
+              minimum: 0
+            - const: max
   sample_set:
     type: object
     additionalProperties: false

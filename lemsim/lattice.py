@@ -1,0 +1,338 @@
+"""Discretization of a packing on a triangular lattice: grains, matrix and voids.
+
+MODEL.md section 2. The sample is the rectangle ``[0, W] x [0, H]`` of the periodic box;
+every periodic image of a disk that intersects it is a particle of the sample, with its own
+id, clipped by the rectangle. Node ``(i, j)`` sits at ``x = (i + (j mod 2)/2) a``,
+``y = j a sqrt(3)/2`` (spacing ``a = 1 / nodes_per_diameter``) and owns a hexagonal cell of
+area ``sqrt(3)/2 a^2``; its index is ``i + nx * j``.
+
+A node inside a disk is a particle node (in an overlap, of the containing disk with the
+nearest centre). The other nodes are void candidates, ranked by ``d2`` (their distance to
+the second-nearest particle surface), then ``d1``, then node index; the first
+``round(rho_m * n_nodes)`` become matrix, each labelled with its bridge, the pair of its two
+nearest particles. Bonds join each node to its six neighbours (each bond once) unless an
+end is void; their class is ``p`` (both ends in one particle), ``m`` (both matrix), ``pm``
+(particle-matrix) or ``pp`` (two different particles: a contact).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+from scipy.spatial import cKDTree
+
+from lemsim.params import LatticeParams
+
+VOID, PARTICLE, MATRIX = 0, 1, 2
+PHASE_NAMES = ("void", "particle", "matrix")
+BOND_P, BOND_M, BOND_PM, BOND_PP = 0, 1, 2, 3
+BOND_NAMES = ("p", "m", "pm", "pp")
+
+#: Nearest centres queried at first per node; refined where that cannot be exact.
+K_FIRST = 8
+
+
+@dataclass(frozen=True)
+class SampleParticles:
+    """The disks of the sample rectangle, periodic images included.
+
+    Attributes
+    ----------
+    x
+        Centres, shape ``(n, 2)`` (images may lie outside the rectangle).
+    radius
+        Radii.
+    source
+        Index of the packing particle each one is an image of.
+    """
+
+    x: np.ndarray
+    radius: np.ndarray
+    source: np.ndarray
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """A discretized sample (see the module docstring for the conventions).
+
+    Attributes
+    ----------
+    nx, ny
+        Nodes per row and number of rows.
+    spacing
+        Lattice spacing ``a``, in mean diameters.
+    width, height
+        The sample rectangle.
+    node_x, node_y
+        Node positions, every lattice node (void ones included).
+    node_phase
+        0 void, 1 particle, 2 matrix.
+    node_particle
+        Particle id of particle nodes, -1 otherwise.
+    node_bridge
+        ``(n_nodes, 2)``, the bridge ``(p, q)``, ``p < q``, of matrix nodes; -1 otherwise.
+    node_d1, node_d2
+        Distances of void candidates to the nearest and second-nearest particle surfaces;
+        NaN for particle nodes.
+    bond_i, bond_j
+        Node indices of the bonds, ``bond_i < bond_j``.
+    bond_class
+        0 p, 1 m, 2 pm, 3 pp.
+    particles
+        The sample's particles.
+    rho_m
+        Matrix fraction obtained, ``n_matrix / n_nodes``.
+    pore_fraction
+        Void-candidate fraction, the largest possible ``rho_m``.
+    """
+
+    nx: int
+    ny: int
+    spacing: float
+    width: float
+    height: float
+    node_x: np.ndarray
+    node_y: np.ndarray
+    node_phase: np.ndarray
+    node_particle: np.ndarray
+    node_bridge: np.ndarray
+    node_d1: np.ndarray
+    node_d2: np.ndarray
+    bond_i: np.ndarray
+    bond_j: np.ndarray
+    bond_class: np.ndarray
+    particles: SampleParticles
+    rho_m: float
+    pore_fraction: float
+
+
+def sample_particles(
+    x: np.ndarray, radius: np.ndarray, box: float, width: float, height: float
+) -> SampleParticles:
+    """Every periodic image of a disk that intersects ``[0, width] x [0, height]``."""
+    shifts = np.array([(sx, sy) for sy in (-1, 0, 1) for sx in (-1, 0, 1)], dtype=float) * box
+    centres = x[None, :, :] + shifts[:, None, :]  # (9, n, 2)
+    nearest_x = np.clip(centres[..., 0], 0.0, width)
+    nearest_y = np.clip(centres[..., 1], 0.0, height)
+    gap = np.hypot(centres[..., 0] - nearest_x, centres[..., 1] - nearest_y)
+    keep = gap < radius[None, :]
+    image, src = np.nonzero(keep)
+    order = np.lexsort((image, src))  # by source particle, then image
+    image, src = image[order], src[order]
+    return SampleParticles(x=centres[image, src], radius=radius[src], source=src)
+
+
+def lattice_nodes(width: float, height: float, spacing: float) -> tuple[int, int, np.ndarray]:
+    """Row length, row count and positions ``(n, 2)`` of the nodes inside the rectangle."""
+    nx = int(math.floor(width / spacing - 0.5 + 1e-9)) + 1
+    ny = int(math.floor(height / (spacing * math.sqrt(3.0) / 2.0) + 1e-9)) + 1
+    j, i = np.divmod(np.arange(nx * ny), nx)
+    pos = np.empty((nx * ny, 2))
+    pos[:, 0] = (i + 0.5 * (j % 2)) * spacing
+    pos[:, 1] = j * spacing * math.sqrt(3.0) / 2.0
+    return nx, ny, pos
+
+
+def lattice_bonds(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """All nearest-neighbour pairs of the triangular lattice, each once, ``i < j``."""
+    j, i = np.divmod(np.arange(nx * ny), nx)
+    k = i + nx * j
+    odd = (j % 2).astype(bool)
+    up = j + 1 < ny
+    pairs = [
+        (k[i + 1 < nx], k[i + 1 < nx] + 1),  # right
+        (k[up & (odd | (i >= 1))], (k + nx - 1 + odd)[up & (odd | (i >= 1))]),  # up-left
+        (k[up & (~odd | (i + 1 < nx))], (k + nx + odd)[up & (~odd | (i + 1 < nx))]),  # up-right
+    ]
+    bi = np.concatenate([p[0] for p in pairs])
+    bj = np.concatenate([p[1] for p in pairs])
+    order = np.lexsort((bj, bi))
+    return bi[order], bj[order]
+
+
+def _nearest_surfaces(
+    tree: cKDTree, radius: np.ndarray, pos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Containing particle, and the two nearest surfaces, of every node.
+
+    Returns ``(inside, particle, d1, d2, pair)``: ``particle`` is the containing disk with
+    the nearest centre (-1 if none); ``d1 <= d2`` are the two smallest ``|x - c| - r`` and
+    ``pair`` their particles. Queries ``K_FIRST`` centres, then doubles ``k`` for the nodes
+    where a particle outside the queried set could still be nearer (exactness).
+    """
+    n = pos.shape[0]
+    n_part = radius.shape[0]
+    if n_part < 2:
+        raise ValueError(f"the sample holds {n_part} particle(s); expected at least 2")
+    r_max = float(radius.max())
+    particle = np.full(n, -1, dtype=np.int64)
+    d1 = np.empty(n)
+    d2 = np.empty(n)
+    pair = np.empty((n, 2), dtype=np.int64)
+    todo = np.arange(n)
+    k = min(K_FIRST, n_part)
+    while todo.size:
+        dist, idx = tree.query(pos[todo], k=k, workers=-1)
+        surf = dist - radius[idx]
+        inside = surf < 0.0
+        has = inside.any(axis=1)
+        rows = np.arange(todo.size)
+        two = np.argsort(surf, axis=1, kind="stable")[:, :2]
+        s2 = surf[rows, two[:, 1]]
+        # A node inside a queried disk is settled (unqueried centres are farther); for
+        # the others, every unqueried surface is at least dist[:, -1] - r_max away.
+        exact = has | (s2 <= dist[:, -1] - r_max) | (k == n_part)
+        sel = todo[exact]
+        rows = rows[exact]
+        particle[sel] = np.where(has[exact], idx[rows, np.argmax(inside[exact], axis=1)], -1)
+        d1[sel] = surf[rows, two[exact, 0]]
+        d2[sel] = s2[exact]
+        p = idx[rows, two[exact, 0]]
+        q = idx[rows, two[exact, 1]]
+        pair[sel, 0] = np.minimum(p, q)
+        pair[sel, 1] = np.maximum(p, q)
+        todo = todo[~exact]
+        k = min(2 * k, n_part)
+    return particle >= 0, particle, d1, d2, pair
+
+
+def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: LatticeParams) -> Lattice:
+    """Discretize a periodic packing's sample rectangle at matrix fraction ``rho_m``.
+
+    Parameters
+    ----------
+    x, radius, box
+        Packing centres, radii and periodic box side (mean diameters).
+    params
+        Resolution, matrix fraction and sample rectangle.
+
+    Raises
+    ------
+    ValueError
+        If ``rho_m`` exceeds the pore fraction of this sample at this resolution (the
+        message gives the maximum), or the rectangle is larger than the box.
+    """
+    width = box if params.width is None else params.width
+    height = box if params.height is None else params.height
+    for name, value in (("width", width), ("height", height)):
+        if value > box * (1 + 1e-12):
+            raise ValueError(f"{name}: expected at most the packing's box {box}, got {value}")
+    spacing = 1.0 / params.nodes_per_diameter
+    particles = sample_particles(x, radius, box, width, height)
+    nx, ny, pos = lattice_nodes(width, height, spacing)
+    n_nodes = pos.shape[0]
+    tree = cKDTree(particles.x)
+    inside, particle, d1, d2, pair = _nearest_surfaces(tree, particles.radius, pos)
+    candidates = np.flatnonzero(~inside)
+    pore_fraction = candidates.size / n_nodes
+    if params.rho_m == "max":
+        n_matrix = candidates.size
+    else:
+        n_matrix = int(round(params.rho_m * n_nodes))
+        if n_matrix > candidates.size:
+            raise ValueError(
+                f"rho_m: expected at most {pore_fraction:.6f} (the pore fraction of this "
+                f"sample at nodes_per_diameter={params.nodes_per_diameter}; use 'max' to "
+                f"fill every pore), got {params.rho_m}"
+            )
+    order = np.lexsort((candidates, d1[candidates], d2[candidates]))
+    matrix = candidates[order[:n_matrix]]
+    phase = np.full(n_nodes, VOID, dtype=np.int8)
+    phase[inside] = PARTICLE
+    phase[matrix] = MATRIX
+    bridge = np.full((n_nodes, 2), -1, dtype=np.int64)
+    bridge[matrix] = pair[matrix]
+    d1 = np.where(inside, np.nan, d1)
+    d2 = np.where(inside, np.nan, d2)
+
+    bi, bj = lattice_bonds(nx, ny)
+    keep = (phase[bi] != VOID) & (phase[bj] != VOID)
+    bi, bj = bi[keep], bj[keep]
+    pi, pj = phase[bi], phase[bj]
+    cls = np.full(bi.size, BOND_PM, dtype=np.int8)
+    both_p = (pi == PARTICLE) & (pj == PARTICLE)
+    cls[both_p & (particle[bi] == particle[bj])] = BOND_P
+    cls[both_p & (particle[bi] != particle[bj])] = BOND_PP
+    cls[(pi == MATRIX) & (pj == MATRIX)] = BOND_M
+    return Lattice(
+        nx=nx,
+        ny=ny,
+        spacing=spacing,
+        width=width,
+        height=height,
+        node_x=pos[:, 0],
+        node_y=pos[:, 1],
+        node_phase=phase,
+        node_particle=particle,
+        node_bridge=bridge,
+        node_d1=d1,
+        node_d2=d2,
+        bond_i=bi,
+        bond_j=bj,
+        bond_class=cls,
+        particles=particles,
+        rho_m=n_matrix / n_nodes,
+        pore_fraction=pore_fraction,
+    )
+
+
+def _flags(names: tuple[str, ...]) -> dict:
+    return {
+        "flag_values": np.arange(len(names), dtype=np.int8),
+        "flag_meanings": " ".join(names),
+        "units": "1",
+    }
+
+
+def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
+    """The lattice as the ``lattice`` netCDF layout of the data contract (DESIGN.md)."""
+    node, bond, part = "node", "bond", "particle"
+    length = {"units": "d_mean"}
+    ds = xr.Dataset(
+        {
+            "node_x": (node, lattice.node_x, {**length, "long_name": "node x"}),
+            "node_y": (node, lattice.node_y, {**length, "long_name": "node y"}),
+            "node_phase": (node, lattice.node_phase, {**_flags(PHASE_NAMES),
+                                                      "long_name": "node phase"}),
+            "node_particle": (node, lattice.node_particle.astype(np.int32),
+                              {"units": "1",
+                               "long_name": "particle id of particle nodes, -1 for others"}),
+            "node_bridge": ((node, "pair"), lattice.node_bridge.astype(np.int32),
+                            {"units": "1", "long_name": "bridge (p, q), p < q, of matrix "
+                             "nodes (their two nearest particles), -1 for others"}),
+            "node_d2": (node, lattice.node_d2, {**length, "long_name": "distance to the "
+                        "second-nearest particle surface (void candidates)"}),
+            "bond_i": (bond, lattice.bond_i.astype(np.int32),
+                       {"units": "1", "long_name": "first node of the bond"}),
+            "bond_j": (bond, lattice.bond_j.astype(np.int32),
+                       {"units": "1", "long_name": "second node of the bond"}),
+            "bond_class": (bond, lattice.bond_class, {**_flags(BOND_NAMES),
+                                                      "long_name": "bond class"}),
+            "particle_x": (part, lattice.particles.x[:, 0], {**length, "long_name": "centre x"}),
+            "particle_y": (part, lattice.particles.x[:, 1], {**length, "long_name": "centre y"}),
+            "particle_radius": (part, lattice.particles.radius, {**length, "long_name": "radius"}),
+            "particle_source": (part, lattice.particles.source.astype(np.int32),
+                                {"units": "1", "long_name": "packing particle it is an image of"}),
+        }
+    )  # fmt: skip
+    ds.attrs.update(
+        {
+            "spacing": lattice.spacing,
+            "nodes_per_diameter": params.nodes_per_diameter,
+            "rho_m": lattice.rho_m,
+            "rho_m_requested": str(params.rho_m),
+            "pore_fraction": lattice.pore_fraction,
+            "width": lattice.width,
+            "height": lattice.height,
+            "nx": lattice.nx,
+            "ny": lattice.ny,
+            "n_nodes": lattice.node_x.size,
+            "n_particles": lattice.particles.radius.size,
+            **{f"n_bonds_{name}": int(np.sum(lattice.bond_class == c))
+               for c, name in enumerate(BOND_NAMES)},
+        }
+    )  # fmt: skip
+    return ds
