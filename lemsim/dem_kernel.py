@@ -72,61 +72,45 @@ def build_pairs(
     n = x.shape[0]
     cutoff = 2.0 * radius.max() + skin
     ncell = int(box // cutoff)
+    # With fewer than 3 cells a side the 3 x 3 neighbourhood would visit cells twice: use
+    # one cell holding every particle (all pairs) instead.
+    reach = 1 if ncell >= 3 else 0
+    ncell = max(ncell, 1) if reach else 1
+    cs = box / ncell
     cap = 8 * n + 16
     pi = np.empty(cap, dtype=np.int64)
     pj = np.empty(cap, dtype=np.int64)
     count = 0
-    if ncell < 3:
-        for i in range(n):
-            for j in range(i + 1, n):
-                dx = x[j, 0] - x[i, 0]
-                dy = x[j, 1] - x[i, 1]
-                dx -= box * np.round(dx / box)
-                dy -= box * np.round(dy / box)
-                rc = radius[i] + radius[j] + skin
-                if dx * dx + dy * dy < rc * rc:
-                    if count == cap:
-                        cap *= 2
-                        pi = _grow(pi, cap)
-                        pj = _grow(pj, cap)
-                    pi[count] = i
-                    pj[count] = j
-                    count += 1
-    else:
-        cs = box / ncell
-        head = -np.ones(ncell * ncell, dtype=np.int64)
-        nxt = -np.ones(n, dtype=np.int64)
-        cell_of = np.empty(n, dtype=np.int64)
-        for i in range(n - 1, -1, -1):
-            cx = int(x[i, 0] / cs) % ncell
-            cy = int(x[i, 1] / cs) % ncell
-            c = cx + ncell * cy
-            cell_of[i] = c
-            nxt[i] = head[c]
-            head[c] = i
-        for i in range(n):
-            cx = cell_of[i] % ncell
-            cy = cell_of[i] // ncell
-            for oy in range(-1, 2):
-                for ox in range(-1, 2):
-                    c = (cx + ox) % ncell + ncell * ((cy + oy) % ncell)
-                    j = head[c]
-                    while j >= 0:
-                        if j > i:
-                            dx = x[j, 0] - x[i, 0]
-                            dy = x[j, 1] - x[i, 1]
-                            dx -= box * np.round(dx / box)
-                            dy -= box * np.round(dy / box)
-                            rc = radius[i] + radius[j] + skin
-                            if dx * dx + dy * dy < rc * rc:
-                                if count == cap:
-                                    cap *= 2
-                                    pi = _grow(pi, cap)
-                                    pj = _grow(pj, cap)
-                                pi[count] = i
-                                pj[count] = j
-                                count += 1
-                        j = nxt[j]
+    head = -np.ones(ncell * ncell, dtype=np.int64)
+    nxt = -np.ones(n, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    for i in range(n - 1, -1, -1):
+        c = int(x[i, 0] / cs) % ncell + ncell * (int(x[i, 1] / cs) % ncell)
+        cell_of[i] = c
+        nxt[i] = head[c]
+        head[c] = i
+    for i in range(n):
+        cx = cell_of[i] % ncell
+        cy = cell_of[i] // ncell
+        for oy in range(-reach, reach + 1):
+            for ox in range(-reach, reach + 1):
+                j = head[(cx + ox) % ncell + ncell * ((cy + oy) % ncell)]
+                while j >= 0:
+                    if j > i:
+                        dx = x[j, 0] - x[i, 0]
+                        dy = x[j, 1] - x[i, 1]
+                        dx -= box * np.round(dx / box)
+                        dy -= box * np.round(dy / box)
+                        rc = radius[i] + radius[j] + skin
+                        if dx * dx + dy * dy < rc * rc:
+                            if count == cap:
+                                cap *= 2
+                                pi = _grow(pi, cap)
+                                pj = _grow(pj, cap)
+                            pi[count] = i
+                            pj[count] = j
+                            count += 1
+                    j = nxt[j]
     key = pi[:count] * n + pj[:count]
     order = np.argsort(key, kind="mergesort")
     return pi[:count][order].copy(), pj[:count][order].copy()

@@ -125,3 +125,18 @@ def test_non_convergence_raises_with_residual():
 
     with pytest.raises(PackingError, match="residual force ratio"):
         make_packing(PackingParams(n_particles=100, seed=1, max_steps=50))
+
+
+def test_small_box_neighbour_list_is_all_close_pairs():
+    # Fewer than 3 cells a side: the list falls back to all pairs.
+    rng = np.random.default_rng(1)
+    n, box, skin = 30, 4.0, 0.25
+    x = rng.uniform(0, box, (n, 2))
+    radius = rng.uniform(1 / 3, 2 / 3, n)
+    pi, pj = dk.build_pairs(x, radius, box, skin)
+    d = x[None, :, :] - x[:, None, :]
+    d -= box * np.round(d / box)
+    close = np.hypot(d[..., 0], d[..., 1]) < radius[:, None] + radius[None, :] + skin
+    bi, bj = np.nonzero(np.triu(close, 1))
+    np.testing.assert_array_equal(pi, bi)
+    np.testing.assert_array_equal(pj, bj)
