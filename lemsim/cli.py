@@ -12,6 +12,7 @@ import dataclasses
 import inspect
 import logging
 import re
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -195,12 +196,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``lemsim`` command; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
+    # A terminated run (Snakemake, a cluster scheduler) unwinds like an interrupt, so that
+    # no temporary output file is left behind.
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         args.func(args)
     except (ValueError, OSError, PackingError) as exc:

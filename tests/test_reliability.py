@@ -1,0 +1,73 @@
+"""Interrupted runs leave nothing partial; the pipeline resumes and is reproducible."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_interrupted_pack_leaves_no_file(tmp_path, sig):
+    out = tmp_path / "big.nc"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lemsim", "pack", "--n-particles", "4000", "--out", str(out)],
+        stderr=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    # Wait for the first progress line: the compression is running.
+    line = proc.stderr.readline()
+    assert "pack: stage" in line, line
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    assert proc.returncode != 0
+    assert list(tmp_path.iterdir()) == []
+
+
+def _snakemake(workdir, *args):
+    return subprocess.Popen(
+        [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir),
+         "--configfile", str(ROOT / "config/ci.yaml"), *args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV,
+    )  # fmt: skip
+
+
+def _outputs(workdir):
+    return {
+        p.relative_to(workdir): p.read_bytes() for p in sorted((workdir / "results").rglob("*.nc"))
+    }
+
+
+def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    first.mkdir()
+    second.mkdir()
+    run = _snakemake(first, "-c2")
+    log = run.communicate(timeout=600)[0]
+    assert run.returncode == 0, log[-3000:]
+
+    # In another directory, one core: kill the run once the first packing is written.
+    run = _snakemake(second, "-c1")
+    deadline = time.monotonic() + 300
+    packings = second / "results/packings"
+    while not (packings.exists() and any(packings.glob("*.nc"))):
+        assert time.monotonic() < deadline and run.poll() is None
+        time.sleep(0.05)
+    run.send_signal(signal.SIGTERM)
+    run.communicate(timeout=120)
+    partial = _outputs(second)
+    assert 0 < len(partial) < len(_outputs(first))
+    assert not [p for p in (second / "results").rglob("*") if p.name.startswith(".")]
+
+    resume = _snakemake(second, "-c1", "--rerun-incomplete")
+    log = resume.communicate(timeout=600)[0]
+    assert resume.returncode == 0, log[-3000:]
+    a, b = _outputs(first), _outputs(second)
+    assert a.keys() == b.keys()
+    differing = [str(k) for k in a if a[k] != b[k]]
+    assert differing == []
