@@ -279,6 +279,22 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
     )
 
 
+def pair_counts(lattice: Lattice) -> tuple[int, int, int]:
+    """Particle pairs joined by ``pp`` bonds, pairs with a bridge, and ``pp`` pairs without.
+
+    A contact pair without a bridge carries no tension under the unilateral contact law;
+    their count tells whether ``rho_m`` is large enough to cement every contact.
+    """
+    n = lattice.particles.radius.size
+    pp = lattice.bond_class == BOND_PP
+    a = lattice.node_particle[lattice.bond_i[pp]]
+    b = lattice.node_particle[lattice.bond_j[pp]]
+    contact = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+    bridge = lattice.node_bridge[lattice.node_phase == MATRIX]
+    bridged = np.unique(bridge[:, 0] * n + bridge[:, 1])
+    return contact.size, bridged.size, int(np.setdiff1d(contact, bridged).size)
+
+
 def _flags(names: tuple[str, ...]) -> dict:
     return {
         "flag_values": np.arange(len(names), dtype=np.int8),
@@ -333,6 +349,8 @@ def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
             "n_particles": lattice.particles.radius.size,
             **{f"n_bonds_{name}": int(np.sum(lattice.bond_class == c))
                for c, name in enumerate(BOND_NAMES)},
+            **dict(zip(("n_contact_pairs", "n_bridged_pairs", "n_contact_pairs_unbridged"),
+                       pair_counts(lattice), strict=True)),
         }
     )  # fmt: skip
     return ds

@@ -171,3 +171,21 @@ def test_node_positions_follow_the_model():
     k = 1 + nx * 1  # i = 1, j = 1
     assert pos[k] == pytest.approx([(1 + 0.5) * a, a * math.sqrt(3) / 2])
     assert pos[:, 0].max() <= 3.0 and pos[:, 1].max() <= 2.0
+
+
+def test_pair_counts_match_a_direct_count_and_grow_with_rho_m(packing):
+    from lemsim.lattice import pair_counts
+
+    previous = -1
+    for rho in (0.003, 0.02, 0.08, "max"):
+        lat = lattice_of(packing, nodes_per_diameter=12, rho_m=rho)
+        contact, bridged, unbridged = pair_counts(lat)
+        pp = lat.bond_class == BOND_PP
+        pairs = {
+            tuple(sorted((int(lat.node_particle[i]), int(lat.node_particle[j]))))
+            for i, j in zip(lat.bond_i[pp], lat.bond_j[pp], strict=True)
+        }
+        bridges = {tuple(int(v) for v in b) for b in lat.node_bridge[lat.node_phase == MATRIX]}
+        assert (contact, bridged, unbridged) == (len(pairs), len(bridges), len(pairs - bridges))
+        assert bridged >= previous
+        previous = bridged
