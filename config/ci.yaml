@@ -14,7 +14,7 @@ packing:
 lattice:
   stress:
     nodes_per_diameter: 10
-    rho_m: [0.01, max]
+    rho_m: [0.05, max]
   dem:
     nodes_per_diameter: 8
-    rho_m: [0.01]
+    rho_m: [0.05]

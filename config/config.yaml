@@ -14,7 +14,7 @@ packing:
 lattice:
   stress:
     nodes_per_diameter: 20
-    rho_m: [0.01, 0.06, 0.12, max]
+    rho_m: [0.02, 0.06, 0.12, max]
   dem:
     nodes_per_diameter: 10
-    rho_m: [0.01]
+    rho_m: [0.05]

@@ -66,11 +66,11 @@ properties:
       stress:
         description: Lattices of the stress-study packings.
         $ref: "#/$defs/lattice_set"
-        default: {nodes_per_diameter: 20, rho_m: [0.01, 0.06, 0.12, max]}
+        default: {nodes_per_diameter: 20, rho_m: [0.02, 0.06, 0.12, max]}
       dem:
         description: Lattices of the DEM-comparison packings.
         $ref: "#/$defs/lattice_set"
-        default: {nodes_per_diameter: 10, rho_m: [0.01]}
+        default: {nodes_per_diameter: 10, rho_m: [0.05]}
 $defs:
   lattice_set:
     type: object
@@ -83,8 +83,10 @@ $defs:
         minimum: 2
       rho_m:
         description: >
-          Matrix fractions of the whole sample area; 'max' fills every pore. The thinnest
-          bridges (the paper's rho_m ~ 0) are a small positive value such as 0.01.
+          Matrix fractions of the whole sample area; 'max' fills every pore. The paper's
+          rho_m ~ 0 is the thinnest bridges that still cement (nearly) every contact, which
+          depends on the resolution: about 0.02 at 20 nodes per diameter, 0.05 at 10 (the
+          lattice file counts the contact pairs left without a bridge).
         type: array
         minItems: 1
         uniqueItems: true
