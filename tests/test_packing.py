@@ -78,21 +78,30 @@ def test_frictional_packing_is_looser_and_hypostatic():
     assert pk.pressure == pytest.approx(5e-5, rel=1e-3)
 
 
-def test_cell_list_matches_brute_force():
-    rng = np.random.default_rng(0)
-    n, box, skin = 400, 20.0, 0.25
+@pytest.mark.parametrize(
+    ("n", "box", "seed"),
+    [(400, 20.0, 0), (30, 4.0, 1)],  # a cell list; fewer than 3 cells a side (all pairs)
+)
+def test_neighbour_list_matches_brute_force(n, box, seed):
+    rng = np.random.default_rng(seed)
+    skin = 0.25
     x = rng.uniform(0, box, (n, 2))
     radius = rng.uniform(1 / 3, 2 / 3, n)
     pi, pj = dk.build_pairs(x, radius, box, skin)
     d = x[None, :, :] - x[:, None, :]
     d -= box * np.round(d / box)
-    dist = np.hypot(d[..., 0], d[..., 1])
-    close = dist < radius[:, None] + radius[None, :] + skin
+    close = np.hypot(d[..., 0], d[..., 1]) < radius[:, None] + radius[None, :] + skin
     bi, bj = np.nonzero(np.triu(close, 1))
-    assert set(zip(pi.tolist(), pj.tolist(), strict=True)) == set(
-        zip(bi.tolist(), bj.tolist(), strict=True)
-    )
-    assert np.all(pi < pj)
+    np.testing.assert_array_equal(pi, bi)
+    np.testing.assert_array_equal(pj, bj)
+
+
+def test_tangential_history_follows_the_pairs_across_a_rebuild():
+    old_i, old_j = np.array([0, 0, 1, 2]), np.array([1, 3, 2, 3])
+    old_xi = np.array([0.1, 0.2, 0.3, 0.4])
+    new_i, new_j = np.array([0, 1, 1, 2]), np.array([3, 2, 3, 3])
+    xi = dk.carry_history(old_i, old_j, old_xi, new_i, new_j, 4)
+    np.testing.assert_array_equal(xi, [0.2, 0.3, 0.0, 0.4])
 
 
 def test_two_disks_contact_forces_and_coulomb_limit():
@@ -125,18 +134,3 @@ def test_non_convergence_raises_with_residual():
 
     with pytest.raises(PackingError, match="residual force ratio"):
         make_packing(PackingParams(n_particles=100, seed=1, max_steps=50))
-
-
-def test_small_box_neighbour_list_is_all_close_pairs():
-    # Fewer than 3 cells a side: the list falls back to all pairs.
-    rng = np.random.default_rng(1)
-    n, box, skin = 30, 4.0, 0.25
-    x = rng.uniform(0, box, (n, 2))
-    radius = rng.uniform(1 / 3, 2 / 3, n)
-    pi, pj = dk.build_pairs(x, radius, box, skin)
-    d = x[None, :, :] - x[:, None, :]
-    d -= box * np.round(d / box)
-    close = np.hypot(d[..., 0], d[..., 1]) < radius[:, None] + radius[None, :] + skin
-    bi, bj = np.nonzero(np.triu(close, 1))
-    np.testing.assert_array_equal(pi, bi)
-    np.testing.assert_array_equal(pj, bj)
