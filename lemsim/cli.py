@@ -69,13 +69,13 @@ def _cmd_pack(args: argparse.Namespace) -> None:
         )  # fmt: skip
 
     packing = make_packing(params, progress=progress)
-    ds = lio.with_provenance(
+    lio.write_output(
         to_dataset(packing),
+        out,
         kind="packing",
         title="Jammed disk packing by discrete-element isotropic compression",
-        history=f"lemsim pack (lemsim {__version__})",
+        command="pack",
     )
-    lio.write_atomic(ds, out)
     log.info(
         "pack: wrote %s: phi %.4f, z %.3f, %d rattlers, max overlap %.2e, %.1f s",
         out, packing.solid_fraction, packing.coordination, packing.n_rattlers,
@@ -111,13 +111,13 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
         input_file=Path(args.packing).name,
         input_sha256=lio.sha256(args.packing),
     )
-    ds = lio.with_provenance(
+    lio.write_output(
         ds,
+        out,
         kind="lattice",
         title="Packing discretized on a triangular lattice: particles, matrix, voids",
-        history=f"lemsim discretize (lemsim {__version__})",
+        command="discretize",
     )
-    lio.write_atomic(ds, out)
     log.info(
         "discretize: wrote %s: %d nodes, rho_m %.4f (pore fraction %.4f), %d bonds, %.1f s",
         out, lattice.node_x.size, lattice.rho_m, lattice.pore_fraction,

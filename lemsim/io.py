@@ -109,6 +109,14 @@ def write_atomic(ds: xr.Dataset, path: str | os.PathLike) -> None:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
 
 
+def write_output(
+    ds: xr.Dataset, path: str | os.PathLike, kind: str, title: str, command: str
+) -> None:
+    """Write a lemsim output: provenance attributes for ``lemsim COMMAND``, then atomically."""
+    history = f"lemsim {command} (lemsim {__version__})"
+    write_atomic(with_provenance(ds, kind=kind, title=title, history=history), path)
+
+
 def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
     """Load a lemsim netCDF file of the given kind into memory, checking its contents.
 
