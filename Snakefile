@@ -14,6 +14,7 @@ validate(config, "workflow/schemas/config.schema.yaml")
 include: "workflow/rules/common.smk"
 include: "workflow/rules/packing.smk"
 include: "workflow/rules/lattice.smk"
+include: "workflow/rules/solve.smk"
 
 
 rule all:
@@ -22,6 +23,7 @@ rule all:
         packing_files(),
         lattice_files(),
         lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
+        run_files(),
 
 
 rule packings:
@@ -33,3 +35,8 @@ rule lattices:
     input:
         lattice_files(),
         lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
+
+
+rule runs:
+    input:
+        run_files(),

@@ -18,3 +18,13 @@ lattice:
   dem:
     nodes_per_diameter: 8
     rho_m: [0.05]
+solve:
+  loadings: [tension, compression]
+  strain: 1.0e-3
+  contact_law: unilateral
+  platens: frictionless
+  solver: auto
+  stress:
+    kp_over_km: [1, 25]
+  dem:
+    kp_over_km: [25]

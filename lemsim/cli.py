@@ -23,8 +23,9 @@ import numpy as np
 from lemsim import __version__
 from lemsim import io as lio
 from lemsim import lattice as llat
+from lemsim.linear import SolverError
 from lemsim.packing import PackingError, make_packing, to_dataset
-from lemsim.params import LatticeParams, PackingParams
+from lemsim.params import LatticeParams, PackingParams, SolveParams
 
 log = logging.getLogger("lemsim")
 
@@ -39,16 +40,21 @@ def _param_help(cls: type) -> dict[str, str]:
     return helps
 
 
-def _add_dataclass_options(parser: argparse.ArgumentParser, cls: type) -> None:
+def _add_dataclass_options(
+    parser: argparse.ArgumentParser, cls: type, choices: dict[str, tuple[str, ...]] | None = None
+) -> None:
     helps = _param_help(cls)
+    choices = choices or {}
     for field in dataclasses.fields(cls):
         default = field.default
+        kind = float if default is None else type(default)
         parser.add_argument(
             "--" + field.name.replace("_", "-"),
             dest=field.name,
-            type=type(default),
+            type=kind,
             default=default,
-            metavar=type(default).__name__.upper(),
+            choices=choices.get(field.name),
+            metavar=None if field.name in choices else kind.__name__.upper(),
             help=f"{helps.get(field.name, '')} (default: {default})",
         )
 
@@ -125,6 +131,35 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
+def _cmd_solve(args: argparse.Namespace) -> None:
+    from lemsim import run as lrun
+
+    params = _dataclass_from_args(SolveParams, args)
+    out = lio.check_output_path(args.out)
+    start = time.perf_counter()
+    ds = lio.read(args.lattice, "lattice")
+    lattice = llat.from_dataset(ds)
+    name = Path(args.lattice).name
+    result = lrun.run(lattice, params, name=name)
+    run_ds = lrun.to_dataset(ds, result, params)
+    run_ds.attrs.update(input_file=name, input_sha256=lio.sha256(args.lattice))
+    lio.write_output(
+        run_ds,
+        out,
+        kind="run",
+        title=f"Lattice equilibrium under uniaxial {params.loading}",
+        command="solve",
+    )
+    sol = result.solution
+    log.info(
+        "solve: wrote %s: %s, E_eff %.5g, %d Newton steps, %d factorizations, %d solves "
+        "(%s), residual %.1e, %.1f s",
+        out, params.loading, result.effective_modulus, sol.newton_iterations,
+        sol.factorizations, sol.linear_solves, sol.backend, sol.residual,
+        time.perf_counter() - start,
+    )  # fmt: skip
+
+
 def _cmd_figure(args: argparse.Namespace) -> None:
     from lemsim import figures
 
@@ -182,6 +217,27 @@ def build_parser() -> argparse.ArgumentParser:
     disc.add_argument("--out", required=True, help="output lattice netCDF file")
     disc.set_defaults(func=_cmd_discretize)
 
+    solve = sub.add_parser(
+        "solve",
+        parents=[common],
+        help="elastic equilibrium of a lattice in uniaxial tension or compression",
+        description="Unilateral contacts solved exactly, node stresses and inter-particle "
+        "forces (MODEL.md §3-§6).",
+    )
+    solve.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
+    _add_dataclass_options(
+        solve,
+        SolveParams,
+        choices={
+            "loading": ("tension", "compression"),
+            "contact_law": ("unilateral", "bilateral"),
+            "platens": ("frictionless", "clamped"),
+            "solver": ("auto", "direct", "amg", "pardiso", "superlu"),
+        },
+    )
+    solve.add_argument("--out", required=True, help="output run netCDF file")
+    solve.set_defaults(func=_cmd_solve)
+
     fig = sub.add_parser("figure", parents=[common], help="draw a figure")
     fig.add_argument("kind", choices=["phases"], help="phases: quick look at a lattice")
     fig.add_argument("file", help="input netCDF file (a lattice for 'phases')")
@@ -211,7 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminate)
     try:
         args.func(args)
-    except (ValueError, OSError, PackingError) as exc:
+    except (ValueError, OSError, PackingError, SolverError) as exc:
         print(f"lemsim {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -33,6 +33,15 @@ REQUIRED = {
         ),
         ("spacing", "rho_m", "width", "height", "nx", "ny"),
     ),
+    "run": (
+        (
+            "node_x", "node_y", "node_phase", "bond_i", "bond_j", "bond_class", "u_x", "u_y",
+            "sigma_xx", "sigma_yy", "sigma_xy", "node_class", "bond_force", "bond_active",
+            "contact_p", "contact_q", "f_n", "f_t", "macro_stress_yy", "macro_strain_yy",
+            "effective_modulus", "solver_residual", "active_set_iterations",
+        ),
+        ("spacing", "rho_m", "width", "height", "loading", "kp_over_km", "contact_law"),
+    ),
 }  # fmt: skip
 
 

@@ -354,3 +354,38 @@ def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
         }
     )  # fmt: skip
     return ds
+
+
+def from_dataset(ds: xr.Dataset) -> Lattice:
+    """The :class:`Lattice` held by a ``lattice`` dataset (the inverse of :func:`to_dataset`).
+
+    ``node_d1`` is not stored in files; it comes back as NaN.
+    """
+    particles = SampleParticles(
+        x=np.column_stack([ds["particle_x"].values, ds["particle_y"].values]),
+        radius=ds["particle_radius"].values,
+        source=ds["particle_source"].values.astype(np.int64)
+        if "particle_source" in ds
+        else np.arange(ds.sizes["particle"]),
+    )
+    n = ds.sizes["node"]
+    return Lattice(
+        nx=int(ds.attrs["nx"]),
+        ny=int(ds.attrs["ny"]),
+        spacing=float(ds.attrs["spacing"]),
+        width=float(ds.attrs["width"]),
+        height=float(ds.attrs["height"]),
+        node_x=ds["node_x"].values,
+        node_y=ds["node_y"].values,
+        node_phase=ds["node_phase"].values.astype(np.int8),
+        node_particle=ds["node_particle"].values.astype(np.int64),
+        node_bridge=ds["node_bridge"].values.astype(np.int64),
+        node_d1=np.full(n, np.nan),
+        node_d2=ds["node_d2"].values if "node_d2" in ds else np.full(n, np.nan),
+        bond_i=ds["bond_i"].values.astype(np.int64),
+        bond_j=ds["bond_j"].values.astype(np.int64),
+        bond_class=ds["bond_class"].values.astype(np.int8),
+        particles=particles,
+        rho_m=float(ds.attrs["rho_m"]),
+        pore_fraction=float(ds.attrs.get("pore_fraction", np.nan)),
+    )

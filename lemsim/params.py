@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import numpy as np
+
 #: Neighbour-list skin of the packing DEM, in mean diameters.
 PACKING_SKIN = 0.25
 #: Densest solid fraction assumed when checking that the periodic box stays large enough.
@@ -203,3 +205,113 @@ class LatticeParams:
                 "a positive number or None (the whole box)",
                 value,
             )
+
+
+@dataclass(frozen=True)
+class SolveParams:
+    """Parameters of one elastic solve of a lattice (MODEL.md §2–§4).
+
+    Stiffnesses are 2D bond spring constants in units of the matrix bond stiffness.
+
+    Parameters
+    ----------
+    loading
+        ``"tension"`` or ``"compression"`` (uniaxial along y, displacement controlled).
+    kp_over_km
+        Particle bond stiffness k_p over the matrix bond stiffness k_m, > 0.
+    k_m
+        Matrix bond stiffness, > 0 (the unit).
+    k_pm
+        Interface (particle-matrix) bond stiffness; None for the harmonic mean
+        2 k_p k_m / (k_p + k_m) (two half-bonds in series).
+    k_pp
+        Contact (particle-particle) bond stiffness; None for k_p.
+    contact_law
+        ``"unilateral"`` (contact bonds carry compression only) or ``"bilateral"``.
+    platens
+        ``"frictionless"`` (u_x free on both platen rows but one bottom node) or
+        ``"clamped"`` (u_x = 0 on both).
+    strain
+        Magnitude of the imposed strain, > 0: the top platen moves by ``strain * L``
+        (up in tension, down in compression), L the distance between the platen rows.
+    solver
+        ``"auto"``, ``"direct"``, ``"amg"``, or a backend by name, ``"pardiso"`` or
+        ``"superlu"`` (see :mod:`lemsim.linear`).
+    tolerance
+        Equilibrium: out-of-balance force on the free dofs over the norm of the platen
+        reactions (the round-off floor is about 1e-11 to 1e-10).
+    regularization
+        Proximal stiffness per free dof, relative to the smallest bond stiffness, added to
+        every Newton matrix (MODEL.md §4: at most 1e-9): it pins floppy modes and, centred
+        on the current iterate, biases no converged solution (the tests change it by 10x).
+    max_active_set_iterations
+        Cap on the contact active-set iterations; exceeding it raises.
+    max_cg_iterations
+        Cap on the CG iterations of one linear solve; exceeding it raises.
+    reuse_iterations
+        CG iterations allowed with a factorization of an earlier contact state as the
+        preconditioner before the matrix is factorized anew.
+    """
+
+    loading: str = "compression"
+    kp_over_km: float = 25.0
+    k_m: float = 1.0
+    k_pm: float | None = None
+    k_pp: float | None = None
+    contact_law: str = "unilateral"
+    platens: str = "frictionless"
+    strain: float = 1e-3
+    solver: str = "auto"
+    tolerance: float = 1e-9
+    regularization: float = 1e-9
+    max_active_set_iterations: int = 100
+    max_cg_iterations: int = 2000
+    reuse_iterations: int = 12
+
+    def __post_init__(self) -> None:
+        choices = {
+            "loading": ("tension", "compression"),
+            "contact_law": ("unilateral", "bilateral"),
+            "platens": ("frictionless", "clamped"),
+            "solver": ("auto", "direct", "amg", "pardiso", "superlu"),
+        }
+        for name, allowed in choices.items():
+            value = getattr(self, name)
+            _require(value in allowed, name, " or ".join(allowed), value)
+        for name in ("kp_over_km", "k_m", "strain", "tolerance", "regularization"):
+            value = getattr(self, name)
+            _require(_is_real(value) and value > 0.0, name, "a number > 0", value)
+        for name in ("k_pm", "k_pp"):
+            value = getattr(self, name)
+            _require(
+                value is None or (_is_real(value) and value > 0.0),
+                name,
+                "a number > 0 or None (the default rule)",
+                value,
+            )
+        for name in ("max_active_set_iterations", "max_cg_iterations", "reuse_iterations"):
+            value = getattr(self, name)
+            _require(
+                isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                name,
+                "an integer >= 1",
+                value,
+            )
+
+    @property
+    def k_p(self) -> float:
+        """Particle bond stiffness."""
+        return self.kp_over_km * self.k_m
+
+    def class_stiffness(self) -> np.ndarray:
+        """Bond stiffness per class, indexed by the lattice bond class (p, m, pm, pp)."""
+        k_pm = 2 * self.k_p * self.k_m / (self.k_p + self.k_m) if self.k_pm is None else self.k_pm
+        k_pp = self.k_p if self.k_pp is None else self.k_pp
+        return np.array([self.k_p, self.k_m, k_pm, k_pp])
+
+    def as_attrs(self) -> dict[str, int | float | str]:
+        """The parameters as netCDF global attributes (None written as 'default')."""
+        return {
+            f.name: "default" if getattr(self, f.name) is None else getattr(self, f.name)
+            for f in fields(self)
+        }

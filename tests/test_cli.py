@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -188,3 +189,97 @@ def test_discretize_bad_inputs(tmp_path, capsys, packing_file, args, expect):
     assert rc == 2
     assert expect in err and len(err.splitlines()) == 1
     assert set(tmp_path.iterdir()) == before
+
+
+@pytest.fixture(scope="module")
+def lattice_file(tmp_path_factory, packing_file):
+    out = tmp_path_factory.mktemp("lat") / "lattice.nc"
+    argv = ["discretize", "-q", str(packing_file), "--nodes-per-diameter", "6", "--rho-m", "0.08"]
+    assert main([*argv, "--out", str(out)]) == 0
+    return out
+
+
+def test_solve_writes_a_byte_identical_run_file_of_the_data_contract(tmp_path, lattice_file):
+    from lemsim.io import sha256
+
+    outs = []
+    for name in ("a.nc", "b.nc"):
+        out = tmp_path / name
+        argv = ["solve", "-q", str(lattice_file), "--loading", "tension", "--kp-over-km", "10"]
+        assert main([*argv, "--out", str(out)]) == 0
+        outs.append(out)
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    with xr.open_dataset(outs[0]) as ds:
+        assert ds.attrs["lemsim_kind"] == "run"
+        assert ds.attrs["input_sha256"] == sha256(lattice_file)
+        assert ds.attrs["loading"] == "tension" and ds.attrs["kp_over_km"] == 10.0
+        assert ds.attrs["contact_law"] == "unilateral" and "packing_sha256" in ds.attrs
+        for name in (
+            "u_x",
+            "sigma_yy",
+            "bond_force",
+            "f_n",
+            "f_t",
+            "macro_stress_yy",
+            "effective_modulus",
+            "solver_residual",
+            "active_set_iterations",
+        ):
+            assert "units" in ds[name].attrs and "long_name" in ds[name].attrs, name
+        assert float(ds["solver_residual"]) <= ds.attrs["tolerance"]
+        assert int(ds["active_set_iterations"]) >= 1
+        assert float(ds["macro_stress_yy"]) > 0 and float(ds["macro_strain_yy"]) > 0
+        for name in ds.data_vars:
+            if ds[name].dtype.kind == "f":
+                assert np.isfinite(ds[name].values).all(), name
+        assert ds.sizes["contact"] > 0 and ds.attrs["virial_mismatch"] <= 1e-8
+
+
+def test_solve_compression_gives_the_opposite_sign(tmp_path, lattice_file):
+    out = tmp_path / "c.nc"
+    assert main(["solve", "-q", str(lattice_file), "--loading", "compression",
+                 "--out", str(out)]) == 0  # fmt: skip
+    with xr.open_dataset(out) as ds:
+        assert float(ds["macro_stress_yy"]) < 0 and float(ds["macro_strain_yy"]) < 0
+        assert float(ds["effective_modulus"]) > 0
+        # Compression positive for contact normal forces: most pairs push.
+        assert (ds["f_n"] > 0).mean() > 0.5
+
+
+@pytest.mark.parametrize(
+    ("args", "expect"),
+    [
+        (["--kp-over-km", "-1"], "kp_over_km: expected a number > 0"),
+        (["--kp-over-km", "0"], "kp_over_km: expected a number > 0"),
+        (["--strain", "0"], "strain: expected a number > 0"),
+        (["--k-pm", "-2"], "k_pm"),
+        (["--max-active-set-iterations", "1"], "max_active_set_iterations"),
+        ("packing-given", "expected a lattice file"),
+        ("no-file", "no such file"),
+        ("unwritable", "does not exist"),
+    ],
+)
+def test_solve_bad_inputs(tmp_path, capsys, packing_file, lattice_file, args, expect):
+    src, out = lattice_file, tmp_path / "out.nc"
+    if args == "packing-given":
+        src, args = packing_file, []
+    elif args == "no-file":
+        src, args = tmp_path / "none.nc", []
+    elif args == "unwritable":
+        out, args = tmp_path / "nodir" / "out.nc", []
+    before = set(tmp_path.iterdir())
+    rc = main(["solve", "-q", str(src), *args, "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert expect in err and len(err.splitlines()) == 1
+    assert set(tmp_path.iterdir()) == before
+
+
+def test_solve_rejects_an_unknown_loading(lattice_file, tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "lemsim", "solve", str(lattice_file), "--loading", "shear",
+         "--out", str(tmp_path / "x.nc")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--loading" in proc.stderr and "shear" in proc.stderr
+    assert not (tmp_path / "x.nc").exists()

@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 import yaml
 
-from lemsim.params import PackingParams
+from lemsim.params import PackingParams, SolveParams
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
@@ -46,6 +46,16 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
                     else:
                         assert abs(ds.attrs["rho_m"] - rho) <= 1.0 / ds.sizes["node"]
                 assert (tmp_path / f"results/figures/phases/{name}.png").stat().st_size > 0
+                for loading in cfg["solve"]["loadings"]:
+                    for kp in cfg["solve"][study]["kp_over_km"]:
+                        run = tmp_path / f"results/runs/{name}/{loading}_kp{kp:g}.nc"
+                        with xr.open_dataset(run) as ds:
+                            assert ds.attrs["lemsim_kind"] == "run"
+                            assert ds.attrs["loading"] == loading
+                            assert ds.attrs["kp_over_km"] == kp
+                            assert float(ds["solver_residual"]) <= ds.attrs["tolerance"]
+                            sign = 1 if loading == "tension" else -1
+                            assert sign * float(ds["macro_stress_yy"]) > 0
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -60,9 +70,17 @@ def test_full_grid_plans(tmp_path):
     n_lat = sum(
         len(s["seeds"]) * len(cfg["lattice"][study]["rho_m"]) for study, s in samples.items()
     )
+    n_run = sum(
+        len(s["seeds"])
+        * len(cfg["lattice"][study]["rho_m"])
+        * len(cfg["solve"][study]["kp_over_km"])
+        * len(cfg["solve"]["loadings"])
+        for study, s in samples.items()
+    )
     out = " ".join((proc.stdout + proc.stderr).split())
     assert f"pack {n_pack}" in out
     assert f"discretize {n_lat}" in out and f"phases_figure {n_lat}" in out
+    assert f"solve {n_run}" in out
 
 
 def test_lint_is_clean(tmp_path):
@@ -94,6 +112,14 @@ def test_lint_is_clean(tmp_path):
         ({"lattice": {"stress": {"nodes_per_diameter": 10, "rho_m": ["full"]}}}, "rho_m"),
         ({"lattice": {"stress": {"nodes_per_diameter": 10, "rho_m": []}}}, "rho_m"),
         ({"lattice": {"stres": {"nodes_per_diameter": 10, "rho_m": [0.1]}}}, "stres"),
+        ({"solve": {"loadings": ["shear"]}}, "loadings"),
+        ({"solve": {"loadings": []}}, "loadings"),
+        ({"solve": {"stress": {"kp_over_km": [0]}}}, "kp_over_km"),
+        ({"solve": {"stress": {"kp_over_km": ["stiff"]}}}, "kp_over_km"),
+        ({"solve": {"strain": -1e-3}}, "strain"),
+        ({"solve": {"contact_law": "sticky"}}, "contact_law"),
+        ({"solve": {"solver": "cholmod"}}, "solver"),
+        ({"solve": {"k_pp": 0}}, "k_pp"),
     ],
 )
 def test_bad_config_stops_before_any_job(tmp_path, config, key):
@@ -105,16 +131,23 @@ def test_bad_config_stops_before_any_job(tmp_path, config, key):
     assert not (tmp_path / "results").exists()
 
 
-def test_schema_defaults_agree_with_the_parameter_dataclass():
+@pytest.mark.parametrize(
+    ("section", "cls", "grid_keys"),
+    [
+        ("packing", PackingParams, {"samples"}),
+        ("solve", SolveParams, {"loadings", "stress", "dem"}),
+    ],
+)
+def test_schema_defaults_agree_with_the_parameter_dataclass(section, cls, grid_keys):
     schema = yaml.safe_load((ROOT / "workflow/schemas/config.schema.yaml").read_text())
-    props = schema["properties"]["packing"]["properties"]
-    fields = PackingParams.__dataclass_fields__
+    props = schema["properties"][section]["properties"]
+    fields = cls.__dataclass_fields__
     for key, spec in props.items():
-        if key == "samples":
+        assert "description" in spec
+        if key in grid_keys:
             continue
         assert key in fields, key
         assert spec["default"] == fields[key].default, key
-        assert "description" in spec
 
 
 @pytest.fixture(autouse=True)

@@ -2,7 +2,7 @@
 
 from snakemake.exceptions import WorkflowError
 
-from lemsim.params import LatticeParams, PackingParams
+from lemsim.params import LatticeParams, PackingParams, SolveParams
 
 STUDIES = ("stress", "dem")
 
@@ -34,6 +34,30 @@ def check_config():
                 LatticeParams(nodes_per_diameter=grid["nodes_per_diameter"], rho_m=rho_m)
             except ValueError as exc:
                 raise WorkflowError(f"config lattice.{study}: {exc}") from None
+        for kp in config["solve"][study]["kp_over_km"]:
+            for loading in config["solve"]["loadings"]:
+                try:
+                    solve_params(loading, kp)
+                except ValueError as exc:
+                    raise WorkflowError(f"config solve: {exc}") from None
+
+
+SOLVE_KEYS = ("strain", "contact_law", "platens", "solver", "k_pm", "k_pp")
+
+
+def solve_params(loading, kp_over_km):
+    """Validated solve parameters of one run, from the config."""
+    given = {k: config["solve"][k] for k in SOLVE_KEYS if config["solve"].get(k) is not None}
+    return SolveParams(loading=loading, kp_over_km=float(kp_over_km), **given)
+
+
+def solve_options(wildcards):
+    """The config's solve settings as lemsim solve options (the grid values are wildcards)."""
+    return " ".join(
+        f"--{k.replace('_', '-')} {config['solve'][k]}"
+        for k in SOLVE_KEYS
+        if config["solve"].get(k) is not None
+    )
 
 
 def packing_files():
@@ -59,6 +83,24 @@ def lattice_files(pattern="results/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"):
             seed=sample["seeds"],
             nd=grid["nodes_per_diameter"],
             rho=[fmt(r) for r in grid["rho_m"]],
+        )
+    return sorted(set(files))
+
+
+def run_files(pattern="results/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"):
+    """Every solve of the grid: each lattice x loading x k_p / k_m of its study."""
+    files = []
+    for study in STUDIES:
+        sample = config["packing"]["samples"][study]
+        grid = config["lattice"][study]
+        files += expand(
+            pattern,
+            n=sample["n_particles"],
+            seed=sample["seeds"],
+            nd=grid["nodes_per_diameter"],
+            rho=[fmt(r) for r in grid["rho_m"]],
+            loading=config["solve"]["loadings"],
+            kp=[fmt(k) for k in config["solve"][study]["kp_over_km"]],
         )
     return sorted(set(files))
 

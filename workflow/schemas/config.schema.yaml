@@ -71,7 +71,69 @@ properties:
         description: Lattices of the DEM-comparison packings.
         $ref: "#/$defs/lattice_set"
         default: {nodes_per_diameter: 10, rho_m: [0.05]}
+  solve:
+    description: Elastic equilibrium of every lattice under uniaxial loading (MODEL.md §3-§6).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      loadings:
+        description: Loadings to run on every lattice.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          enum: [tension, compression]
+        default: [tension, compression]
+      strain:
+        description: Magnitude of the imposed strain (the solution is linear in it from the unstressed state).
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-3
+      contact_law:
+        description: unilateral (contact bonds carry compression only) or bilateral (symmetric linear lattice).
+        enum: [unilateral, bilateral]
+        default: unilateral
+      platens:
+        description: frictionless (u_x free on the platen rows but one node) or clamped (u_x = 0).
+        enum: [frictionless, clamped]
+        default: frictionless
+      solver:
+        description: Linear solver; auto picks MKL PARDISO when installed (lemsim[fast]), else SuperLU or pyamg.
+        enum: [auto, direct, amg, pardiso, superlu]
+        default: auto
+      k_pm:
+        description: Interface bond stiffness; null for the harmonic mean 2 k_p k_m / (k_p + k_m).
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      k_pp:
+        description: Contact bond stiffness; null for k_p.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      stress:
+        description: Stiffness ratios for the stress-study lattices.
+        $ref: "#/$defs/stiffness_set"
+        default: {kp_over_km: [1, 5, 25]}
+      dem:
+        description: Stiffness ratios for the DEM-comparison lattices.
+        $ref: "#/$defs/stiffness_set"
+        default: {kp_over_km: [25]}
 $defs:
+  stiffness_set:
+    type: object
+    additionalProperties: false
+    required: [kp_over_km]
+    properties:
+      kp_over_km:
+        description: Particle over matrix bond stiffness k_p / k_m, one run per value.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          type: number
+          exclusiveMinimum: 0
   lattice_set:
     type: object
     additionalProperties: false

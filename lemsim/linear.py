@@ -1,0 +1,277 @@
+"""Sparse symmetric positive definite solvers behind one interface.
+
+A :class:`Factorization` holds the sparsity pattern of one matrix for its whole life and
+takes new values as often as needed (the contact iteration and the fracture loop change
+values only, never the pattern), so the ordering and symbolic analysis are done once.
+
+Backends:
+
+``pardiso``
+    MKL PARDISO (through the loader of ``pypardiso``; optional extra ``lemsim[fast]``),
+    Cholesky factorization (matrix type 2) of the upper triangle: one symbolic analysis
+    (METIS ordering), then a numeric factorization per set of values.
+``superlu``
+    ``scipy.sparse.linalg.splu`` with a symmetric ordering; always available.
+``amg``
+    pyamg smoothed aggregation with the rigid-body modes as near-null space, applied as one
+    V-cycle: not exact, so it is only ever used as a conjugate-gradient preconditioner.
+
+``auto`` picks ``pardiso`` when MKL loads, else ``superlu`` up to :data:`SUPERLU_LIMIT`
+unknowns and ``amg`` above (``benchmarks/bench_solver.py`` measures the choice);
+``direct`` picks the best exact one.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import glob
+import logging
+import os
+import sys
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+log = logging.getLogger(__name__)
+
+#: Unknowns above which ``auto`` prefers AMG to SuperLU when PARDISO is missing.
+SUPERLU_LIMIT = 300_000
+
+BACKENDS = ("pardiso", "superlu", "amg")
+
+
+class SolverError(RuntimeError):
+    """A linear or contact solve failed; the message names the sample and the residual."""
+
+
+@functools.cache
+def _mkl():
+    """The MKL PARDISO entry point found by pypardiso, or None."""
+    if "PYPARDISO_MKL_RT" not in os.environ:
+        # pypardiso's own search, run at import, globs the whole prefix (a second).
+        found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")))
+        if found:
+            os.environ["PYPARDISO_MKL_RT"] = found[0]
+    try:
+        import pypardiso
+
+        return pypardiso.PyPardisoSolver()._mkl_pardiso
+    except (ImportError, OSError):
+        return None
+
+
+def pardiso_available() -> bool:
+    """Whether MKL PARDISO can be loaded (``pip install 'lemsim[fast]'``)."""
+    return _mkl() is not None
+
+
+def choose_backend(name: str, n: int) -> str:
+    """The backend that ``name`` (``auto``, ``direct`` or a backend) resolves to for n dofs."""
+    if name in BACKENDS:
+        if name == "pardiso" and not pardiso_available():
+            raise ValueError("solver: pardiso needs pypardiso and mkl (pip install 'lemsim[fast]')")
+        return name
+    if name == "direct":
+        return "pardiso" if pardiso_available() else "superlu"
+    if name == "auto":
+        if pardiso_available():
+            return "pardiso"
+        return "superlu" if n <= SUPERLU_LIMIT else "amg"
+    raise ValueError(f"solver: expected auto, direct, amg, pardiso or superlu, got {name!r}")
+
+
+class _Pardiso:
+    """MKL PARDISO on the upper triangle of a fixed pattern (phases 11, 22, 33)."""
+
+    exact = True
+
+    def __init__(self, pattern: sp.csr_matrix) -> None:
+        n = pattern.shape[0]
+        row = np.repeat(np.arange(n), np.diff(pattern.indptr))
+        self._upper = np.flatnonzero(pattern.indices >= row)
+        counts = np.bincount(row[self._upper], minlength=n)
+        self._ia = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32) + 1
+        self._ja = pattern.indices[self._upper].astype(np.int32) + 1
+        self._n = n
+        self._pt = np.zeros(64, dtype=np.int64)
+        self._iparm = np.zeros(64, dtype=np.int32)
+        self._iparm[0] = 1  # the values below, not MKL's defaults
+        self._iparm[1] = 2  # METIS nested dissection
+        self._iparm[7] = 0  # no iterative refinement inside PARDISO (CG does it)
+        self._iparm[17] = -1
+        self._iparm[33] = 1  # conditional numerical reproducibility on one thread count
+        self._a = np.zeros(self._upper.size)
+        self._analysed = False
+
+    def _call(self, phase: int, b: np.ndarray | None = None) -> np.ndarray:
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f64 = ctypes.POINTER(ctypes.c_double)
+        if b is None:
+            b = np.zeros(self._n)
+        b = np.asfortranarray(b, dtype=float)
+        x = np.zeros_like(b)
+        error = ctypes.c_int32(0)
+        nrhs = 1 if b.ndim == 1 else b.shape[1]
+        _mkl()(
+            self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+            ctypes.byref(ctypes.c_int32(1)),
+            ctypes.byref(ctypes.c_int32(1)),
+            ctypes.byref(ctypes.c_int32(2)),
+            ctypes.byref(ctypes.c_int32(phase)),
+            ctypes.byref(ctypes.c_int32(self._n)),
+            self._a.ctypes.data_as(f64),
+            self._ia.ctypes.data_as(i32),
+            self._ja.ctypes.data_as(i32),
+            np.zeros(0, dtype=np.int32).ctypes.data_as(i32),
+            ctypes.byref(ctypes.c_int32(nrhs)),
+            self._iparm.ctypes.data_as(i32),
+            ctypes.byref(ctypes.c_int32(0)),
+            b.ctypes.data_as(f64),
+            x.ctypes.data_as(f64),
+            ctypes.byref(error),
+        )
+        if error.value != 0:
+            what = {-4: "zero pivot", -3: "reordering problem", -2: "not enough memory"}
+            raise SolverError(
+                f"PARDISO failed in phase {phase}: error {error.value} "
+                f"({what.get(error.value, 'see the MKL documentation')}); the matrix is not "
+                "positive definite or is singular"
+            )
+        return np.ascontiguousarray(x)
+
+    def factor(self, data: np.ndarray) -> None:
+        self._a = np.ascontiguousarray(data[self._upper], dtype=float)
+        if not self._analysed:
+            self._call(11)
+            self._analysed = True
+        self._call(22)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self._call(33, b)
+
+    def __del__(self) -> None:
+        # Release MKL's memory (phase -1); at interpreter exit the process frees it anyway.
+        if self._analysed:
+            try:
+                self._call(-1)
+            except Exception:  # noqa: S110 - never raise from a finalizer
+                pass
+
+
+class _SuperLU:
+    exact = True
+
+    def __init__(self, pattern: sp.csr_matrix) -> None:
+        self._pattern = pattern
+        self._lu = None
+
+    def factor(self, data: np.ndarray) -> None:
+        a = sp.csc_matrix((data, self._pattern.indices, self._pattern.indptr), self._pattern.shape)
+        # The matrix is symmetric, so its CSR arrays read as CSC give the same matrix.
+        self._lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self._lu.solve(b)
+
+
+class _AMG:
+    exact = False
+
+    def __init__(self, pattern: sp.csr_matrix, near_null: np.ndarray | None) -> None:
+        self._pattern = pattern
+        self._near_null = near_null
+        self._m = None
+
+    def factor(self, data: np.ndarray) -> None:
+        import pyamg
+
+        a = sp.csr_matrix((data, self._pattern.indices, self._pattern.indptr), self._pattern.shape)
+        ml = pyamg.smoothed_aggregation_solver(
+            a, B=self._near_null, symmetry="symmetric", strength="symmetric", max_coarse=500
+        )
+        self._m = ml.aspreconditioner(cycle="V")
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self._m.matvec(b)
+
+
+class Factorization:
+    """A solver for SPD matrices sharing one sparsity pattern.
+
+    Parameters
+    ----------
+    pattern
+        CSR matrix (sorted indices, diagonal present) whose pattern every later
+        :meth:`factor` call fills; only its structure is used.
+    backend
+        ``auto``, ``direct``, ``pardiso``, ``superlu`` or ``amg``.
+    near_null
+        Near-null space (rigid-body modes, one column each) for ``amg``.
+    """
+
+    def __init__(
+        self, pattern: sp.csr_matrix, backend: str = "auto", near_null: np.ndarray | None = None
+    ) -> None:
+        pattern = sp.csr_matrix(pattern)
+        pattern.sort_indices()
+        self.pattern = pattern
+        self.backend = choose_backend(backend, pattern.shape[0])
+        self.factorizations = 0
+        self.solves = 0
+        if self.backend == "pardiso":
+            self._impl = _Pardiso(pattern)
+        elif self.backend == "superlu":
+            self._impl = _SuperLU(pattern)
+        else:
+            self._impl = _AMG(pattern, near_null)
+        self.exact: bool = self._impl.exact
+
+    def factor(self, data: np.ndarray) -> None:
+        """Factorize (or coarsen, for ``amg``) the matrix with values ``data`` (CSR order)."""
+        self._impl.factor(data)
+        self.factorizations += 1
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """Apply the inverse of the factorized matrix (one V-cycle for ``amg``)."""
+        self.solves += 1
+        return self._impl.solve(b)
+
+    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The CSR matrix with this pattern and values ``data``."""
+        p = self.pattern
+        return sp.csr_matrix((data, p.indices, p.indptr), shape=p.shape)
+
+
+def pcg(
+    a: sp.csr_matrix | Callable[[np.ndarray], np.ndarray],
+    b: np.ndarray,
+    precondition: Callable[[np.ndarray], np.ndarray],
+    tolerance: float,
+    max_iterations: int,
+    x0: np.ndarray | None = None,
+) -> tuple[np.ndarray, int, float]:
+    """Preconditioned conjugate gradients on ``a x = b``.
+
+    Returns ``(x, iterations, relative residual |b - a x| / |b|)``; the caller decides what
+    an unconverged result means (nothing is raised here).
+    """
+    matvec = a if callable(a) else a.dot
+    n = b.size
+    bnorm = float(np.linalg.norm(b))
+    if bnorm == 0.0:
+        return np.zeros(n), 0, 0.0
+    op = spla.LinearOperator((n, n), matvec=matvec, dtype=float)
+    m = spla.LinearOperator((n, n), matvec=precondition, dtype=float)
+    count = [0]
+
+    def step(_: np.ndarray) -> None:
+        count[0] += 1
+
+    x, _ = spla.cg(
+        op, b, x0=x0, rtol=tolerance, atol=0.0, maxiter=max_iterations, M=m, callback=step
+    )
+    residual = float(np.linalg.norm(b - matvec(x))) / bnorm
+    return x, count[0], residual

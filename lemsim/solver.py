@@ -1,0 +1,555 @@
+"""Elastic equilibrium of the central-force lattice with unilateral contact bonds.
+
+MODEL.md §2–§4. Node displacements ``u`` (two per node, ordered ``u_x0, u_y0, u_x1, ...``)
+give each bond the elongation ``delta = (u_j - u_i) . e_ij`` and the axial force
+``N = k delta`` (tension positive), geometrically linear. Contact bonds (class ``pp``) are
+unilateral by default: they carry compression only. The equilibrium minimises the convex
+energy ``sum 1/2 k min(delta, 0)^2`` (contacts) ``+ sum 1/2 k delta^2`` (the others).
+
+Boundary conditions (uniaxial, displacement controlled): the non-void nodes of the bottom
+lattice row have ``u_y = 0``, those of the top row ``u_y = +-strain L`` (``L`` the distance
+between the two rows, ``+`` in tension); ``u_x`` is free on both rows except on the first
+bottom node (frictionless platens) or zero on both (``platens: clamped``). Only the nodes
+connected through bonds to both platens enter the system; the others carry no stress.
+
+The method (exact, to the tolerance on the out-of-balance force):
+
+1. A damped semismooth Newton iteration (a primal-dual active-set method made globally
+   convergent by an Armijo line search on the energy): each step solves
+   ``(K_closed + eps I) p = -grad E(u)`` with the contacts that the iterate compresses
+   closed, until the closed set reproduces itself and the residual is below tolerance.
+   It starts from the bilateral problem and the homogeneous field ``u_y = strain y``,
+   ``u_x = -0.3 strain x``. Contacts whose elongation lies within
+   ``HYSTERESIS * strain * spacing`` of zero keep their state, so round-off cannot make
+   them flip forever.
+2. ``eps`` (``regularization`` times the smallest bond stiffness) is a proximal term,
+   centred on the current iterate: it makes every Newton matrix positive definite despite
+   the floppy modes (nodes on one bond, collinear chains, grains left hanging when contacts
+   open), along which the gradient vanishes so that nothing moves, and it biases no
+   converged solution. The floppy dofs are reported (their displacement is not fixed by
+   the bonds); the parts not connected to both platens by the final bonds carry no stress
+   and are set to zero.
+
+All matrices share one sparsity pattern (2 x 2 node blocks; open contacts and broken bonds
+are explicit zeros, imposed dofs identity rows), so the factorization's ordering and
+symbolic analysis are done once. A Newton step whose contact state differs from the
+factorized one by fewer changes than a numeric refactorization costs in solves is done by
+conjugate gradients preconditioned with the held factorization (a rank-r change converges
+in at most r + 1 iterations); otherwise the matrix is refactorized (numeric phase only).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from lemsim.lattice import BOND_PP, VOID, Lattice
+from lemsim.linear import Factorization, SolverError, pcg
+from lemsim.params import SolveParams
+
+log = logging.getLogger(__name__)
+
+#: Lateral contraction of the initial guess (a typical Poisson ratio of the lattice).
+POISSON_GUESS = 0.3
+#: Settled iterations without halving the residual after which the solve gives up.
+STALL_STEPS = 4
+#: Response to an eps-scaled unit random load above which a dof counts as floppy.
+FLOPPY_THRESHOLD = 1e-3
+#: Contacts with |elongation| below this times strain x spacing keep their state.
+HYSTERESIS = 1e-7
+#: Relative residual of the linear solve of each Newton step.
+NEWTON_TOLERANCE = 1e-7
+
+
+@dataclass(frozen=True)
+class Solution:
+    """An equilibrium of the lattice.
+
+    Attributes
+    ----------
+    u
+        Node displacements, shape ``(n_nodes, 2)``, in mean diameters; zero on void nodes
+        and on nodes not connected to both platens.
+    bond_force
+        Axial bond forces N (tension positive), in units of k_m times a mean diameter;
+        zero on open contacts and on bonds that carry no load.
+    bond_active
+        True for the bonds that carry load: not an open contact, both ends connected to
+        both platens.
+    loaded
+        Nodes connected to both platens through the active bonds.
+    floppy
+        Nodes whose displacement the bonds do not determine (mechanisms: a node on one
+        bond, a fragment on a hinge): the regularization sets it, forces do not depend on it.
+    bottom, top
+        Node indices of the platen rows (the non-void nodes of the bottom and top rows).
+    reaction
+        Force of the platens on each node, shape ``(n_nodes, 2)`` (zero off the platens).
+    f_top
+        Total vertical force of the top platen on the sample (positive in tension).
+    platen_distance
+        Distance L between the platen rows.
+    strain
+        Imposed strain, signed (positive in tension).
+    newton_iterations
+        Semismooth Newton (active-set) iterations.
+    contacts_changed
+        Contacts whose state changed at each Newton iteration.
+    cg_iterations, factorizations, linear_solves
+        Work done: conjugate-gradient iterations, numeric factorizations (the first with
+        the symbolic analysis), applications of a factorization.
+    residual
+        Out-of-balance force on the free dofs over the norm of the platen reactions.
+    eps
+        The regularizing stiffness used.
+    backend
+        Linear solver backend.
+    """
+
+    u: np.ndarray
+    bond_force: np.ndarray
+    bond_active: np.ndarray
+    loaded: np.ndarray
+    floppy: np.ndarray
+    bottom: np.ndarray
+    top: np.ndarray
+    reaction: np.ndarray
+    f_top: float
+    platen_distance: float
+    strain: float
+    newton_iterations: int
+    contacts_changed: tuple[int, ...]
+    cg_iterations: int
+    factorizations: int
+    linear_solves: int
+    residual: float
+    eps: float
+    backend: str
+
+
+def bond_geometry(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths and unit vectors ``e_ij`` (from ``i`` to ``j``) of the lattice bonds."""
+    i, j = lattice.bond_i, lattice.bond_j
+    d = np.column_stack(
+        [lattice.node_x[j] - lattice.node_x[i], lattice.node_y[j] - lattice.node_y[i]]
+    )
+    length = np.hypot(d[:, 0], d[:, 1])
+    return length, d / length[:, None]
+
+
+def elongation_operator(
+    bond_i: np.ndarray, bond_j: np.ndarray, e: np.ndarray, n_nodes: int
+) -> sp.csr_matrix:
+    """The sparse ``B`` with ``delta = B u`` (``bond_i < bond_j``, so rows are sorted)."""
+    nb = bond_i.size
+    cols = np.column_stack([2 * bond_i, 2 * bond_i + 1, 2 * bond_j, 2 * bond_j + 1]).ravel()
+    vals = np.column_stack([-e[:, 0], -e[:, 1], e[:, 0], e[:, 1]]).ravel()
+    indptr = np.arange(0, 4 * nb + 1, 4)
+    return sp.csr_matrix((vals, cols, indptr), shape=(nb, 2 * n_nodes))
+
+
+def platen_rows(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
+    """Non-void nodes of the bottom (j = 0) and top (j = ny - 1) lattice rows."""
+    nx, ny, phase = lattice.nx, lattice.ny, lattice.node_phase
+    bottom = np.flatnonzero(phase[:nx] != VOID)
+    top = (ny - 1) * nx + np.flatnonzero(phase[(ny - 1) * nx :] != VOID)
+    return bottom, top
+
+
+def connected_to_both(
+    n_nodes: int,
+    bond_i: np.ndarray,
+    bond_j: np.ndarray,
+    mask: np.ndarray,
+    bottom: np.ndarray,
+    top: np.ndarray,
+) -> np.ndarray:
+    """Nodes whose connected component through the bonds ``mask`` meets both platen rows."""
+    graph = sp.coo_matrix(
+        (np.ones(int(mask.sum()), dtype=np.int8), (bond_i[mask], bond_j[mask])),
+        shape=(n_nodes, n_nodes),
+    )
+    _, label = connected_components(graph, directed=False)
+    both = np.intersect1d(label[bottom], label[top])
+    return np.isin(label, both)
+
+
+def bond_energy(delta: np.ndarray, k: np.ndarray, unilateral: np.ndarray) -> float:
+    """Elastic energy ``sum 1/2 k d^2``, with ``d = min(delta, 0)`` on the unilateral bonds."""
+    d = np.where(unilateral, np.minimum(delta, 0.0), delta)
+    return float(0.5 * np.sum(k * d * d))
+
+
+class LatticeSystem:
+    """The stiffness system of a lattice under the platen conditions.
+
+    Built once per lattice and loading; the bond stiffnesses may change later (values only,
+    never the pattern: the contact iteration opens and closes contacts, fracture breaks
+    bonds). The unknowns are every dof of the lattice; the dofs that are not free (imposed
+    by a platen, or on a node not connected to both platens through bonds with ``k > 0``,
+    void nodes included) keep identity rows, so the matrix keeps its 2 x 2 node blocks and
+    one pattern for good.
+
+    Parameters
+    ----------
+    lattice
+        The discretized sample.
+    k
+        Stiffness of every bond (0 for a bond that does not exist).
+    strain
+        Signed imposed strain (positive in tension).
+    platens
+        ``frictionless`` or ``clamped``.
+    name
+        Names the sample in error messages.
+
+    Raises
+    ------
+    ValueError
+        If no path of bonds joins the two platens.
+    """
+
+    def __init__(
+        self, lattice: Lattice, k: np.ndarray, strain: float, platens: str, name: str
+    ) -> None:
+        n = lattice.node_x.size
+        self.name = name
+        self.n_nodes = n
+        self.length, self.e = bond_geometry(lattice)
+        self.k = np.asarray(k, dtype=float)
+        self.bond_i, self.bond_j = lattice.bond_i, lattice.bond_j
+        self.bottom, self.top = platen_rows(lattice)
+        if self.bottom.size == 0 or self.top.size == 0:
+            raise ValueError(f"{name}: no particle or matrix node on the bottom or top row")
+        present = self.k > 0
+        loaded = connected_to_both(n, self.bond_i, self.bond_j, present, self.bottom, self.top)
+        if not loaded.any():
+            raise ValueError(f"{name}: no path of bonds joins the bottom and top platens")
+        self.loaded = loaded
+        self.platen_distance = float(lattice.node_y[self.top[0]] - lattice.node_y[self.bottom[0]])
+        self.strain = strain
+        bottom, top = self.bottom[loaded[self.bottom]], self.top[loaded[self.top]]
+        fixed = np.zeros(2 * n, dtype=bool)
+        value = np.zeros(2 * n)
+        fixed[2 * bottom + 1] = True
+        fixed[2 * top + 1] = True
+        value[2 * top + 1] = strain * self.platen_distance
+        if platens == "clamped":
+            fixed[2 * bottom] = True
+            fixed[2 * top] = True
+        else:
+            fixed[2 * bottom[0]] = True
+        #: Imposed values (zero off the platens), the initial guess's fixed part.
+        self.fixed_value = value
+        #: Free dofs (bool, 2 n_nodes) and the platen-constrained ones (indices).
+        self.free = np.repeat(loaded, 2) & ~fixed
+        self.constrained = np.flatnonzero(np.repeat(loaded, 2) & fixed)
+        self.B = elongation_operator(self.bond_i, self.bond_j, self.e, n)
+        self.BT = self.B.T.tocsr()
+        #: The initial guess on the free dofs: u_y = strain y, u_x = -0.3 strain x.
+        self.anchor = np.zeros(2 * n)
+        self.anchor[1::2] = strain * (lattice.node_y - lattice.node_y[self.bottom[0]])
+        x0 = lattice.node_x[self.bottom[0]]
+        self.anchor[0::2] = -POISSON_GUESS * strain * (lattice.node_x - x0)
+        self._pattern()
+
+    def _pattern(self) -> None:
+        """The CSR pattern (2 x 2 node blocks) and where each bond's entries go in it."""
+        n, i, j = self.n_nodes, self.bond_i, self.bond_j
+        nb = i.size
+        rows = np.concatenate([i, j, np.arange(n)])
+        cols = np.concatenate([j, i, np.arange(n)])
+        nodes = sp.csr_matrix((np.arange(1, rows.size + 1), (rows, cols)), shape=(n, n))
+        slot = np.empty(rows.size, dtype=np.int64)
+        slot[nodes.data - 1] = np.arange(rows.size)
+        # Node slot s (row r, column c, p-th in its row of d) holds the block entry (a, b)
+        # at dof position 4 P[r] + 2 a d + 2 p + b of the dof-level CSR.
+        ptr = nodes.indptr
+        deg = np.diff(ptr)
+        row_of_slot = np.repeat(np.arange(n), deg)
+        p = np.arange(nodes.nnz) - ptr[row_of_slot]
+        base = 4 * ptr[row_of_slot] + 2 * p
+        d2 = 2 * deg[row_of_slot]
+        self._block_pos = np.stack([base, base + 1, base + d2, base + d2 + 1], axis=1)
+        indices = np.empty(4 * nodes.nnz, dtype=np.int64)
+        col = nodes.indices
+        indices[self._block_pos[:, 0]] = 2 * col
+        indices[self._block_pos[:, 1]] = 2 * col + 1
+        indices[self._block_pos[:, 2]] = 2 * col
+        indices[self._block_pos[:, 3]] = 2 * col + 1
+        indptr = np.zeros(2 * n + 1, dtype=np.int64)
+        indptr[1::2] = 4 * ptr[:-1] + 2 * deg
+        indptr[2::2] = 4 * ptr[1:]
+        self.pattern = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(2 * n, 2 * n))
+        self._slot_ij, self._slot_ji, self._slot_ii = slot[:nb], slot[nb : 2 * nb], slot[2 * nb :]
+        dof_row = np.repeat(np.arange(2 * n), np.diff(indptr))
+        self.diagonal = self._block_pos[self._slot_ii][:, [0, 3]].ravel()
+        # Entries in the row or column of a dof that is not free are zero, but the diagonal.
+        held = ~self.free
+        off = ~held[dof_row] & ~held[indices]
+        off[self.diagonal] = True
+        self._zero = np.flatnonzero(~off)
+        self._ee = (self.e[:, :, None] * self.e[:, None, :]).reshape(nb, 4)
+
+    def values(self, k: np.ndarray, eps: float, bonds: np.ndarray | None = None) -> np.ndarray:
+        """CSR values of ``B^T diag(k) B`` (plus ``eps`` on the free diagonal).
+
+        With ``bonds`` (indices), only those bonds' contributions as ``(positions,
+        values)``, two ``(len(bonds), 16)`` arrays, without eps or the identity rows: the
+        part of the matrix that changes when they open or close.
+        """
+        sel = slice(None) if bonds is None else bonds
+        blk = k[sel, None] * self._ee[sel]
+        ij, ji = self._slot_ij[sel], self._slot_ji[sel]
+        ii, jj = self._slot_ii[self.bond_i[sel]], self._slot_ii[self.bond_j[sel]]
+        pos = self._block_pos
+        where = np.stack([pos[ij], pos[ji], pos[ii], pos[jj]], axis=1).reshape(-1, 16)
+        what = np.stack([-blk, -blk, blk, blk], axis=1).reshape(-1, 16)
+        if bonds is not None:
+            return where, what
+        data = np.bincount(where.ravel(), what.ravel(), minlength=self.pattern.nnz)
+        data[self._zero] = 0.0
+        data[self.diagonal] += np.where(self.free, eps, 1.0)
+        return data
+
+    def elongation(self, u: np.ndarray) -> np.ndarray:
+        """Bond elongations ``B u`` of a full displacement vector."""
+        return self.B @ u
+
+    def rhs(self, k: np.ndarray) -> np.ndarray:
+        """Right-hand side of the linear problem ``values(k) u = rhs`` (bilateral bonds)."""
+        fixed = np.where(self.free, 0.0, self.fixed_value)
+        return np.where(self.free, -(self.BT @ (k * (self.B @ fixed))), fixed)
+
+    def initial(self) -> np.ndarray:
+        """Imposed values on the constrained dofs, the homogeneous field on the free ones."""
+        return np.where(self.free, self.anchor, self.fixed_value)
+
+
+def _stiffness(lattice: Lattice, params: SolveParams, bond_stiffness: np.ndarray | None):
+    if bond_stiffness is not None:
+        k = np.asarray(bond_stiffness, dtype=float)
+        if k.shape != lattice.bond_i.shape or not np.all(np.isfinite(k)) or np.any(k < 0):
+            raise ValueError(
+                f"bond_stiffness: expected {lattice.bond_i.size} finite values >= 0, "
+                f"got shape {k.shape}"
+            )
+        return k
+    return params.class_stiffness()[lattice.bond_class]
+
+
+def solve(
+    lattice: Lattice,
+    params: SolveParams,
+    name: str = "lattice",
+    bond_stiffness: np.ndarray | None = None,
+) -> Solution:
+    """Solve the elastic equilibrium of a lattice under uniaxial tension or compression.
+
+    Parameters
+    ----------
+    lattice
+        The discretized sample.
+    params
+        Loading, stiffnesses, contact law, platens and solver settings.
+    name
+        Names the sample in error messages.
+    bond_stiffness
+        Per-bond stiffness overriding the class stiffnesses of ``params``.
+
+    Returns
+    -------
+    Solution
+        Displacements, bond forces, platen reactions and the solver's figures.
+
+    Raises
+    ------
+    ValueError
+        If no part of the sample joins the two platens.
+    SolverError
+        If a linear solve or the contact iteration does not converge, with the residual.
+    """
+    sign = 1.0 if params.loading == "tension" else -1.0
+    k = _stiffness(lattice, params, bond_stiffness)
+    system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
+    what_ = f"{name} ({params.loading})"
+    unilateral = (lattice.bond_class == BOND_PP) & (params.contact_law == "unilateral")
+    unilateral &= k > 0
+    eps = params.regularization * float(k[k > 0].min())
+    band = HYSTERESIS * params.strain * lattice.spacing
+
+    near_null = None
+    if params.solver == "amg":
+        xy = np.column_stack([lattice.node_x, lattice.node_y]).ravel()
+        near_null = np.zeros((2 * system.n_nodes, 3))
+        near_null[0::2, 0] = 1.0
+        near_null[1::2, 1] = 1.0
+        near_null[0::2, 2] = -xy[1::2]
+        near_null[1::2, 2] = xy[0::2]
+    solver = Factorization(system.pattern, params.solver, near_null)
+    exact = solver.exact
+    free = system.free
+    BT = system.BT
+
+    def energy(u: np.ndarray) -> float:
+        return bond_energy(system.elongation(u), k, unilateral)
+
+    def forces(u: np.ndarray) -> np.ndarray:
+        d = system.elongation(u)
+        return k * np.where(unilateral, np.minimum(d, 0.0), d)
+
+    def state(d: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        return np.where(np.abs(d) <= band, previous, d < 0.0) & unilateral
+
+    # The matrix without the unilateral contacts, once; each contact state adds its closed
+    # contacts (a few percent of the bonds).
+    contacts = np.flatnonzero(unilateral)
+    base = system.values(np.where(unilateral, 0.0, k), eps)
+    where, what = system.values(k, eps, bonds=contacts)
+    cg_total = 0
+    held: np.ndarray | None = None  # the closed set whose matrix the factorization holds
+    cost = {"factor": 0.0, "solve": 0.0}
+
+    last: list = [None, None]  # the contact state whose values were built last, and them
+
+    def matrix_values(closed: np.ndarray) -> np.ndarray:
+        if last[0] is not None and np.array_equal(closed, last[0]):
+            return last[1]
+        on = closed[contacts]
+        data = base.copy()
+        np.add.at(data, where[on].ravel(), what[on].ravel())
+        data[system._zero] = 0.0
+        last[:] = [closed.copy(), data]
+        return data
+
+    def newton_solve(closed: np.ndarray, rhs: np.ndarray, tol: float) -> np.ndarray:
+        """Solve ``(K_closed + eps I) p = rhs`` to relative residual ``tol``."""
+        nonlocal cg_total, held
+        data = matrix_values(closed)
+        a = solver.matrix(data)
+        same = held is not None and np.array_equal(closed, held)
+        if held is not None and not same:
+            # The held matrix differs by a rank-r change, so CG preconditioned by it takes
+            # at most r + 1 iterations: worth it while that costs less than refactorizing.
+            budget = max(2, int(cost["factor"] / max(cost["solve"], 1e-9)))
+            budget = min(params.reuse_iterations, budget)
+            if int(np.sum(closed != held)) < budget:
+                x, its, res = pcg(a, rhs, solver.solve, tol, budget)
+                cg_total += its
+                if res <= tol:
+                    return x
+        if not same:
+            t0 = time.perf_counter()
+            solver.factor(data)
+            if held is not None:  # the first one includes the symbolic analysis
+                cost["factor"] = time.perf_counter() - t0
+            held = closed.copy()
+        x = None
+        if exact:
+            t0 = time.perf_counter()
+            x = solver.solve(rhs)
+            cost["solve"] = time.perf_counter() - t0
+            res = float(np.linalg.norm(rhs - a @ x)) / max(float(np.linalg.norm(rhs)), 1e-300)
+            if res <= tol:
+                return x
+        x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations, x0=x)
+        cg_total += its
+        if res > tol:
+            raise SolverError(
+                f"{what_}: the linear solve did not converge ({solver.backend}, {its} CG "
+                f"iterations, max_cg_iterations {params.max_cg_iterations}): relative "
+                f"residual {res:.3e} > tolerance {tol:.1e}"
+            )
+        return x
+
+    # Damped semismooth Newton on the true energy: p = -(K_closed + eps I)^-1 grad E(u).
+    # The eps term is a proximal one (centred on the current iterate), so it biases no
+    # converged solution; along floppy modes the gradient vanishes and nothing moves.
+    u = system.initial()
+    closed = unilateral.copy()  # the bilateral problem: every contact closed
+    changed: list[int] = []
+    residual = previous = math.inf
+    stalled = 0
+    cons = system.constrained
+    for iteration in range(1, params.max_active_set_iterations + 1):
+        d = system.elongation(u)
+        new = state(d, closed)
+        changed.append(int(np.sum(new != closed)))
+        closed = new
+        n = forces(u)
+        full = BT @ n
+        g = np.where(free, full, 0.0)
+        scale = float(np.linalg.norm(full[cons])) or 1.0
+        residual = float(np.linalg.norm(g)) / scale
+        settled = changed[-1] == 0 and iteration > 1
+        if residual <= params.tolerance and settled:
+            break
+        stalled = stalled + 1 if settled and residual > 0.5 * previous else 0
+        previous = residual
+        if stalled >= STALL_STEPS:
+            raise SolverError(
+                f"{what_}: the contact set has settled but the residual stagnates at "
+                f"{residual:.3e} > tolerance {params.tolerance:.1e} (round-off floor; "
+                "raise the tolerance)"
+            )
+        step = newton_solve(closed, -g, NEWTON_TOLERANCE)
+        w0, slope, t = energy(u), float(g @ step), 1.0
+        slack = 1e-13 * abs(w0)  # energy differences below round-off decide nothing
+        while t > 1e-10 and energy(u + t * step) > w0 + 1e-4 * t * slope + slack:
+            t *= 0.5
+        u = u + t * step
+        log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g", what_,
+                  iteration, changed[-1], residual, t)  # fmt: skip
+    else:
+        raise SolverError(
+            f"{what_}: the contact iteration did not settle in "
+            f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations); "
+            f"{changed[-1]} contacts changed in the last one, relative residual {residual:.3e}"
+        )
+    # Floppy dofs: their displacement is not fixed by the bonds (mechanisms, hanging
+    # parts). The response to a random load scaled by eps is of order one there and of
+    # order eps / stiffness (below 1e-5) elsewhere.
+    probe = np.where(free, np.random.default_rng(0).standard_normal(free.size), 0.0)
+    response = newton_solve(closed, eps * probe, 1e-6)
+    floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, 2).any(axis=1)
+
+    delta = system.B @ u
+    active = (k > 0) & ~(unilateral & ~closed)
+    still = connected_to_both(system.n_nodes, system.bond_i, system.bond_j, active,
+                              system.bottom, system.top)  # fmt: skip
+    active &= still[system.bond_i] & still[system.bond_j]
+    force = np.where(active, k * delta, 0.0)
+    u[~np.repeat(still, 2)] = 0.0
+    nodal = (BT @ force).reshape(-1, 2)
+    reaction = np.zeros_like(nodal)
+    cons = system.constrained
+    reaction.flat[cons] = nodal.flat[cons]
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(force))):
+        raise SolverError(f"{what_}: non-finite displacements or forces")
+    return Solution(
+        u=u.reshape(-1, 2),
+        bond_force=force,
+        bond_active=active,
+        loaded=still,
+        floppy=floppy & still,
+        bottom=system.bottom,
+        top=system.top,
+        reaction=reaction,
+        f_top=float(reaction[system.top, 1].sum()),
+        platen_distance=system.platen_distance,
+        strain=system.strain,
+        newton_iterations=iteration,
+        contacts_changed=tuple(changed),
+        cg_iterations=cg_total,
+        factorizations=solver.factorizations,
+        linear_solves=solver.solves,
+        residual=residual,
+        eps=eps,
+        backend=solver.backend,
+    )
