@@ -408,3 +408,249 @@ def fire_relax(
     state[ST_BOX_V] = ve
     state[ST_BOX_BUILD] = box_build
     return status, steps, residual, pressure, pair_i, pair_j, xi
+
+
+# ---------------------------------------------------------------------------------------
+# Bonded (cohesive) contacts between rigid disks: the discrete-element model compared with
+# the lattice (MODEL.md §7). Displacements ``u`` and rotations ``theta`` are measured from
+# the unstressed reference; each contact c joins p[c] and q[c] with the unit normal n[c]
+# (from p to q), t[c] = n[c] turned by +90 degrees, and the lever arms rp[c], rq[c] from
+# each centre to the contact point. The relative displacement of the contact points is
+# D = (u_q + theta_q x rq) - (u_p + theta_p x rp), d_n = D.n (opening positive),
+# d_t = D.t. Forces (MODEL.md §6 convention, force of q on p: F = -f_n n + f_t t):
+# f_n = -k_n d_n (compression positive), bilateral while bonded; a bond whose tension
+# -f_n exceeds ``strength`` breaks for good and the contact is then unilateral;
+# f_t = k_t (d_t - slip), with |f_t| <= mu f_n + cohesion (cohesion only while bonded),
+# beyond which the contact slides and ``slip`` takes up the excess.
+# ---------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def bonded_forces(
+    u: np.ndarray,
+    theta: np.ndarray,
+    p: np.ndarray,
+    q: np.ndarray,
+    n: np.ndarray,
+    rp: np.ndarray,
+    rq: np.ndarray,
+    k_n: float,
+    k_t: float,
+    mu: float,
+    cohesion: float,
+    strength: float,
+    bonded: np.ndarray,
+    slip: np.ndarray,
+    sliding: np.ndarray,
+    f_n: np.ndarray,
+    f_t: np.ndarray,
+    force: np.ndarray,
+    torque: np.ndarray,
+) -> float:
+    """Contact forces, and the net force and torque on every disk (in ``force``, ``torque``).
+
+    Updates ``bonded``, ``slip`` and ``sliding`` (the contact laws' state) and fills
+    ``f_n``, ``f_t``. Returns the elastic energy of the contacts.
+    """
+    force[:] = 0.0
+    torque[:] = 0.0
+    energy = 0.0
+    for c in range(p.size):
+        i = p[c]
+        j = q[c]
+        nx = n[c, 0]
+        ny = n[c, 1]
+        # theta x r = theta (-r_y, r_x)
+        dx = (u[j, 0] - theta[j] * rq[c, 1]) - (u[i, 0] - theta[i] * rp[c, 1])
+        dy = (u[j, 1] + theta[j] * rq[c, 0]) - (u[i, 1] + theta[i] * rp[c, 0])
+        dn = dx * nx + dy * ny
+        dt_ = -dx * ny + dy * nx
+        fn = -k_n * dn
+        if bonded[c] and -fn > strength:
+            bonded[c] = False
+        if not bonded[c] and fn < 0.0:
+            fn = 0.0
+        limit = mu * fn + (cohesion if bonded[c] else 0.0)
+        if limit < 0.0:
+            limit = 0.0
+        ft = k_t * (dt_ - slip[c])
+        if abs(ft) > limit:
+            s = 1.0 if ft > 0.0 else -1.0
+            slip[c] = dt_ - s * limit / k_t
+            ft = s * limit
+            sliding[c] = True
+        f_n[c] = fn
+        f_t[c] = ft
+        energy += 0.5 * fn * fn / k_n + 0.5 * ft * ft / k_t
+        # Force of q on p, and its reaction on q.
+        fx = -fn * nx - ft * ny
+        fy = -fn * ny + ft * nx
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        torque[i] += rp[c, 0] * fy - rp[c, 1] * fx
+        torque[j] -= rq[c, 0] * fy - rq[c, 1] * fx
+    return energy
+
+
+@njit(cache=True)
+def bonded_relax(
+    u: np.ndarray,
+    theta: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    free_x: np.ndarray,
+    free_y: np.ndarray,
+    free_r: np.ndarray,
+    mass: np.ndarray,
+    inertia: np.ndarray,
+    radius: np.ndarray,
+    p: np.ndarray,
+    q: np.ndarray,
+    n: np.ndarray,
+    rp: np.ndarray,
+    rq: np.ndarray,
+    k_n: float,
+    k_t: float,
+    mu: float,
+    cohesion: float,
+    strength: float,
+    bonded: np.ndarray,
+    slip: np.ndarray,
+    sliding: np.ndarray,
+    f_n: np.ndarray,
+    f_t: np.ndarray,
+    dt_max: float,
+    damped: bool,
+    force_tol: float,
+    max_steps: int,
+    report_every: int,
+    history: np.ndarray,
+) -> tuple[int, int, float, float]:
+    """Explicit dynamics of the bonded disks from the current state, to static equilibrium.
+
+    With ``damped``, FIRE 2.0 (velocity Verlet-type steps whose velocities are mixed toward
+    the forces, reset when the power turns negative) until the unbalanced-force ratio,
+    the largest net force (or torque over radius) on a free dof over the mean ``|f_n|``,
+    is at most ``force_tol``. Without, plain velocity Verlet at ``dt_max`` for
+    ``max_steps`` steps (energy-conserving). Dofs not free keep their values (velocities
+    zero). Every ``report_every`` steps the ratio is written to ``history`` (a progress
+    record, length ``max_steps // report_every + 1``).
+
+    Returns
+    -------
+    status, steps, ratio, energy
+        ``STATUS_CONVERGED`` or ``STATUS_RUNNING``; steps done; the final unbalanced-force
+        ratio; the final kinetic plus elastic energy.
+    """
+    nd = u.shape[0]
+    force = np.zeros((nd, 2))
+    torque = np.zeros(nd)
+    elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion, strength,
+                            bonded, slip, sliding, f_n, f_t, force, torque)  # fmt: skip
+    dt = dt_max if not damped else 0.1 * dt_max
+    alpha = FIRE_ALPHA0
+    npos = 0
+    status = STATUS_RUNNING
+    ratio = np.inf
+    steps = 0
+    for step in range(max_steps + 1):
+        mean = 0.0
+        for c in range(p.size):
+            mean += abs(f_n[c])
+        mean = mean / p.size if p.size > 0 else 0.0
+        worst = 0.0
+        for i in range(nd):
+            if free_x[i] and abs(force[i, 0]) > worst:
+                worst = abs(force[i, 0])
+            if free_y[i] and abs(force[i, 1]) > worst:
+                worst = abs(force[i, 1])
+            if free_r[i] and abs(torque[i]) / radius[i] > worst:
+                worst = abs(torque[i]) / radius[i]
+        ratio = worst / mean if mean > 0.0 else (0.0 if worst == 0.0 else np.inf)
+        if report_every > 0 and step % report_every == 0:
+            history[step // report_every] = ratio
+        if damped and ratio <= force_tol:
+            status = STATUS_CONVERGED
+            break
+        if step == max_steps:
+            break
+        steps += 1
+        if damped:
+            power = 0.0
+            for i in range(nd):
+                power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1] + torque[i] * w[i]
+            if power > 0.0:
+                npos += 1
+                if npos > FIRE_N_DELAY:
+                    dt = min(dt * FIRE_F_INC, dt_max)
+                    alpha *= FIRE_F_ALPHA
+            else:
+                npos = 0
+                dt *= FIRE_F_DEC
+                alpha = FIRE_ALPHA0
+                for i in range(nd):
+                    u[i, 0] -= 0.5 * dt * v[i, 0]
+                    u[i, 1] -= 0.5 * dt * v[i, 1]
+                    theta[i] -= 0.5 * dt * w[i]
+                    v[i, 0] = 0.0
+                    v[i, 1] = 0.0
+                    w[i] = 0.0
+            u2 = 0.0
+            g2 = 0.0
+            for i in range(nd):
+                if free_x[i]:
+                    v[i, 0] += dt * force[i, 0] / mass[i]
+                    u2 += mass[i] * v[i, 0] ** 2
+                    g2 += force[i, 0] ** 2 / mass[i]
+                if free_y[i]:
+                    v[i, 1] += dt * force[i, 1] / mass[i]
+                    u2 += mass[i] * v[i, 1] ** 2
+                    g2 += force[i, 1] ** 2 / mass[i]
+                if free_r[i]:
+                    w[i] += dt * torque[i] / inertia[i]
+                    u2 += inertia[i] * w[i] ** 2
+                    g2 += torque[i] ** 2 / inertia[i]
+            if g2 > 0.0:
+                cmix = alpha * np.sqrt(u2 / g2)
+                for i in range(nd):
+                    if free_x[i]:
+                        v[i, 0] = (1.0 - alpha) * v[i, 0] + cmix * force[i, 0] / mass[i]
+                    if free_y[i]:
+                        v[i, 1] = (1.0 - alpha) * v[i, 1] + cmix * force[i, 1] / mass[i]
+                    if free_r[i]:
+                        w[i] = (1.0 - alpha) * w[i] + cmix * torque[i] / inertia[i]
+            for i in range(nd):
+                u[i, 0] += dt * v[i, 0]
+                u[i, 1] += dt * v[i, 1]
+                theta[i] += dt * w[i]
+            elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion,
+                                    strength, bonded, slip, sliding, f_n, f_t, force,
+                                    torque)  # fmt: skip
+        else:
+            # Velocity Verlet: half kick, drift, forces, half kick.
+            for i in range(nd):
+                if free_x[i]:
+                    v[i, 0] += 0.5 * dt * force[i, 0] / mass[i]
+                if free_y[i]:
+                    v[i, 1] += 0.5 * dt * force[i, 1] / mass[i]
+                if free_r[i]:
+                    w[i] += 0.5 * dt * torque[i] / inertia[i]
+                u[i, 0] += dt * v[i, 0]
+                u[i, 1] += dt * v[i, 1]
+                theta[i] += dt * w[i]
+            elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion,
+                                    strength, bonded, slip, sliding, f_n, f_t, force,
+                                    torque)  # fmt: skip
+            for i in range(nd):
+                if free_x[i]:
+                    v[i, 0] += 0.5 * dt * force[i, 0] / mass[i]
+                if free_y[i]:
+                    v[i, 1] += 0.5 * dt * force[i, 1] / mass[i]
+                if free_r[i]:
+                    w[i] += 0.5 * dt * torque[i] / inertia[i]
+    kinetic = 0.0
+    for i in range(nd):
+        kinetic += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2) + 0.5 * inertia[i] * w[i] ** 2
+    return status, steps, ratio, kinetic + elastic

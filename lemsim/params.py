@@ -249,8 +249,9 @@ class SolveParams:
     max_cg_iterations
         Cap on the CG iterations of one linear solve; exceeding it raises.
     reuse_iterations
-        CG iterations allowed with a factorization of an earlier contact state as the
-        preconditioner before the matrix is factorized anew.
+        A contact state that differs from the factorized one by fewer contacts is solved by
+        CG preconditioned with that factorization, in at most this many iterations, before
+        the matrix is factorized anew (a numeric refactorization costs 2-4 solves).
     """
 
     loading: str = "compression"
@@ -266,7 +267,7 @@ class SolveParams:
     regularization: float = 1e-9
     max_active_set_iterations: int = 100
     max_cg_iterations: int = 2000
-    reuse_iterations: int = 12
+    reuse_iterations: int = 4
 
     def __post_init__(self) -> None:
         choices = {

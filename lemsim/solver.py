@@ -33,16 +33,15 @@ The method (exact, to the tolerance on the out-of-balance force):
 All matrices share one sparsity pattern (2 x 2 node blocks; open contacts and broken bonds
 are explicit zeros, imposed dofs identity rows), so the factorization's ordering and
 symbolic analysis are done once. A Newton step whose contact state differs from the
-factorized one by fewer changes than a numeric refactorization costs in solves is done by
-conjugate gradients preconditioned with the held factorization (a rank-r change converges
-in at most r + 1 iterations); otherwise the matrix is refactorized (numeric phase only).
+factorized one by fewer than ``reuse_iterations`` contacts is done by conjugate gradients
+preconditioned with the held factorization (a rank-r change converges in at most r + 1
+iterations); otherwise the matrix is refactorized (numeric phase only).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -414,7 +413,6 @@ def solve(
     where, what = system.values(k, eps, bonds=contacts)
     cg_total = 0
     held: np.ndarray | None = None  # the closed set whose matrix the factorization holds
-    cost = {"factor": 0.0, "solve": 0.0}
 
     last: list = [None, None]  # the contact state whose values were built last, and them
 
@@ -436,25 +434,20 @@ def solve(
         same = held is not None and np.array_equal(closed, held)
         if held is not None and not same:
             # The held matrix differs by a rank-r change, so CG preconditioned by it takes
-            # at most r + 1 iterations: worth it while that costs less than refactorizing.
-            budget = max(2, int(cost["factor"] / max(cost["solve"], 1e-9)))
-            budget = min(params.reuse_iterations, budget)
-            if int(np.sum(closed != held)) < budget:
-                x, its, res = pcg(a, rhs, solver.solve, tol, budget)
+            # at most r + 1 iterations: worth it while that costs less than refactorizing
+            # (a numeric refactorization costs 2-4 solves on these matrices). The choice is
+            # by count, never by timing, so that the same inputs give the same bytes.
+            if int(np.sum(closed != held)) < params.reuse_iterations:
+                x, its, res = pcg(a, rhs, solver.solve, tol, params.reuse_iterations)
                 cg_total += its
                 if res <= tol:
                     return x
         if not same:
-            t0 = time.perf_counter()
             solver.factor(data)
-            if held is not None:  # the first one includes the symbolic analysis
-                cost["factor"] = time.perf_counter() - t0
             held = closed.copy()
         x = None
         if exact:
-            t0 = time.perf_counter()
             x = solver.solve(rhs)
-            cost["solve"] = time.perf_counter() - t0
             res = float(np.linalg.norm(rhs - a @ x)) / max(float(np.linalg.norm(rhs)), 1e-300)
             if res <= tol:
                 return x
