@@ -15,6 +15,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/packing.smk"
 include: "workflow/rules/lattice.smk"
 include: "workflow/rules/solve.smk"
+include: "workflow/rules/dem.smk"
 
 
 rule all:
@@ -24,6 +25,8 @@ rule all:
         lattice_files(),
         lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
         run_files(),
+        dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
+        dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
 
 
 rule packings:
@@ -40,3 +43,9 @@ rule lattices:
 rule runs:
     input:
         run_files(),
+
+
+rule dem_comparison:
+    input:
+        dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
+        dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),

@@ -118,13 +118,14 @@ import json, sys, time
 from lammps import lammps
 data, n, steps, repeats, dt, skin = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), \
     int(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
+pair_style = sys.argv[7]
 rates = []
 for r in range(repeats):
     lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     for line in [
         "units lj", "dimension 2", "atom_style sphere", "boundary p p p",
         "comm_modify vel yes", f"read_data {data}",
-        "pair_style gran/hooke 1.0 NULL 0.0 NULL 0.0 0", "pair_coeff * *",
+        f"pair_style {pair_style}", "pair_coeff * *",
         f"neighbor {skin} bin", "neigh_modify delay 0 every 1 check yes",
         "fix 1 all nve/sphere", "fix 2 all enforce2d", f"timestep {dt}",
         f"velocity all create 1e-6 {r + 1} loop geom", "run 0",
@@ -138,7 +139,10 @@ print(json.dumps(rates))
 """
 
 
-def _lammps_throughput(pk, steps: int, repeats: int, dt: float) -> list[float] | str:
+def _lammps_throughput(
+    pk, steps: int, repeats: int, dt: float, pair_style: str = "gran/hooke 1.0 NULL 0.0 NULL 0.0 0"
+) -> list[float] | str:
+    """Particle-steps/s of LAMMPS (serial, nve/sphere) on the packing, or why it was skipped."""
     if not MPICH.exists():
         return f"skipped: {MPICH} missing (apt-get install libmpich12)"
     with tempfile.TemporaryDirectory() as tmp:
@@ -163,7 +167,7 @@ def _lammps_throughput(pk, steps: int, repeats: int, dt: float) -> list[float] |
         env = {**os.environ, "LD_LIBRARY_PATH": f"{tmp}:{os.environ.get('LD_LIBRARY_PATH', '')}"}
         proc = subprocess.run(
             [sys.executable, str(script), str(data), str(n), str(steps), str(repeats),
-             repr(float(dt)), repr(PACKING_SKIN)],
+             repr(float(dt)), repr(PACKING_SKIN), pair_style],
             capture_output=True, text=True, env=env,
         )  # fmt: skip
         if proc.returncode != 0:

@@ -28,3 +28,9 @@ solve:
     kp_over_km: [1, 25]
   dem:
     kp_over_km: [25]
+dem:
+  k_n: 1.0
+  friction: 0.4
+  method: md
+  force_tolerance: 1.0e-6
+  increments: 1

@@ -25,7 +25,7 @@ from lemsim import io as lio
 from lemsim import lattice as llat
 from lemsim.linear import SolverError
 from lemsim.packing import PackingError, make_packing, to_dataset
-from lemsim.params import LatticeParams, PackingParams, SolveParams
+from lemsim.params import DemParams, LatticeParams, PackingParams, SolveParams
 
 log = logging.getLogger("lemsim")
 
@@ -160,12 +160,92 @@ def _cmd_solve(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
+def _cmd_dem(args: argparse.Namespace) -> None:
+    from lemsim import dem
+
+    params = _dataclass_from_args(DemParams, args)
+    out = lio.check_output_path(args.out)
+    start = time.perf_counter()
+    lio.read(args.packing, "packing")  # checks the kind and contents
+    packing_sha = lio.sha256(args.packing)
+    ds = lio.read(args.lattice, "lattice")
+    if ds.attrs.get("input_sha256") not in (None, packing_sha):
+        raise lio.InputFileError(
+            f"--lattice {args.lattice}: made from another packing than {args.packing} "
+            "(its input_sha256 differs)"
+        )
+    lattice = llat.from_dataset(ds)
+    net = dem.network(lattice)
+
+    def progress(increment: int, steps: int, ratio: float) -> None:
+        elapsed = time.perf_counter() - start
+        log.info("dem: increment %d/%d, %d steps, unbalanced-force ratio %.2e, %.1f s",
+                 increment, params.increments, steps, ratio, elapsed)  # fmt: skip
+
+    name = Path(args.lattice).name
+    result = (
+        dem.relax(net, params, name, progress)
+        if params.method == "md"
+        else (dem.solve_static(net, params, name))
+    )
+    out_ds = dem.to_dataset(net, result, params)
+    out_ds.attrs.update(
+        input_file=Path(args.packing).name,
+        input_sha256=packing_sha,
+        lattice_file=name,
+        lattice_sha256=lio.sha256(args.lattice),
+        rho_m=ds.attrs["rho_m"],
+        nodes_per_diameter=ds.attrs.get("nodes_per_diameter", -1),
+    )
+    lio.write_output(out_ds, out, kind="dem",
+                     title=f"Cohesive discrete elements under uniaxial {params.loading}",
+                     command="dem")  # fmt: skip
+    log.info("dem: wrote %s: %s, %d contacts, E_eff %.5g, %d steps, ratio %.1e, %.1f s",
+             out, params.method, net.p.size, float(out_ds["effective_modulus"]), result.steps,
+             result.ratio, time.perf_counter() - start)  # fmt: skip
+
+
+def _cmd_compare(args: argparse.Namespace) -> None:
+    from lemsim import stats
+
+    out = lio.check_output_path(args.out)
+    run = lio.read(args.run, "run")
+    dem = lio.read(args.dem, "dem")
+    if run.attrs["loading"] != dem.attrs["loading"]:
+        raise ValueError(
+            f"{args.dem}: loading {dem.attrs['loading']!r} differs from the run's "
+            f"{run.attrs['loading']!r}"
+        )
+    ds = stats.compare_forces(
+        np.column_stack([run["contact_p"].values, run["contact_q"].values]),
+        run["f_n"].values, run["f_t"].values,
+        np.column_stack([dem["contact_p"].values, dem["contact_q"].values]),
+        dem["f_n"].values, dem["f_t"].values,
+    )  # fmt: skip
+    ds.attrs.update(
+        loading=run.attrs["loading"],
+        kp_over_km=run.attrs["kp_over_km"],
+        rho_m=run.attrs["rho_m"],
+        run_file=Path(args.run).name,
+        run_sha256=lio.sha256(args.run),
+        input_file=Path(args.dem).name,
+        input_sha256=lio.sha256(args.dem),
+    )
+    lio.write_output(ds, out, kind="comparison", title="Lattice against DEM contact forces",
+                     command="compare")  # fmt: skip
+    log.info("compare: wrote %s: %d pairs, KS f_n %.3f, f_t %.3f, f_t/f_n %.3f", out,
+             ds.attrs["n_shared_pairs"], float(ds["ks_f_n"]), float(ds["ks_f_t"]),
+             float(ds["ks_f_t_over_f_n"]))  # fmt: skip
+
+
 def _cmd_figure(args: argparse.Namespace) -> None:
     from lemsim import figures
 
     lio.check_output_path(args.out)
     if args.kind == "phases":
         fig = figures.phases_figure(lio.read(args.file, "lattice"))
+    elif args.kind == "forces":
+        fig = figures.force_comparison_figure(lio.read(args.file, "comparison"))
     figures.save(fig, args.out)
 
 
@@ -238,9 +318,46 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--out", required=True, help="output run netCDF file")
     solve.set_defaults(func=_cmd_solve)
 
+    dem = sub.add_parser(
+        "dem",
+        parents=[common],
+        help="cohesive discrete elements on the lattice's contact network",
+        description="Rigid bonded disks on exactly the pairs the lattice connects, loaded "
+        "like the lattice (MODEL.md §7).",
+    )
+    dem.add_argument("packing", help="packing netCDF file the lattice was made from")
+    dem.add_argument("--lattice", required=True, help="lattice netCDF file of that packing")
+    _add_dataclass_options(
+        dem,
+        DemParams,
+        choices={
+            "loading": ("tension", "compression"),
+            "platens": ("frictionless", "clamped"),
+            "method": ("md", "static"),
+        },
+    )
+    dem.add_argument("--out", required=True, help="output dem netCDF file")
+    dem.set_defaults(func=_cmd_dem)
+
+    cmp_ = sub.add_parser(
+        "compare",
+        parents=[common],
+        help="lattice against DEM contact forces: pdfs and KS distances",
+    )
+    cmp_.add_argument("run", help="run netCDF file (lemsim solve)")
+    cmp_.add_argument("dem", help="dem netCDF file (lemsim dem) of the same sample and loading")
+    cmp_.add_argument("--out", required=True, help="output comparison netCDF file")
+    cmp_.set_defaults(func=_cmd_compare)
+
     fig = sub.add_parser("figure", parents=[common], help="draw a figure")
-    fig.add_argument("kind", choices=["phases"], help="phases: quick look at a lattice")
-    fig.add_argument("file", help="input netCDF file (a lattice for 'phases')")
+    fig.add_argument(
+        "kind",
+        choices=["phases", "forces"],
+        help="phases: quick look at a lattice; forces: lattice against DEM (paper Fig. 6)",
+    )
+    fig.add_argument(
+        "file", help="input netCDF file (a lattice for 'phases', a comparison for 'forces')"
+    )
     fig.add_argument("--out", required=True, help="output image (.png or .pdf)")
     fig.set_defaults(func=_cmd_figure)
 

@@ -95,6 +95,40 @@ def phases_figure(ds: xr.Dataset) -> plt.Figure:
     return fig
 
 
+def force_comparison_figure(ds: xr.Dataset) -> plt.Figure:
+    """Lattice against DEM contact forces in the style of the paper's Fig. 6.
+
+    Three log-linear panels: (a) pdf of f_n / <f_n>, (b) f_t / <f_n>, (c) |f_t| / f_n, each
+    with both methods and the Kolmogorov-Smirnov distance between them.
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), constrained_layout=True)
+    panels = (
+        ("f_n", r"$f_n/\langle f_n\rangle$", "(a)"),
+        ("f_t", r"$f_t/\langle f_n\rangle$", "(b)"),
+        ("f_t_over_f_n", r"$|f_t|/f_n$", "(c)"),
+    )
+    style = {"lattice": ("o-", "C0", "lattice (LEM)"), "dem": ("s--", "C3", "discrete elements")}
+    for ax, (name, label, tag) in zip(axes, panels, strict=True):
+        da = ds[f"pdf_{name}"]
+        x = da[f"bin_{name}"].values
+        for method in ("lattice", "dem"):
+            y = da.sel({"method": method}).values  # not sel(method=...): a keyword of sel
+            mark, colour, text = style[method]
+            ok = y > 0
+            ax.semilogy(x[ok], y[ok], mark, color=colour, ms=3, lw=1, label=text)
+        ax.set_xlabel(label)
+        ax.set_ylabel("pdf")
+        ax.set_title(f"{tag}  KS = {float(ds[f'ks_{name}']):.3f}", loc="left", fontsize=10)
+    axes[0].legend(frameon=False, fontsize=9)
+    fig.suptitle(
+        f"{ds.attrs.get('loading', '')}, {ds.attrs.get('n_shared_pairs', '')} pairs, "
+        f"rho_m = {float(ds.attrs.get('rho_m', np.nan)):.3f}, "
+        f"k_p/k_m = {ds.attrs.get('kp_over_km', '')}",
+        fontsize=10,
+    )
+    return fig
+
+
 def save(fig: plt.Figure, path: str | os.PathLike) -> None:
     """Save a figure atomically (format from the suffix) and close it."""
     with lio.atomic_path(path) as tmp:

@@ -42,6 +42,14 @@ REQUIRED = {
         ),
         ("spacing", "rho_m", "width", "height", "loading", "kp_over_km", "contact_law"),
     ),
+    "dem": (
+        ("contact_p", "contact_q", "f_n", "f_t", "macro_stress_yy", "macro_strain_yy"),
+        ("loading", "k_n", "method"),
+    ),
+    "comparison": (
+        ("pdf_f_n", "pdf_f_t", "pdf_f_t_over_f_n", "ks_f_n", "ks_f_t", "ks_f_t_over_f_n"),
+        ("loading", "n_shared_pairs"),
+    ),
 }  # fmt: skip
 
 

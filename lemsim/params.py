@@ -316,3 +316,101 @@ class SolveParams:
             f.name: "default" if getattr(self, f.name) is None else getattr(self, f.name)
             for f in fields(self)
         }
+
+
+@dataclass(frozen=True)
+class DemParams:
+    """Parameters of the cohesive discrete-element model (MODEL.md §7).
+
+    Forces in units of k_n times a mean diameter.
+
+    Parameters
+    ----------
+    loading
+        ``"tension"`` or ``"compression"``.
+    k_n
+        Normal contact stiffness, > 0.
+    k_t
+        Tangential contact stiffness; None for k_n.
+    friction
+        Coulomb coefficient mu in ``|f_t| <= mu f_n + c_t``, >= 0.
+    cohesion
+        c_t, tangential cohesion of a bonded contact; None for no limit (nothing slides
+        while bonded, the default: the comparison is then elastic like the lattice).
+    tensile_strength
+        Tension at which a bond breaks for good; None for unbreakable bonds.
+    strain
+        Magnitude of the imposed strain, > 0.
+    platens
+        ``"frictionless"`` or ``"clamped"`` (as for the lattice).
+    method
+        ``"md"`` (damped explicit dynamics, quasi-static increments) or ``"static"``
+        (one sparse solve, valid while nothing slides or breaks).
+    force_tolerance
+        Equilibrium of the dynamics: largest net force (or torque over radius) on a free
+        dof over the mean |f_n|.
+    max_steps
+        Cap on the dynamics steps of one increment; exceeding it raises.
+    increments
+        Steps of the platen displacement, each relaxed to equilibrium.
+    """
+
+    loading: str = "compression"
+    k_n: float = 1.0
+    k_t: float | None = None
+    friction: float = 0.4
+    cohesion: float | None = None
+    tensile_strength: float | None = None
+    strain: float = 1e-3
+    platens: str = "frictionless"
+    method: str = "md"
+    force_tolerance: float = 1e-6
+    max_steps: int = 2_000_000
+    increments: int = 1
+
+    def __post_init__(self) -> None:
+        choices = {
+            "loading": ("tension", "compression"),
+            "platens": ("frictionless", "clamped"),
+            "method": ("md", "static"),
+        }
+        for name, allowed in choices.items():
+            value = getattr(self, name)
+            _require(value in allowed, name, " or ".join(allowed), value)
+        for name in ("k_n", "strain", "force_tolerance"):
+            value = getattr(self, name)
+            _require(_is_real(value) and value > 0.0, name, "a number > 0", value)
+        _require(_is_real(self.friction) and self.friction >= 0.0, "friction",
+                 "a number >= 0", self.friction)  # fmt: skip
+        for name in ("k_t", "cohesion", "tensile_strength"):
+            value = getattr(self, name)
+            lower_ok = value is None or (_is_real(value) and value > 0.0)
+            if name == "cohesion":
+                lower_ok = value is None or (_is_real(value) and value >= 0.0)
+            _require(lower_ok, name, "a positive number or None", value)
+        for name in ("max_steps", "increments"):
+            value = getattr(self, name)
+            _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                     name, "an integer >= 1", value)  # fmt: skip
+
+    @property
+    def k_t_value(self) -> float:
+        """Tangential stiffness (k_n when not given)."""
+        return self.k_n if self.k_t is None else self.k_t
+
+    @property
+    def cohesion_value(self) -> float:
+        """c_t, infinite when not given."""
+        return math.inf if self.cohesion is None else self.cohesion
+
+    @property
+    def strength_value(self) -> float:
+        """Tensile strength, infinite when not given."""
+        return math.inf if self.tensile_strength is None else self.tensile_strength
+
+    def as_attrs(self) -> dict[str, int | float | str]:
+        """The parameters as netCDF global attributes (None written as 'none')."""
+        return {
+            f.name: "none" if getattr(self, f.name) is None else getattr(self, f.name)
+            for f in fields(self)
+        }

@@ -283,3 +283,71 @@ def test_solve_rejects_an_unknown_loading(lattice_file, tmp_path):
     )  # fmt: skip
     assert proc.returncode == 2 and "--loading" in proc.stderr and "shear" in proc.stderr
     assert not (tmp_path / "x.nc").exists()
+
+
+def test_dem_and_compare_write_files_of_the_data_contract(tmp_path, packing_file, lattice_file):
+    run_ = tmp_path / "run.nc"
+    out = tmp_path / "dem.nc"
+    cmp_ = tmp_path / "cmp.nc"
+    png = tmp_path / "forces.png"
+    assert main(["solve", "-q", str(lattice_file), "--out", str(run_)]) == 0
+    argv = ["dem", "-q", str(packing_file), "--lattice", str(lattice_file), "--out", str(out)]
+    assert main(argv) == 0
+    again = tmp_path / "again.nc"
+    assert main([*argv[:-1], str(again)]) == 0
+    assert out.read_bytes() == again.read_bytes()
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["lemsim_kind"] == "dem" and ds.attrs["method"] == "md"
+        assert float(ds["unbalanced_force_ratio"]) <= 1e-6
+        assert ds.sizes["contact"] > 0 and ds.sizes["report"] >= 1
+        for name in ("f_n", "f_t", "u_x", "theta", "macro_stress_yy", "effective_modulus"):
+            assert "units" in ds[name].attrs and "long_name" in ds[name].attrs, name
+    assert main(["compare", "-q", str(run_), str(out), "--out", str(cmp_)]) == 0
+    with xr.open_dataset(cmp_) as ds:
+        for name in ("f_n", "f_t", "f_t_over_f_n"):
+            pdf = ds[f"pdf_{name}"]
+            width = np.diff(pdf[f"bin_{name}"].values).mean()
+            assert np.all(pdf.sum(f"bin_{name}").values * width <= 1 + 1e-9)
+            assert 0 <= float(ds[f"ks_{name}"]) <= 1
+    assert main(["figure", "forces", str(cmp_), "--out", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    ("case", "expect"),
+    [
+        ("other-packing", "made from another packing"),
+        ("lattice-as-packing", "expected a packing file"),
+        ("bad-k-n", "k_n: expected a number > 0"),
+        ("bad-friction", "friction"),
+        ("bad-increments", "increments"),
+        ("compare-loadings", "differs from the run's"),
+    ],
+)
+def test_dem_bad_inputs(tmp_path, capsys, packing_file, lattice_file, case, expect):
+    out = tmp_path / "out.nc"
+    base = ["dem", "-q", str(packing_file), "--lattice", str(lattice_file)]
+    if case == "other-packing":
+        other = tmp_path / "other.nc"
+        assert main(["pack", "-q", "--n-particles", "60", "--seed", "9", "--out", str(other)]) == 0
+        argv = ["dem", "-q", str(other), "--lattice", str(lattice_file)]
+    elif case == "lattice-as-packing":
+        argv = ["dem", "-q", str(lattice_file), "--lattice", str(lattice_file)]
+    elif case == "bad-k-n":
+        argv = [*base, "--k-n", "-1"]
+    elif case == "bad-friction":
+        argv = [*base, "--friction", "-0.1"]
+    elif case == "bad-increments":
+        argv = [*base, "--increments", "0"]
+    else:
+        run_, dem_ = tmp_path / "r.nc", tmp_path / "d.nc"
+        assert main(["solve", "-q", str(lattice_file), "--loading", "tension",
+                     "--out", str(run_)]) == 0  # fmt: skip
+        assert main([*base, "--method", "static", "--out", str(dem_)]) == 0
+        argv = ["compare", "-q", str(run_), str(dem_)]
+    before = set(tmp_path.iterdir())
+    rc = main([*argv, "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert expect in err and len(err.splitlines()) == 1
+    assert set(tmp_path.iterdir()) == before

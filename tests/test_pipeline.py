@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 import yaml
 
-from lemsim.params import PackingParams, SolveParams
+from lemsim.params import DemParams, PackingParams, SolveParams
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
@@ -56,6 +56,21 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
                             assert float(ds["solver_residual"]) <= ds.attrs["tolerance"]
                             sign = 1 if loading == "tension" else -1
                             assert sign * float(ds["macro_stress_yy"]) > 0
+    dem_sample = cfg["packing"]["samples"]["dem"]
+    grid = cfg["lattice"]["dem"]
+    for seed in dem_sample["seeds"]:
+        for rho in grid["rho_m"]:
+            stem = f"n{dem_sample['n_particles']}_s{seed}/nd{grid['nodes_per_diameter']}_rho_m{rho}"
+            for loading in cfg["solve"]["loadings"]:
+                with xr.open_dataset(tmp_path / f"results/dem/{stem}/{loading}.nc") as ds:
+                    assert ds.attrs["lemsim_kind"] == "dem" and ds.attrs["loading"] == loading
+                    assert float(ds["unbalanced_force_ratio"]) <= cfg["dem"]["force_tolerance"]
+                for kp in cfg["solve"]["dem"]["kp_over_km"]:
+                    name = f"{stem}/{loading}_kp{kp:g}"
+                    with xr.open_dataset(tmp_path / f"results/dem/{name}_comparison.nc") as ds:
+                        assert ds.attrs["n_shared_pairs"] > 100
+                        assert 0 <= float(ds["ks_f_n"]) < 0.5
+                    assert (tmp_path / f"results/figures/forces/{name}.png").stat().st_size > 0
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -81,6 +96,11 @@ def test_full_grid_plans(tmp_path):
     assert f"pack {n_pack}" in out
     assert f"discretize {n_lat}" in out and f"phases_figure {n_lat}" in out
     assert f"solve {n_run}" in out
+    dem = samples["dem"]
+    n_dem = len(dem["seeds"]) * len(cfg["lattice"]["dem"]["rho_m"]) * len(cfg["solve"]["loadings"])
+    n_cmp = n_dem * len(cfg["solve"]["dem"]["kp_over_km"])
+    assert f"dem {n_dem}" in out and f"compare_forces {n_cmp}" in out
+    assert f"force_figure {n_cmp}" in out
 
 
 def test_lint_is_clean(tmp_path):
@@ -120,6 +140,11 @@ def test_lint_is_clean(tmp_path):
         ({"solve": {"contact_law": "sticky"}}, "contact_law"),
         ({"solve": {"solver": "cholmod"}}, "solver"),
         ({"solve": {"k_pp": 0}}, "k_pp"),
+        ({"dem": {"k_n": 0}}, "k_n"),
+        ({"dem": {"friction": -1}}, "friction"),
+        ({"dem": {"method": "implicit"}}, "method"),
+        ({"dem": {"increments": 0}}, "increments"),
+        ({"dem": {"kn": 1.0}}, "kn"),
     ],
 )
 def test_bad_config_stops_before_any_job(tmp_path, config, key):
@@ -136,6 +161,7 @@ def test_bad_config_stops_before_any_job(tmp_path, config, key):
     [
         ("packing", PackingParams, {"samples"}),
         ("solve", SolveParams, {"loadings", "stress", "dem"}),
+        ("dem", DemParams, set()),
     ],
 )
 def test_schema_defaults_agree_with_the_parameter_dataclass(section, cls, grid_keys):

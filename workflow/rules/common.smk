@@ -1,8 +1,10 @@
 """Grid, paths and config checks shared by the rules."""
 
+import dataclasses
+
 from snakemake.exceptions import WorkflowError
 
-from lemsim.params import LatticeParams, PackingParams, SolveParams
+from lemsim.params import DemParams, LatticeParams, PackingParams, SolveParams
 
 STUDIES = ("stress", "dem")
 
@@ -40,9 +42,36 @@ def check_config():
                     solve_params(loading, kp)
                 except ValueError as exc:
                     raise WorkflowError(f"config solve: {exc}") from None
+    for loading in config["solve"]["loadings"]:
+        try:
+            dem_params(loading)
+        except ValueError as exc:
+            raise WorkflowError(f"config dem: {exc}") from None
 
 
 SOLVE_KEYS = ("strain", "contact_law", "platens", "solver", "k_pm", "k_pp")
+DEM_KEYS = (
+    "k_n", "k_t", "friction", "cohesion", "tensile_strength", "method", "force_tolerance",
+    "max_steps", "increments",
+)
+
+
+def dem_params(loading):
+    """Validated DEM parameters of one run, from the config (strain and platens: solve's)."""
+    given = {k: config["dem"][k] for k in DEM_KEYS if config["dem"].get(k) is not None}
+    for k in ("strain", "platens"):
+        if config["solve"].get(k) is not None:
+            given[k] = config["solve"][k]
+    return DemParams(loading=loading, **given)
+
+
+def dem_options(wildcards):
+    """The config's DEM settings as lemsim dem options."""
+    return " ".join(
+        f"--{k.replace('_', '-')} {v}"
+        for k, v in dataclasses.asdict(dem_params(wildcards.loading)).items()
+        if k != "loading" and v is not None
+    )
 
 
 def solve_params(loading, kp_over_km):
@@ -103,6 +132,25 @@ def run_files(pattern="results/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{
             kp=[fmt(k) for k in config["solve"][study]["kp_over_km"]],
         )
     return sorted(set(files))
+
+
+def dem_files(pattern):
+    """Every DEM-comparison output: each dem-study lattice x loading (x k_p / k_m)."""
+    sample = config["packing"]["samples"]["dem"]
+    grid = config["lattice"]["dem"]
+    return sorted(
+        set(
+            expand(
+                pattern,
+                n=sample["n_particles"],
+                seed=sample["seeds"],
+                nd=grid["nodes_per_diameter"],
+                rho=[fmt(r) for r in grid["rho_m"]],
+                loading=config["solve"]["loadings"],
+                kp=[fmt(k) for k in config["solve"]["dem"]["kp_over_km"]],
+            )
+        )
+    )
 
 
 check_config()

@@ -120,6 +120,58 @@ properties:
         description: Stiffness ratios for the DEM-comparison lattices.
         $ref: "#/$defs/stiffness_set"
         default: {kp_over_km: [25]}
+  dem:
+    description: >
+      Cohesive discrete elements on the DEM-comparison lattices (MODEL.md §7), one run per
+      loading, compared with the lattice runs of solve.dem.kp_over_km.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      k_n:
+        description: Normal contact stiffness.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      k_t:
+        description: Tangential contact stiffness; null for k_n.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      friction:
+        description: Coulomb coefficient mu in |f_t| <= mu f_n + c_t.
+        type: number
+        minimum: 0
+        default: 0.4
+      cohesion:
+        description: Tangential cohesion c_t of a bonded contact; null for no limit (nothing slides while bonded).
+        type: [number, "null"]
+        minimum: 0
+        default: null
+      tensile_strength:
+        description: Tension at which a bond breaks; null for unbreakable bonds.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      method:
+        description: md (damped explicit dynamics) or static (one sparse solve, valid while nothing slides).
+        enum: [md, static]
+        default: md
+      force_tolerance:
+        description: Equilibrium, largest net force on a free dof over the mean |f_n|.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-6
+      max_steps:
+        description: Cap on the dynamics steps of one increment.
+        type: integer
+        minimum: 1
+        default: 2000000
+      increments:
+        description: Steps of the platen displacement, each relaxed to equilibrium.
+        type: integer
+        minimum: 1
+        default: 1
 $defs:
   stiffness_set:
     type: object
