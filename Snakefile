@@ -16,6 +16,7 @@ include: "workflow/rules/packing.smk"
 include: "workflow/rules/lattice.smk"
 include: "workflow/rules/solve.smk"
 include: "workflow/rules/dem.smk"
+include: "workflow/rules/study.smk"
 
 
 rule all:
@@ -27,6 +28,8 @@ rule all:
         run_files(),
         dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
         dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
+        "results/study.nc",
+        figure_files(),
 
 
 rule packings:
@@ -49,3 +52,49 @@ rule dem_comparison:
     input:
         dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
         dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
+
+
+rule study:
+    input:
+        "results/study.nc",
+
+
+rule figures:
+    input:
+        figure_files(),
+
+
+rule fig1:
+    input:
+        "results/figures/fig1.png",
+        "results/figures/fig1.pdf",
+
+
+rule fig2:
+    input:
+        "results/figures/fig2.png",
+        "results/figures/fig2.pdf",
+
+
+rule fig3:
+    input:
+        "results/figures/fig3.png",
+        "results/figures/fig3.pdf",
+
+
+rule fig4:
+    input:
+        "results/figures/fig4.png",
+        "results/figures/fig4.pdf",
+
+
+rule fig5:
+    input:
+        "results/figures/fig5.png",
+        "results/figures/fig5.pdf",
+
+
+rule fig6:
+    input:
+        "results/figures/fig6.png",
+        "results/figures/fig6.pdf",

@@ -34,3 +34,5 @@ dem:
   method: md
   force_tolerance: 1.0e-6
   increments: 1
+study:
+  sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}

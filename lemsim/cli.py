@@ -238,15 +238,53 @@ def _cmd_compare(args: argparse.Namespace) -> None:
              float(ds["ks_f_t_over_f_n"]))  # fmt: skip
 
 
+def _cmd_summarize(args: argparse.Namespace) -> None:
+    from lemsim import study
+
+    out = lio.check_output_path(args.out)
+    run = lio.read(args.run, "run")
+    edges = study.sigma_bins(*args.sigma_yy_bins[:2], int(args.sigma_yy_bins[2]))
+    for key in ("packing_seed", "rho_m_requested"):
+        if key not in run.attrs:
+            raise lio.InputFileError(f"{args.run}: run file lacks the attribute {key!r}")
+    ds = study.summarize(run, int(run.attrs["packing_seed"]), str(run.attrs["rho_m_requested"]),
+                         edges)  # fmt: skip
+    ds.attrs.update(input_file=Path(args.run).name, input_sha256=lio.sha256(args.run))
+    lio.write_output(ds, out, kind="summary", title="Summary of one lattice run",
+                     command="summarize")  # fmt: skip
+
+
+def _cmd_aggregate(args: argparse.Namespace) -> None:
+    from lemsim import study
+
+    out = lio.check_output_path(args.out)
+    summaries = [lio.read(f, "summary") for f in args.summaries]
+    comparisons = [lio.read(f, "comparison") for f in args.comparison]
+    for ds in summaries:
+        ds.attrs = {}
+    ds = study.aggregate(summaries, comparisons)
+    ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons))
+    lio.write_output(ds, out, kind="study",
+                     title="Study: stress and force distributions over the parameter grid",
+                     command="aggregate")  # fmt: skip
+    log.info("aggregate: wrote %s: %s", out, dict(ds.sizes))
+
+
 def _cmd_figure(args: argparse.Namespace) -> None:
     from lemsim import figures
 
-    lio.check_output_path(args.out)
+    outs = [lio.check_output_path(o) for o in args.out]
     if args.kind == "phases":
         fig = figures.phases_figure(lio.read(args.file, "lattice"))
     elif args.kind == "forces":
         fig = figures.force_comparison_figure(lio.read(args.file, "comparison"))
-    figures.save(fig, args.out)
+    else:
+        study = lio.read(args.file, "study")
+        if args.kind in figures.NEEDS_RUN and args.run is None:
+            raise ValueError(f"figure {args.kind}: --run RUN (the run file to map) is required")
+        run = lio.read(args.run, "run") if args.run else None
+        fig = figures.FIGURES[args.kind](study, run)
+    figures.save(fig, *outs)
 
 
 def _cmd_info(args: argparse.Namespace) -> None:
@@ -349,16 +387,45 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", required=True, help="output comparison netCDF file")
     cmp_.set_defaults(func=_cmd_compare)
 
+    summ = sub.add_parser("summarize", parents=[common],
+                          help="pdfs, moments and moduli of one run, for the study")  # fmt: skip
+    summ.add_argument("run", help="run netCDF file (lemsim solve)")
+    summ.add_argument(
+        "--sigma-yy-bins",
+        nargs=3,
+        type=float,
+        default=[-2.0, 8.0, 100],
+        metavar=("LO", "HI", "N"),
+        help="bins of sigma_yy / sigma_bar (default: -2 8 100)",
+    )
+    summ.add_argument("--out", required=True, help="output summary netCDF file")
+    summ.set_defaults(func=_cmd_summarize)
+
+    agg = sub.add_parser(
+        "aggregate", parents=[common], help="combine run summaries and comparisons into study.nc"
+    )
+    agg.add_argument("summaries", nargs="+", help="summary files (lemsim summarize)")
+    agg.add_argument("--comparison", nargs="*", default=[],
+                     help="force comparison files (lemsim compare)")  # fmt: skip
+    agg.add_argument("--out", required=True, help="output study netCDF file")
+    agg.set_defaults(func=_cmd_aggregate)
+
     fig = sub.add_parser("figure", parents=[common], help="draw a figure")
     fig.add_argument(
         "kind",
-        choices=["phases", "forces"],
-        help="phases: quick look at a lattice; forces: lattice against DEM (paper Fig. 6)",
+        choices=["phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6"],
+        help="phases: quick look at a lattice; forces: lattice against DEM; fig1-fig6: the "
+        "paper's figures from study.nc",
     )
     fig.add_argument(
-        "file", help="input netCDF file (a lattice for 'phases', a comparison for 'forces')"
+        "file",
+        help="input netCDF file (a lattice for phases, a comparison for forces, study.nc for "
+        "fig1-fig6)",
     )
-    fig.add_argument("--out", required=True, help="output image (.png or .pdf)")
+    fig.add_argument("--run", help="run file drawn by the maps (fig1, fig2, fig3)")
+    fig.add_argument(
+        "--out", required=True, nargs="+", help="output images (.png, .pdf: one per format)"
+    )
     fig.set_defaults(func=_cmd_figure)
 
     info = sub.add_parser(

@@ -120,17 +120,216 @@ def force_comparison_figure(ds: xr.Dataset) -> plt.Figure:
         ax.set_ylabel("pdf")
         ax.set_title(f"{tag}  KS = {float(ds[f'ks_{name}']):.3f}", loc="left", fontsize=10)
     axes[0].legend(frameon=False, fontsize=9)
-    fig.suptitle(
-        f"{ds.attrs.get('loading', '')}, {ds.attrs.get('n_shared_pairs', '')} pairs, "
-        f"rho_m = {float(ds.attrs.get('rho_m', np.nan)):.3f}, "
-        f"k_p/k_m = {ds.attrs.get('kp_over_km', '')}",
-        fontsize=10,
-    )
+    title = f"{ds.attrs.get('loading', '')}, {ds.attrs.get('n_shared_pairs', '')} pairs"
+    if "rho_m" in ds.attrs:
+        title += f", rho_m = {float(ds.attrs['rho_m']):.3f}, k_p/k_m = {ds.attrs['kp_over_km']}"
+    fig.suptitle(title, fontsize=10)
     return fig
 
 
-def save(fig: plt.Figure, path: str | os.PathLike) -> None:
-    """Save a figure atomically (format from the suffix) and close it."""
-    with lio.atomic_path(path) as tmp:
-        fig.savefig(tmp, format=os.path.splitext(str(path))[1].lstrip(".") or "png")
+def save(fig: plt.Figure, *paths: str | os.PathLike) -> None:
+    """Save a figure atomically to each path (format from the suffix), then close it.
+
+    PDFs carry no creation date, so that the same inputs give the same bytes.
+    """
+    for path in paths:
+        fmt = os.path.splitext(str(path))[1].lstrip(".") or "png"
+        meta = {"CreationDate": None} if fmt == "pdf" else None
+        with lio.atomic_path(path) as tmp:
+            fig.savefig(tmp, format=fmt, metadata=meta)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------
+# The paper's figures (MODEL.md §8), from results/study.nc and, for the maps, one run.
+# Pdfs are the means over the seeds, with the seeds' standard deviation as error bars.
+# ---------------------------------------------------------------------------------------
+
+#: Weak / intermediate / strong bounds of sigma_yy / sigma_bar in the three-colour map.
+WEAK_BELOW, STRONG_ABOVE = 0.5, 2.0
+SIGMA_LABEL = r"$\sigma_{yy}/\bar\sigma_{yy}$"
+
+
+def _rho_choices(study: xr.Dataset, count: int = 3) -> list[str]:
+    """Up to ``count`` matrix fractions: the thinnest, the one nearest 0.12, filled pores."""
+    labels = list(study["rho_m"].values)
+    numeric = [float(r) for r in labels if r != "max"]
+    picks = [labels[0]]
+    if numeric:
+        mid = min((r for r in labels if r != "max"), key=lambda r: abs(float(r) - 0.12))
+        picks.append(mid)
+    if "max" in labels:
+        picks.append("max")
+    out = list(dict.fromkeys(picks))
+    for r in labels:  # fill up when the grid has few values
+        if len(out) >= count:
+            break
+        if r not in out:
+            out.append(r)
+    return sorted(out[:count], key=lambda r: np.inf if r == "max" else float(r))
+
+
+def _map_kp(study: xr.Dataset) -> float:
+    kps = study["kp_over_km"].values
+    return 25.0 if 25.0 in kps else float(kps.max())
+
+
+def _pdf_curve(ax: plt.Axes, da: xr.DataArray, label: str, style: str, colour: str) -> None:
+    mean = da.mean("seed")
+    err = da.std("seed") if da.sizes["seed"] > 1 else None
+    x = mean["bin_sigma_yy"].values
+    y = mean.values
+    ok = y > 0
+    ax.errorbar(x[ok], y[ok], yerr=None if err is None else err.values[ok], fmt=style,
+                color=colour, ms=2.5, lw=1, elinewidth=0.5, capsize=0, label=label)  # fmt: skip
+    ax.set_yscale("log")
+    ax.set_xlabel(SIGMA_LABEL)
+    ax.set_ylabel("pdf")
+
+
+def _sigma_map(run: xr.Dataset) -> tuple[np.ndarray, tuple, np.ndarray]:
+    sigma = run["sigma_yy"].values
+    ratio = sigma / sigma.mean()
+    ratio = np.where(run["node_phase"].values == 0, np.nan, ratio)
+    image, extent = cell_image(run["node_x"].values, run["node_y"].values, ratio,
+                               float(run.attrs["spacing"]))  # fmt: skip
+    return image, extent, ratio
+
+
+def _outlines(ax: plt.Axes, run: xr.Dataset, colour: str = "#555555") -> None:
+    circles = [
+        Circle((cx, cy), r)
+        for cx, cy, r in zip(
+            run["particle_x"].values,
+            run["particle_y"].values,
+            run["particle_radius"].values,
+            strict=True,
+        )  # fmt: skip
+    ]
+    ax.add_collection(PatchCollection(circles, facecolor="none", edgecolor=colour,
+                                      linewidth=0.25))  # fmt: skip
+
+
+def _frame(ax: plt.Axes, run: xr.Dataset) -> None:
+    ax.set_xlim(0, float(run.attrs["width"]))
+    ax.set_ylim(0, float(run.attrs["height"]))
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x/\bar d$")
+    ax.set_ylabel(r"$y/\bar d$")
+
+
+def _run_title(run: xr.Dataset) -> str:
+    return (f"{run.attrs['loading']}, $\\rho^m$ = {float(run.attrs['rho_m']):.3f}, "
+            f"$k^p/k^m$ = {float(run.attrs['kp_over_km']):g}")  # fmt: skip
+
+
+def fig1(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
+    """Fig. 1: map of sigma_yy / sigma_bar on the hexagonal cells (voids white)."""
+    image, extent, _ = _sigma_map(run)
+    w, h = float(run.attrs["width"]), float(run.attrs["height"])
+    fig, ax = plt.subplots(figsize=(7.0, 6.2 * h / w + 0.6), dpi=150, layout="constrained")
+    cmap = plt.get_cmap("inferno_r").copy()
+    cmap.set_bad("white")
+    im = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=3.0,
+                   interpolation="nearest")  # fmt: skip
+    fig.colorbar(im, ax=ax, shrink=0.8, label=SIGMA_LABEL)
+    _frame(ax, run)
+    ax.set_title(f"Vertical node stress, {_run_title(run)}", fontsize=9)
+    return fig
+
+
+def fig2(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
+    """Fig. 2: inter-particle force network from the bridges, widths proportional to |f_n|."""
+    px, py = run["particle_x"].values, run["particle_y"].values
+    p, q = run["contact_p"].values, run["contact_q"].values
+    fn = run["f_n"].values
+    w, h = float(run.attrs["width"]), float(run.attrs["height"])
+    fig, ax = plt.subplots(figsize=(7.0, 7.0 * h / w), dpi=150, layout="constrained")
+    _outlines(ax, run, "#bbbbbb")
+    segs = np.stack([np.column_stack([px[p], py[p]]), np.column_stack([px[q], py[q]])], axis=1)
+    width = 3.0 * np.abs(fn) / np.abs(fn).max()
+    for sel, colour, label in ((fn > 0, "black", "compression"), (fn <= 0, "#c0392b", "tension")):
+        ax.add_collection(LineCollection(segs[sel], colors=colour, linewidths=width[sel],
+                                         label=label))  # fmt: skip
+    _frame(ax, run)
+    ax.legend(loc="upper right", fontsize=8, frameon=True)
+    ax.set_title(f"Normal forces $f_n$ between particles, {_run_title(run)}", fontsize=9)
+    return fig
+
+
+def fig3(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
+    """Fig. 3: (a) pdfs in tension and compression; (b) three-colour stress map.
+
+    (a) is at the thinnest bridges; (b) shows the map run's weak, intermediate and strong
+    stresses.
+    """
+    rho = _rho_choices(study)[0]
+    kp = _map_kp(study)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5), dpi=150, layout="constrained")
+    for loading, style, colour in (("tension", "o-", "C0"), ("compression", "s-", "C3")):
+        da = study["pdf_sigma_yy"].sel(rho_m=rho, kp_over_km=kp, loading=loading,
+                                       node_class="all")  # fmt: skip
+        _pdf_curve(a, da, loading, style, colour)
+    a.legend(frameon=False)
+    a.set_title(f"(a) $\\rho^m$ = {rho}, $k^p/k^m$ = {kp:g}", loc="left", fontsize=10)
+    image, extent, _ = _sigma_map(run)
+    classes = np.where(np.isnan(image), np.nan,
+                       np.digitize(image, [WEAK_BELOW, STRONG_ABOVE]).astype(float))  # fmt: skip
+    cmap = ListedColormap(["#3b7dd8", "#f2c14e", "#c0392b"])
+    cmap.set_bad("white")
+    b.imshow(classes, origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=2.5,
+             interpolation="nearest")  # fmt: skip
+    _frame(b, run)
+    b.set_title(f"(b) weak (< {WEAK_BELOW}), intermediate, strong (> {STRONG_ABOVE}) "
+                f"{SIGMA_LABEL}; {run.attrs['loading']}", loc="left", fontsize=9)  # fmt: skip
+    return fig
+
+
+def _two_loadings(study: xr.Dataset, key: str, values: list, fixed: dict, fmt) -> plt.Figure:
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), dpi=150, layout="constrained")
+    for ax, loading, tag in zip(axes, ("tension", "compression"), ("(a)", "(b)"), strict=True):
+        for k, value in enumerate(values):
+            da = study["pdf_sigma_yy"].sel({key: value, "loading": loading, "node_class": "all",
+                                            **fixed})  # fmt: skip
+            _pdf_curve(ax, da, fmt(value), "os^v"[k % 4] + "-", f"C{k}")
+        ax.legend(frameon=False)
+        ax.set_title(f"{tag} {loading}", loc="left", fontsize=10)
+    return fig
+
+
+def fig4(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
+    """Fig. 4: pdfs for three matrix fractions at k_p = 25 k_m, (a) tension, (b) compression."""
+    kp = _map_kp(study)
+    fig = _two_loadings(study, "rho_m", _rho_choices(study), {"kp_over_km": kp},
+                        lambda r: f"$\\rho^m$ = {r}")  # fmt: skip
+    fig.suptitle(f"$k^p/k^m$ = {kp:g}", fontsize=10)
+    return fig
+
+
+def fig5(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
+    """Fig. 5: pdfs for three k_p / k_m at rho_m = 0.12, (a) tension, (b) compression."""
+    labels = list(study["rho_m"].values)
+    numeric = [r for r in labels if r != "max"] or labels
+    rho = min(numeric, key=lambda r: abs(float(r) - 0.12)) if numeric != labels else labels[0]
+    kps = sorted(float(k) for k in study["kp_over_km"].values)[-3:]
+    fig = _two_loadings(study, "kp_over_km", kps, {"rho_m": rho},
+                        lambda k: f"$k^p/k^m$ = {k:g}")  # fmt: skip
+    fig.suptitle(f"$\\rho^m$ = {rho}", fontsize=10)
+    return fig
+
+
+def fig6(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
+    """Fig. 6: lattice against DEM pair forces, (a) f_n, (b) f_t, (c) |f_t|/f_n."""
+    loadings = list(study["comparison_loading"].values)
+    loading = "compression" if "compression" in loadings else loadings[0]
+    ds = study.sel(comparison_loading=loading)
+    cmp = xr.Dataset(
+        {k.removeprefix("comparison_"): ds[k] for k in ds.data_vars if k.startswith("comparison_")}
+    )
+    cmp.attrs.update(loading=loading, n_shared_pairs=int(cmp["n_shared_pairs"]))
+    return force_comparison_figure(cmp)
+
+
+FIGURES = {"fig1": fig1, "fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6}
+#: Figures that draw one run file as well as study.nc.
+NEEDS_RUN = ("fig1", "fig2", "fig3")

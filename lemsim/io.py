@@ -46,6 +46,8 @@ REQUIRED = {
         ("contact_p", "contact_q", "f_n", "f_t", "macro_stress_yy", "macro_strain_yy"),
         ("loading", "k_n", "method"),
     ),
+    "summary": (("pdf_sigma_yy", "moment_sigma_yy", "effective_modulus"), ()),
+    "study": (("pdf_sigma_yy", "moment_sigma_yy", "effective_modulus"), ()),
     "comparison": (
         ("pdf_f_n", "pdf_f_t", "pdf_f_t_over_f_n", "ks_f_n", "ks_f_t", "ks_f_t_over_f_n"),
         ("loading", "n_shared_pairs"),
@@ -96,6 +98,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
+    # mkstemp creates the file for its owner only; outputs get the usual mode (umask).
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
     try:
         yield tmp
         os.replace(tmp, path)

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import xarray as xr
 import yaml
@@ -71,9 +72,68 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
                         assert ds.attrs["n_shared_pairs"] > 100
                         assert 0 <= float(ds["ks_f_n"]) < 0.5
                     assert (tmp_path / f"results/figures/forces/{name}.png").stat().st_size > 0
+    for fig in range(1, 7):
+        for ext in ("png", "pdf"):
+            assert (tmp_path / f"results/figures/fig{fig}.{ext}").stat().st_size > 1000
+    _check_study(tmp_path, cfg)
+    report = snakemake(tmp_path, "--configfile", str(ROOT / "config/ci.yaml"),
+                       "--report", str(tmp_path / "report.html"))  # fmt: skip
+    assert report.returncode == 0, report.stderr[-2000:]
+    html = (tmp_path / "report.html").read_text(errors="ignore")
+    assert "Figures" in html and "fig6.png" in html
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
+    # One more k_p / k_m: only the new solves and what reads them are planned.
+    more = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
+    more["solve"]["stress"]["kp_over_km"].append(5)
+    (tmp_path / "more.yaml").write_text(yaml.safe_dump(more))
+    plan = snakemake(tmp_path, "-n", "--configfile", str(tmp_path / "more.yaml"))
+    assert plan.returncode == 0, plan.stderr[-2000:]
+    text = " ".join((plan.stdout + plan.stderr).split())
+    stress = cfg["packing"]["samples"]["stress"]
+    new = (
+        len(stress["seeds"])
+        * len(cfg["lattice"]["stress"]["rho_m"])
+        * len(cfg["solve"]["loadings"])
+    )
+    assert f"solve {new}" in text and f"summarize {new}" in text
+    assert "aggregate 1" in text and "figure 6" in text
+    for rule in ("pack ", "discretize ", "dem ", "compare_forces "):
+        assert f" {rule}" not in text.split("Job stats:")[-1].split("Reasons:")[0], rule
+
+
+def _check_study(workdir, cfg):
+    """study.nc holds the grid and agrees with the run files it summarizes."""
+    with xr.open_dataset(workdir / "results/study.nc") as st:
+        stress = cfg["packing"]["samples"]["stress"]
+        grid = cfg["lattice"]["stress"]
+        assert st.attrs["lemsim_kind"] == "study"
+        assert list(st["rho_m"].values) == sorted(str(r) for r in grid["rho_m"])
+        assert sorted(st["kp_over_km"].values) == sorted(cfg["solve"]["stress"]["kp_over_km"])
+        assert sorted(st["loading"].values) == sorted(cfg["solve"]["loadings"])
+        assert list(st["seed"].values) == stress["seeds"]
+        width = np.diff(st["bin_sigma_yy"].values).mean()
+        integral = st["pdf_sigma_yy"].sel(node_class="all").sum("bin_sigma_yy") * width
+        assert np.all(np.abs(integral.values - 1) < 5e-3)  # a few nodes beyond the bins
+        for name in ("f_n", "f_t"):
+            w = np.diff(st[f"bin_{name}"].values).mean()
+            total = (st[f"pdf_{name}"].sum(f"bin_{name}") * w).values
+            assert np.all((total > 0.9) & (total <= 1 + 1e-9))
+        seed, rho = stress["seeds"][0], grid["rho_m"][0]
+        run = f"results/runs/n{stress['n_particles']}_s{seed}/"
+        run += f"nd{grid['nodes_per_diameter']}_rho_m{rho}/compression_kp25.nc"
+        with xr.open_dataset(workdir / run) as ds:
+            sigma = ds["sigma_yy"].values
+            solid = ds["node_phase"].values != 0
+            # The mean of sigma_yy / sigma_bar over all cells is 1, so over the solid ones:
+            expected = sigma.size / solid.sum()
+            modulus = float(ds["effective_modulus"])
+        cell = st.sel(rho_m=str(rho), kp_over_km=25.0, loading="compression", seed=seed)
+        mean = float(cell["moment_sigma_yy"].sel(node_class="all", moment="mean"))
+        assert mean == pytest.approx(expected, rel=1e-10)
+        assert float(cell["effective_modulus"]) == modulus
+        assert st["comparison_pdf_f_n"].sizes["method"] == 2
 
 
 def test_full_grid_plans(tmp_path):
@@ -101,6 +161,8 @@ def test_full_grid_plans(tmp_path):
     n_cmp = n_dem * len(cfg["solve"]["dem"]["kp_over_km"])
     assert f"dem {n_dem}" in out and f"compare_forces {n_cmp}" in out
     assert f"force_figure {n_cmp}" in out
+    n_stress = n_run - n_dem * len(cfg["solve"]["dem"]["kp_over_km"])
+    assert f"summarize {n_stress}" in out and "aggregate 1" in out and "figure 6" in out
 
 
 def test_lint_is_clean(tmp_path):

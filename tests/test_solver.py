@@ -287,3 +287,18 @@ def test_pair_forces_match_a_direct_sum_over_the_bonds_of_each_pair(lattice_80):
     lone = np.array([(p, q) not in bridged for p, q in zip(c.p, c.q, strict=True)])
     assert lone.any() and np.all(c.mismatch[lone] <= 1e-12 * np.abs(c.f_n).max())
     assert np.mean(c.f_n > 0) > 0.5  # compression positive
+
+
+def test_grain_on_one_platen_only_carries_no_stress(lattice_80):
+    lat = lattice_80
+    params = SolveParams(loading="tension")
+    k = params.class_stiffness()[lat.bond_class]
+    bottom_row = lat.node_particle[: lat.nx]
+    grain = np.bincount(bottom_row[bottom_row >= 0]).argmax()  # the widest on the platen
+    mine = lat.node_particle == grain
+    cut = mine[lat.bond_i] != mine[lat.bond_j]  # held by the bottom platen alone
+    sol = solve(lat, params, bond_stiffness=np.where(cut, 0.0, k))
+    assert mine[: lat.nx].any() and not sol.loaded[mine].any()
+    assert np.all(sol.bond_force[mine[lat.bond_i] | mine[lat.bond_j]] == 0.0)
+    assert np.all(sol.reaction[mine] == 0.0)
+    assert np.all(np.isfinite(sol.u)) and sol.residual <= params.tolerance

@@ -42,6 +42,9 @@ def check_config():
                     solve_params(loading, kp)
                 except ValueError as exc:
                     raise WorkflowError(f"config solve: {exc}") from None
+    bins = config["study"]["sigma_yy_bins"]
+    if not bins["hi"] > bins["lo"]:
+        raise WorkflowError(f"config study.sigma_yy_bins: expected lo < hi, got {bins}")
     for loading in config["solve"]["loadings"]:
         try:
             dem_params(loading)
@@ -151,6 +154,50 @@ def dem_files(pattern):
             )
         )
     )
+
+
+def stress_run_files(pattern):
+    """Every stress-study run (or per-run output): the grid of study.nc."""
+    sample = config["packing"]["samples"]["stress"]
+    grid = config["lattice"]["stress"]
+    return sorted(
+        expand(
+            pattern,
+            n=sample["n_particles"],
+            seed=sample["seeds"],
+            nd=grid["nodes_per_diameter"],
+            rho=[fmt(r) for r in grid["rho_m"]],
+            loading=config["solve"]["loadings"],
+            kp=[fmt(k) for k in config["solve"]["stress"]["kp_over_km"]],
+        )
+    )
+
+
+def map_run():
+    """The run the maps draw: first seed, thinnest bridges, compression, k_p/k_m = 25."""
+    sample = config["packing"]["samples"]["stress"]
+    grid = config["lattice"]["stress"]
+    rhos = sorted(grid["rho_m"], key=lambda r: float("inf") if r == "max" else float(r))
+    kps = config["solve"]["stress"]["kp_over_km"]
+    kp = 25 if 25 in kps else max(kps)
+    loading = "compression" if "compression" in config["solve"]["loadings"] else "tension"
+    return (
+        f"results/runs/n{sample['n_particles']}_s{sample['seeds'][0]}/"
+        f"nd{grid['nodes_per_diameter']}_rho_m{fmt(rhos[0])}/{loading}_kp{fmt(kp)}.nc"
+    )
+
+
+def sigma_bins_option(wildcards):
+    """The config's sigma_yy bins as the summarize option's three values."""
+    return "{lo} {hi} {count}".format(**config["study"]["sigma_yy_bins"])
+
+
+FIGS = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6")
+
+
+def figure_files():
+    """The six paper figures, PNG and PDF."""
+    return [f"results/figures/{fig}.{ext}" for fig in FIGS for ext in ("png", "pdf")]
 
 
 check_config()

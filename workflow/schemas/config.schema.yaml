@@ -172,6 +172,22 @@ properties:
         type: integer
         minimum: 1
         default: 1
+  study:
+    description: Aggregation of the stress-study runs into results/study.nc and the figures.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      sigma_yy_bins:
+        description: Fixed bins of sigma_yy / sigma_bar for every pdf (count equal bins on [lo, hi]).
+        type: object
+        additionalProperties: false
+        properties:
+          lo: {type: number, description: lower edge}
+          hi: {type: number, description: upper edge}
+          count: {type: integer, minimum: 2, description: number of bins}
+        required: [lo, hi, count]
+        default: {lo: -2.0, hi: 8.0, count: 100}
 $defs:
   stiffness_set:
     type: object

@@ -1,0 +1,121 @@
+"""Per-run summaries and the study dataset (``results/study.nc``).
+
+A summary holds, for one run, the pdfs of ``sigma_yy / sigma_bar`` on fixed bins over the
+non-void nodes and per node class, their moments, the pdfs of the pair forces, the effective
+modulus and the macroscopic stress, with length-1 grid dims ``rho_m`` (the requested value
+as a label: ``"0.02"``, ..., ``"max"``), ``kp_over_km``, ``loading`` and ``seed``, so that
+:func:`aggregate` is one ``xr.combine_by_coords``. The lattice-versus-DEM comparisons join
+as ``comparison_*`` variables with a ``loading`` dim.
+
+``sigma_bar`` is the lattice's mean stress, ``sum_i sigma^i_yy / N`` over every cell (void
+cells included), which the virial makes ``F_top L / (N V)``: the paper's "total stress of
+the lattice". It equals ``F_top / W`` up to the lattice's edge cells (``L W`` against
+``N V``, below 1 % here); the ratio is kept as ``sigma_bar_over_macro``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+from scipy import stats as sps
+
+from lemsim import stats as lstats
+from lemsim.stress import NODE_CLASSES
+
+#: Node classes of the sigma_yy pdfs: every non-void node, then each class.
+CLASSES = ("all", *NODE_CLASSES[1:])
+
+
+def sigma_bins(lo: float = -2.0, hi: float = 8.0, count: int = 100) -> np.ndarray:
+    """Bin edges of sigma_yy / sigma_bar (config ``study.sigma_yy_bins``)."""
+    if not (hi > lo and count >= 2):
+        raise ValueError(f"study.sigma_yy_bins: expected lo < hi and count >= 2, got "
+                         f"{lo}, {hi}, {count}")  # fmt: skip
+    return np.linspace(lo, hi, count + 1)
+
+
+def normalized_sigma(run: xr.Dataset) -> tuple[np.ndarray, np.ndarray, float]:
+    """``sigma_yy / sigma_bar`` of the non-void nodes, their classes, and ``sigma_bar``."""
+    sigma = run["sigma_yy"].values
+    bar = float(sigma.mean())
+    solid = run["node_phase"].values != 0
+    return sigma[solid] / bar, run["node_class"].values[solid], bar
+
+
+def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> xr.Dataset:
+    """The summary of one run file (see the module docstring)."""
+    s, cls, bar = normalized_sigma(run)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    pdfs, counts, moments = [], [], []
+    for k in range(len(CLASSES)):
+        sel = s if k == 0 else s[cls == k]
+        pdfs.append(lstats.pdf(sel, edges))
+        counts.append(sel.size)
+        if sel.size > 2:
+            moments.append([sel.mean(), sel.std(), sps.skew(sel), np.mean(sel > 3.0)])
+        else:
+            moments.append([np.nan] * 4)  # an empty class has no moments
+    moments = np.nan_to_num(np.array(moments), nan=0.0)
+    forces = lstats.force_samples(run["f_n"].values, run["f_t"].values)
+    grid = {"rho_m": [rho_label], "kp_over_km": [float(run.attrs["kp_over_km"])],
+            "loading": [run.attrs["loading"]], "seed": [int(seed)]}  # fmt: skip
+    g = tuple(grid)
+
+    def field(values, dims, attrs):
+        return (g + dims, np.asarray(values)[(None,) * 4], attrs)
+
+    data = {
+        "pdf_sigma_yy": field(pdfs, ("node_class", "bin_sigma_yy"), {
+            "units": "1", "long_name": "pdf of sigma_yy / sigma_bar over the non-void nodes "
+            "of each class (integrates to the fraction inside the bins)"}),
+        "count_sigma_yy": field(counts, ("node_class",), {
+            "units": "1", "long_name": "nodes of each class"}),
+        "moment_sigma_yy": field(moments, ("node_class", "moment"), {
+            "units": "1", "long_name": "mean, standard deviation, skewness of sigma_yy / "
+            "sigma_bar, and the fraction above 3"}),
+        "effective_modulus": field(float(run["effective_modulus"]), (), {
+            "units": "k_m d_mean-1", "long_name": "F_top / (W strain)"}),
+        "macro_stress_yy": field(float(run["macro_stress_yy"]), (), {
+            "units": "k_m d_mean-1", "long_name": "F_top / W"}),
+        "sigma_bar_over_macro": field(bar / float(run["macro_stress_yy"]), (), {
+            "units": "1", "long_name": "lattice mean stress over F_top / W"}),
+        "rho_m_obtained": field(float(run.attrs["rho_m"]), (), {
+            "units": "1", "long_name": "matrix fraction of the lattice"}),
+    }  # fmt: skip
+    for name, fedges in lstats.BINS.items():
+        data[f"pdf_{name}"] = field(lstats.pdf(forces[name], fedges), (f"bin_{name}",), {
+            "units": "1", "long_name": f"pdf of the lattice pair forces, {name} "
+            "(normalized by <f_n>)"})  # fmt: skip
+    coords = {
+        **grid,
+        "node_class": list(CLASSES),
+        "moment": ["mean", "std", "skewness", "fraction_above_3"],
+        "bin_sigma_yy": centres,
+        **{f"bin_{k}": 0.5 * (e[1:] + e[:-1]) for k, e in lstats.BINS.items()},
+    }
+    return xr.Dataset(data, coords=coords)
+
+
+def comparison_entry(cmp: xr.Dataset) -> xr.Dataset:
+    """A force comparison with a length-1 ``loading`` dim and ``comparison_`` names."""
+    ds = cmp.drop_attrs() if hasattr(cmp, "drop_attrs") else cmp.copy()
+    ds = ds.rename({v: f"comparison_{v}" for v in ds.data_vars})
+    ds = ds.expand_dims(loading=[cmp.attrs["loading"]])
+    ds["comparison_n_shared_pairs"] = ("loading", [int(cmp.attrs["n_shared_pairs"])])
+    ds.attrs = {}
+    return ds
+
+
+def aggregate(summaries: list[xr.Dataset], comparisons: list[xr.Dataset]) -> xr.Dataset:
+    """The study dataset: summaries combined by coordinates, comparisons merged in."""
+    if not summaries:
+        raise ValueError("aggregate: no run summaries given")
+    study = xr.combine_by_coords(summaries, combine_attrs="drop")
+    if comparisons:
+        entries = [comparison_entry(c) for c in comparisons]
+        cmp = xr.combine_by_coords(entries, combine_attrs="drop")
+        cmp = cmp.rename({"loading": "comparison_loading"})
+        study = xr.merge([study, cmp], combine_attrs="drop")
+    study["rho_m"].attrs.update(long_name="matrix fraction requested (max: filled pores)")
+    study["kp_over_km"].attrs.update(units="1", long_name="k_p / k_m")
+    return study
