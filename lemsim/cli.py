@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import inspect
 import logging
 import re
@@ -263,7 +264,11 @@ def _cmd_aggregate(args: argparse.Namespace) -> None:
     for ds in summaries:
         ds.attrs = {}
     ds = study.aggregate(summaries, comparisons)
-    ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons))
+    # One checksum over every input (path as given and SHA-256 of each, sorted by path).
+    inputs = sorted((str(f), lio.sha256(f)) for f in [*args.summaries, *args.comparison])
+    digest = hashlib.sha256("".join(f"{n} {h}\n" for n, h in inputs).encode()).hexdigest()
+    ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons),
+                    input_files=" ".join(n for n, _ in inputs), input_sha256=digest)  # fmt: skip
     lio.write_output(ds, out, kind="study",
                      title="Study: stress and force distributions over the parameter grid",
                      command="aggregate")  # fmt: skip

@@ -171,7 +171,10 @@ class _SuperLU:
     def factor(self, data: np.ndarray) -> None:
         a = sp.csc_matrix((data, self._pattern.indices, self._pattern.indptr), self._pattern.shape)
         # The matrix is symmetric, so its CSR arrays read as CSC give the same matrix.
-        self._lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+        try:
+            self._lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+        except RuntimeError as exc:  # "Factor is exactly singular"
+            raise SolverError(f"SuperLU failed: {exc}; the matrix is singular") from None
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         return self._lu.solve(b)

@@ -443,7 +443,10 @@ def solve(
                 if res <= tol:
                     return x
         if not same:
-            solver.factor(data)
+            try:
+                solver.factor(data)
+            except SolverError as exc:
+                raise SolverError(f"{what_}: {exc} (eps = {eps:.1e})") from None
             held = closed.copy()
         x = None
         if exact:

@@ -351,3 +351,21 @@ def test_dem_bad_inputs(tmp_path, capsys, packing_file, lattice_file, case, expe
     assert rc == 2
     assert expect in err and len(err.splitlines()) == 1
     assert set(tmp_path.iterdir()) == before
+
+
+def test_sample_without_a_path_between_the_platens_is_a_clear_error(tmp_path, capsys,
+                                                                     packing_file):  # fmt: skip
+    # Disks shrunk apart and no matrix: every grain floats, nothing joins the platens.
+    loose = tmp_path / "loose.nc"
+    with xr.open_dataset(packing_file) as ds:
+        ds = ds.load()
+    ds["radius"] = ds["radius"] * 0.4
+    ds.to_netcdf(loose)
+    lat = tmp_path / "lat.nc"
+    argv = ["discretize", "-q", str(loose), "--nodes-per-diameter", "6", "--rho-m", "0"]
+    assert main([*argv, "--out", str(lat)]) == 0
+    out = tmp_path / "run.nc"
+    assert main(["solve", "-q", str(lat), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "lat.nc" in err and "no path of bonds joins the bottom and top platens" in err
+    assert not out.exists()

@@ -88,3 +88,18 @@ def test_effective_modulus_within_voigt_and_reuss_bounds(lattices, rho, kp):
         reuss = 1.0 / (phi_p / e_p + phi_m / e_m)
         # 1 % for the free lateral edges (the homogeneous kp = 1 case is 0.15 % low).
         assert bilateral.effective_modulus >= 0.99 * reuss
+
+
+def test_large_stresses_broader_in_compression_at_the_thinnest_bridges(packing_500):
+    # The paper's Fig. 3 claim, at its resolution (20 nodes per diameter, rho_m = 0.02,
+    # k_p = 25 k_m): more nodes carry large stresses (above 3 sigma_bar) in compression.
+    # It holds for the tail, not for the standard deviation, which tension's weak and
+    # negative bridge stresses make about as large (docs/reproduction.md).
+    p = packing_500
+    lat = build_lattice(p.x, p.radius, p.box, LatticeParams(nodes_per_diameter=20, rho_m=0.02))
+    tail = {}
+    for loading in ("tension", "compression"):
+        r = run(lat, SolveParams(loading=loading, kp_over_km=25.0))
+        s = r.stress[:, 1] / r.stress[:, 1].mean()
+        tail[loading] = float(np.mean(s[lat.node_phase != 0] > 3.0))
+    assert tail["compression"] > 1.05 * tail["tension"]

@@ -302,3 +302,13 @@ def test_grain_on_one_platen_only_carries_no_stress(lattice_80):
     assert np.all(sol.bond_force[mine[lat.bond_i] | mine[lat.bond_j]] == 0.0)
     assert np.all(sol.reaction[mine] == 0.0)
     assert np.all(np.isfinite(sol.u)) and sol.residual <= params.tolerance
+
+
+@pytest.mark.parametrize("backend", EXACT)
+def test_singular_matrix_is_a_solver_error(backend):
+    import scipy.sparse as sp
+
+    a = sp.csr_matrix(np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 2.0]]))
+    f = linear.Factorization(a, backend)
+    with pytest.raises(SolverError, match="singular"):
+        f.factor(a.data)

@@ -52,7 +52,9 @@ def check_config():
             raise WorkflowError(f"config dem: {exc}") from None
 
 
-SOLVE_KEYS = ("strain", "contact_law", "platens", "solver", "k_pm", "k_pp")
+SOLVE_KEYS = (
+    "strain", "contact_law", "platens", "solver", "tolerance", "regularization", "k_pm", "k_pp",
+)
 DEM_KEYS = (
     "k_n", "k_t", "friction", "cohesion", "tensile_strength", "method", "force_tolerance",
     "max_steps", "increments",

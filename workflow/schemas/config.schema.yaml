@@ -102,6 +102,17 @@ properties:
         description: Linear solver; auto picks MKL PARDISO when installed (lemsim[fast]), else SuperLU or pyamg.
         enum: [auto, direct, amg, pardiso, superlu]
         default: auto
+      tolerance:
+        description: Equilibrium, out-of-balance force on the free dofs over the norm of the platen reactions.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-9
+      regularization:
+        description: Proximal stiffness per dof over the smallest bond stiffness (MODEL.md §4, at most 1e-9); pins floppy modes.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1.0e-9
+        default: 1.0e-9
       k_pm:
         description: Interface bond stiffness; null for the harmonic mean 2 k_p k_m / (k_p + k_m).
         type: [number, "null"]
