@@ -11,7 +11,8 @@ and ``--repeat`` times each (medians):
   rigid-body modes; and lemsim's ``Factorization`` with ``solver=auto``;
 - ``lemsim.solver.solve`` with unilateral contacts (all active-set iterations) in tension
   and compression, against one direct solve (factor + solve) of the same matrix by the
-  backend ``auto`` picked.
+  backend ``auto`` picked, and against ``solve`` with bilateral contacts (the same code,
+  system build and checks included, with one factorization).
 """
 
 from __future__ import annotations
@@ -124,16 +125,17 @@ def main() -> None:
     print(f"\nauto / fastest library route: {t_auto / fastest:.2f}")
 
     print("\n| loading | unilateral solve (s) | Newton steps | factorizations | solves "
-          "| one direct solve (s) | ratio |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+          "| one direct solve (s) | ratio | bilateral `solve` (s) | ratio |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     for loading in ("compression", "tension"):
         t_uni, sol = timed(lambda loading=loading: solve(lat, SolveParams(loading=loading)),
                            args.repeat)  # fmt: skip
         t_one, _ = timed(lemsim_auto, args.repeat)
-        print(
-            f"| {loading} | {t_uni:.2f} | {sol.newton_iterations} | {sol.factorizations} | "
-            f"{sol.linear_solves} | {t_one:.2f} | {t_uni / t_one:.2f} |"
-        )
+        t_bil, _ = timed(lambda loading=loading: solve(lat, SolveParams(
+            loading=loading, contact_law="bilateral")), args.repeat)  # fmt: skip
+        print(f"| {loading} | {t_uni:.2f} | {sol.newton_iterations} | {sol.factorizations} | "
+              f"{sol.linear_solves} | {t_one:.2f} | {t_uni / t_one:.2f} | {t_bil:.2f} | "
+              f"{t_uni / t_bil:.2f} |")  # fmt: skip
 
 
 if __name__ == "__main__":

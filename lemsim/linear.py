@@ -255,11 +255,13 @@ def pcg(
     tolerance: float,
     max_iterations: int,
     x0: np.ndarray | None = None,
+    aim: float = 0.1,
 ) -> tuple[np.ndarray, int, float]:
     """Preconditioned conjugate gradients on ``a x = b``.
 
-    Returns ``(x, iterations, relative residual |b - a x| / |b|)``; the caller decides what
-    an unconverged result means (nothing is raised here).
+    CG stops on its recursive residual, which drifts from the true one, at ``aim *
+    tolerance``. Returns ``(x, iterations, relative residual |b - a x| / |b|)``; the caller
+    decides what an unconverged result means (nothing is raised here).
     """
     matvec = a if callable(a) else a.dot
     n = b.size
@@ -274,7 +276,7 @@ def pcg(
         count[0] += 1
 
     x, _ = spla.cg(
-        op, b, x0=x0, rtol=tolerance, atol=0.0, maxiter=max_iterations, M=m, callback=step
+        op, b, x0=x0, rtol=aim * tolerance, atol=0.0, maxiter=max_iterations, M=m, callback=step
     )
     residual = float(np.linalg.norm(b - matvec(x))) / bnorm
     return x, count[0], residual

@@ -58,8 +58,10 @@ log = logging.getLogger(__name__)
 POISSON_GUESS = 0.3
 #: Settled iterations without halving the residual after which the solve gives up.
 STALL_STEPS = 4
-#: Response to an eps-scaled unit random load above which a dof counts as floppy.
+#: Response to an eps-scaled unit random load above which a dof counts as floppy, and the
+#: accuracy that probe needs (it separates order one from order 1e-5).
 FLOPPY_THRESHOLD = 1e-3
+PROBE_TOLERANCE = 1e-2
 #: Contacts with |elongation| below this times strain x spacing keep their state.
 HYSTERESIS = 1e-7
 #: Relative residual of the linear solve of each Newton step.
@@ -303,18 +305,29 @@ class LatticeSystem:
         values)``, two ``(len(bonds), 16)`` arrays, without eps or the identity rows: the
         part of the matrix that changes when they open or close.
         """
-        sel = slice(None) if bonds is None else bonds
-        blk = k[sel, None] * self._ee[sel]
-        ij, ji = self._slot_ij[sel], self._slot_ji[sel]
-        ii, jj = self._slot_ii[self.bond_i[sel]], self._slot_ii[self.bond_j[sel]]
-        pos = self._block_pos
-        where = np.stack([pos[ij], pos[ji], pos[ii], pos[jj]], axis=1).reshape(-1, 16)
-        what = np.stack([-blk, -blk, blk, blk], axis=1).reshape(-1, 16)
         if bonds is not None:
+            blk = k[bonds, None] * self._ee[bonds]
+            pos = self._block_pos
+            ii, jj = self._slot_ii[self.bond_i[bonds]], self._slot_ii[self.bond_j[bonds]]
+            where = np.stack([pos[self._slot_ij[bonds]], pos[self._slot_ji[bonds]], pos[ii],
+                              pos[jj]], axis=1).reshape(-1, 16)  # fmt: skip
+            what = np.stack([-blk, -blk, blk, blk], axis=1).reshape(-1, 16)
             return where, what
-        data = np.bincount(where.ravel(), what.ravel(), minlength=self.pattern.nnz)
+        # Each off-diagonal node block holds one bond; the diagonal blocks sum over nodes.
+        blk = k[:, None] * self._ee
+        blocks = np.empty((self._block_pos.shape[0], 4))
+        blocks[self._slot_ij] = -blk
+        blocks[self._slot_ji] = -blk
+        n = self.n_nodes
+        for c in range(4):
+            blocks[self._slot_ii, c] = np.bincount(self.bond_i, blk[:, c], minlength=n) + (
+                np.bincount(self.bond_j, blk[:, c], minlength=n)
+            )
+        data = np.empty(self.pattern.nnz)
+        data[self._block_pos] = blocks
         data[self._zero] = 0.0
-        data[self.diagonal] += np.where(self.free, eps, 1.0)
+        diag = self.diagonal
+        data[diag] = np.where(self.free, data[diag] + eps, 1.0)  # identity rows: imposed dofs
         return data
 
     def elongation(self, u: np.ndarray) -> np.ndarray:
@@ -415,6 +428,7 @@ def solve(
     held: np.ndarray | None = None  # the closed set whose matrix the factorization holds
 
     last: list = [None, None]  # the contact state whose values were built last, and them
+    held_diagonal = system.diagonal[~free]
 
     def matrix_values(closed: np.ndarray) -> np.ndarray:
         if last[0] is not None and np.array_equal(closed, last[0]):
@@ -423,6 +437,7 @@ def solve(
         data = base.copy()
         np.add.at(data, where[on].ravel(), what[on].ravel())
         data[system._zero] = 0.0
+        data[held_diagonal] = 1.0
         last[:] = [closed.copy(), data]
         return data
 
@@ -438,7 +453,8 @@ def solve(
             # (a numeric refactorization costs 2-4 solves on these matrices). The choice is
             # by count, never by timing, so that the same inputs give the same bytes.
             if int(np.sum(closed != held)) < params.reuse_iterations:
-                x, its, res = pcg(a, rhs, solver.solve, tol, params.reuse_iterations)
+                # A quick try: on failure the matrix is refactorized anyway.
+                x, its, res = pcg(a, rhs, solver.solve, tol, params.reuse_iterations, aim=1.0)
                 cg_total += its
                 if res <= tol:
                     return x
@@ -512,7 +528,7 @@ def solve(
     # parts). The response to a random load scaled by eps is of order one there and of
     # order eps / stiffness (below 1e-5) elsewhere.
     probe = np.where(free, np.random.default_rng(0).standard_normal(free.size), 0.0)
-    response = newton_solve(closed, eps * probe, 1e-6)
+    response = newton_solve(closed, eps * probe, PROBE_TOLERANCE)
     floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, 2).any(axis=1)
 
     delta = system.B @ u

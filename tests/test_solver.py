@@ -252,6 +252,9 @@ def test_non_convergence_raises_with_the_residual(lattice_80):
         solve(lattice_80, SolveParams(loading="tension", max_active_set_iterations=2))
     with pytest.raises(SolverError, match=r"amg.*relative residual"):
         solve(lattice_80, SolveParams(solver="amg", max_cg_iterations=1))
+    # A tolerance below round-off: the settled iteration stagnates, and says so.
+    with pytest.raises(SolverError, match=r"lattice \(compression\).*stagnates at"):
+        solve(lattice_80, SolveParams(loading="compression", tolerance=1e-18))
 
 
 def test_pair_forces_match_a_direct_sum_over_the_bonds_of_each_pair(lattice_80):
@@ -312,3 +315,26 @@ def test_singular_matrix_is_a_solver_error(backend):
     f = linear.Factorization(a, backend)
     with pytest.raises(SolverError, match="singular"):
         f.factor(a.data)
+
+
+def test_fixed_pattern_assembly_equals_the_sparse_product(lattice_80):
+    import scipy.sparse as sp
+
+    lat = lattice_80
+    k = np.random.default_rng(0).uniform(0.0, 2.0, lat.bond_i.size)
+    system = LatticeSystem(lat, k, 1e-3, "frictionless", "assembly")
+    a = system.pattern.copy()
+    a.data = system.values(k, 0.3)
+    full = (system.BT @ sp.diags(k) @ system.B).toarray()
+    f = system.free
+    expected = np.where(np.outer(f, f), full, 0.0)  # imposed dofs: identity rows
+    expected[np.diag_indices_from(expected)] = np.where(f, np.diag(full) + 0.3, 1.0)
+    np.testing.assert_allclose(a.toarray(), expected, atol=1e-13)
+    # The contact bonds' part alone, added to the rest, gives the same values.
+    c = np.flatnonzero(lat.bond_class == BOND_PP)
+    where, what = system.values(k, 0.3, bonds=c)
+    data = system.values(np.where(lat.bond_class == BOND_PP, 0.0, k), 0.3)
+    np.add.at(data, where.ravel(), what.ravel())
+    data[system._zero] = 0.0
+    data[system.diagonal[~f]] = 1.0
+    np.testing.assert_allclose(data, a.data, atol=1e-13)
