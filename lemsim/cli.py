@@ -348,16 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
         "forces (MODEL.md §3-§6).",
     )
     solve.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
-    _add_dataclass_options(
-        solve,
-        SolveParams,
-        choices={
-            "loading": ("tension", "compression"),
-            "contact_law": ("unilateral", "bilateral"),
-            "platens": ("frictionless", "clamped"),
-            "solver": ("auto", "direct", "amg", "pardiso", "superlu"),
-        },
-    )
+    _add_dataclass_options(solve, SolveParams, choices=SolveParams.CHOICES)
     solve.add_argument("--out", required=True, help="output run netCDF file")
     solve.set_defaults(func=_cmd_solve)
 
@@ -370,15 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dem.add_argument("packing", help="packing netCDF file the lattice was made from")
     dem.add_argument("--lattice", required=True, help="lattice netCDF file of that packing")
-    _add_dataclass_options(
-        dem,
-        DemParams,
-        choices={
-            "loading": ("tension", "compression"),
-            "platens": ("frictionless", "clamped"),
-            "method": ("md", "static"),
-        },
-    )
+    _add_dataclass_options(dem, DemParams, choices=DemParams.CHOICES)
     dem.add_argument("--out", required=True, help="output dem netCDF file")
     dem.set_defaults(func=_cmd_dem)
 

@@ -314,16 +314,15 @@ def relax(
     steps_total = 0
     histories = []
     ratio = math.inf
+    held = ~np.column_stack([free_x, free_y])
     for inc in range(1, params.increments + 1):
         imposed, strain = _imposed(net, params, inc / params.increments)
-        held = ~np.column_stack([free_x, free_y])
         # Move the free disks affinely with the platens, then relax.
-        target = imposed.copy()
         if inc == 1:
             sign = 1.0 if params.loading == "tension" else -1.0
             y0 = net.x[:, 1] - net.x[net.bottom, 1].mean()
             u[:, 1] = sign * params.strain * y0 / params.increments
-        u[held] = target[held]
+        u[held] = imposed[held]
         history = np.zeros(params.max_steps // REPORT_EVERY + 1)
         t0 = time.perf_counter()
         status, steps, ratio, _ = dk.bonded_relax(

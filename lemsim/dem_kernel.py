@@ -621,15 +621,8 @@ def bonded_relax(
                         v[i, 1] = (1.0 - alpha) * v[i, 1] + cmix * force[i, 1] / mass[i]
                     if free_r[i]:
                         w[i] = (1.0 - alpha) * w[i] + cmix * torque[i] / inertia[i]
-            for i in range(nd):
-                u[i, 0] += dt * v[i, 0]
-                u[i, 1] += dt * v[i, 1]
-                theta[i] += dt * w[i]
-            elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion,
-                                    strength, bonded, slip, sliding, f_n, f_t, force,
-                                    torque)  # fmt: skip
         else:
-            # Velocity Verlet: half kick, drift, forces, half kick.
+            # Velocity Verlet: half kick and drift here, forces, then the second half kick.
             for i in range(nd):
                 if free_x[i]:
                     v[i, 0] += 0.5 * dt * force[i, 0] / mass[i]
@@ -637,12 +630,13 @@ def bonded_relax(
                     v[i, 1] += 0.5 * dt * force[i, 1] / mass[i]
                 if free_r[i]:
                     w[i] += 0.5 * dt * torque[i] / inertia[i]
-                u[i, 0] += dt * v[i, 0]
-                u[i, 1] += dt * v[i, 1]
-                theta[i] += dt * w[i]
-            elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion,
-                                    strength, bonded, slip, sliding, f_n, f_t, force,
-                                    torque)  # fmt: skip
+        for i in range(nd):
+            u[i, 0] += dt * v[i, 0]
+            u[i, 1] += dt * v[i, 1]
+            theta[i] += dt * w[i]
+        elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion, strength,
+                                bonded, slip, sliding, f_n, f_t, force, torque)  # fmt: skip
+        if not damped:
             for i in range(nd):
                 if free_x[i]:
                     v[i, 0] += 0.5 * dt * force[i, 0] / mass[i]

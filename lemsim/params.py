@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -21,6 +22,12 @@ PHI_CHECK = 0.9
 def _require(ok: bool, name: str, expected: str, value: object) -> None:
     if not ok:
         raise ValueError(f"{name}: expected {expected}, got {value!r}")
+
+
+def _require_choices(params: object) -> None:
+    for name, allowed in params.CHOICES.items():
+        value = getattr(params, name)
+        _require(value in allowed, name, " or ".join(allowed), value)
 
 
 def _is_real(value: object) -> bool:
@@ -269,16 +276,16 @@ class SolveParams:
     max_cg_iterations: int = 2000
     reuse_iterations: int = 4
 
+    #: The allowed values of the string fields (the CLI's choices too).
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
+        "loading": ("tension", "compression"),
+        "contact_law": ("unilateral", "bilateral"),
+        "platens": ("frictionless", "clamped"),
+        "solver": ("auto", "direct", "amg", "pardiso", "superlu"),
+    }
+
     def __post_init__(self) -> None:
-        choices = {
-            "loading": ("tension", "compression"),
-            "contact_law": ("unilateral", "bilateral"),
-            "platens": ("frictionless", "clamped"),
-            "solver": ("auto", "direct", "amg", "pardiso", "superlu"),
-        }
-        for name, allowed in choices.items():
-            value = getattr(self, name)
-            _require(value in allowed, name, " or ".join(allowed), value)
+        _require_choices(self)
         for name in ("kp_over_km", "k_m", "strain", "tolerance", "regularization"):
             value = getattr(self, name)
             _require(_is_real(value) and value > 0.0, name, "a number > 0", value)
@@ -368,15 +375,15 @@ class DemParams:
     max_steps: int = 2_000_000
     increments: int = 1
 
+    #: The allowed values of the string fields (the CLI's choices too).
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
+        "loading": ("tension", "compression"),
+        "platens": ("frictionless", "clamped"),
+        "method": ("md", "static"),
+    }
+
     def __post_init__(self) -> None:
-        choices = {
-            "loading": ("tension", "compression"),
-            "platens": ("frictionless", "clamped"),
-            "method": ("md", "static"),
-        }
-        for name, allowed in choices.items():
-            value = getattr(self, name)
-            _require(value in allowed, name, " or ".join(allowed), value)
+        _require_choices(self)
         for name in ("k_n", "strain", "force_tolerance"):
             value = getattr(self, name)
             _require(_is_real(value) and value > 0.0, name, "a number > 0", value)

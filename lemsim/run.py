@@ -16,7 +16,7 @@ import xarray as xr
 
 from lemsim import forces as lforces
 from lemsim import stress as lstress
-from lemsim.lattice import VOID, Lattice
+from lemsim.lattice import BOND_PP, VOID, Lattice
 from lemsim.params import SolveParams
 from lemsim.solver import Solution, bond_geometry, solve
 
@@ -168,7 +168,7 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
             "n_loaded_nodes": int(sol.loaded.sum()),
             "n_unloaded_solid_nodes": int(np.sum(~sol.loaded & (lattice_ds["node_phase"].values
                                                                != VOID))),
-            "n_open_contact_bonds": int(np.sum((lattice_ds["bond_class"].values == 3)
+            "n_open_contact_bonds": int(np.sum((lattice_ds["bond_class"].values == BOND_PP)
                                                & ~sol.bond_active & sol.loaded[
                                                    lattice_ds["bond_i"].values])),
             "virial_mismatch": result.virial_mismatch,

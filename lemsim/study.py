@@ -98,8 +98,7 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
 
 def comparison_entry(cmp: xr.Dataset) -> xr.Dataset:
     """A force comparison with a length-1 ``loading`` dim and ``comparison_`` names."""
-    ds = cmp.drop_attrs() if hasattr(cmp, "drop_attrs") else cmp.copy()
-    ds = ds.rename({v: f"comparison_{v}" for v in ds.data_vars})
+    ds = cmp.rename({v: f"comparison_{v}" for v in cmp.data_vars})
     ds = ds.expand_dims(loading=[cmp.attrs["loading"]])
     ds["comparison_n_shared_pairs"] = ("loading", [int(cmp.attrs["n_shared_pairs"])])
     ds.attrs = {}
