@@ -17,6 +17,7 @@ include: "workflow/rules/lattice.smk"
 include: "workflow/rules/solve.smk"
 include: "workflow/rules/dem.smk"
 include: "workflow/rules/study.smk"
+include: "workflow/rules/fracture.smk"
 
 
 rule all:
@@ -30,6 +31,7 @@ rule all:
         dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
         "results/study.nc",
         figure_files(),
+        fracture_outputs(),
 
 
 rule packings:
@@ -57,6 +59,11 @@ rule dem_comparison:
 rule study:
     input:
         "results/study.nc",
+
+
+rule fracture_study:
+    input:
+        fracture_outputs(),
 
 
 rule figures:

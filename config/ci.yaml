@@ -8,10 +8,16 @@ packing:
     stress:
       n_particles: 200
       seeds: [1, 2]
+    fracture:
+      n_particles: 100
+      seeds: [1]
     dem:
       n_particles: 500
       seeds: [1]
 lattice:
+  fracture:
+    nodes_per_diameter: 8
+    rho_m: [0.05, 0.12]
   stress:
     nodes_per_diameter: 10
     rho_m: [0.05, max]
@@ -34,5 +40,10 @@ dem:
   method: md
   force_tolerance: 1.0e-6
   increments: 1
+fracture:
+  loadings: [tension, compression]
+  kp_over_km: 25
+  tension_pm: [2.5e-4, 1.0e-3]
+  stop_fraction: 0.5
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}

@@ -26,7 +26,7 @@ from lemsim import io as lio
 from lemsim import lattice as llat
 from lemsim.linear import SolverError
 from lemsim.packing import PackingError, make_packing, to_dataset
-from lemsim.params import DemParams, LatticeParams, PackingParams, SolveParams
+from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 
 log = logging.getLogger("lemsim")
 
@@ -161,6 +161,58 @@ def _cmd_solve(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
+def _cmd_fracture(args: argparse.Namespace) -> None:
+    from lemsim import fracture
+
+    params = _dataclass_from_args(SolveParams, args)
+    fparams = _dataclass_from_args(FractureParams, args)
+    out = lio.check_output_path(args.out)
+    start = time.perf_counter()
+    ds = lio.read(args.lattice, "lattice")
+    lattice = llat.from_dataset(ds)
+    name = Path(args.lattice).name
+    result = fracture.fracture(lattice, params, fparams, name=name)
+    frac_ds = fracture.to_dataset(ds, result, params, fparams)
+    frac_ds.attrs.update(input_file=name, input_sha256=lio.sha256(args.lattice))
+    lio.write_output(
+        frac_ds,
+        out,
+        kind="fracture",
+        title=f"Event-driven fracture under uniaxial {params.loading}",
+        command="fracture",
+    )
+    log.info(
+        "fracture: wrote %s: %s, %d events (%s), peak stress %.5g at strain %.5g, "
+        "%d factorizations, %d triangular solves, %.1f s",
+        out, params.loading, result.bond.size, result.status, result.peak_stress,
+        result.peak_strain, result.factorizations, result.triangular_solves,
+        time.perf_counter() - start,
+    )  # fmt: skip
+
+
+def _cmd_fracture_summary(args: argparse.Namespace) -> None:
+    from lemsim import fracture
+
+    out = lio.check_output_path(args.out)
+    summaries = []
+    for path in args.runs:
+        ds = lio.read(path, "fracture")
+        for key in ("packing_seed", "rho_m_requested"):
+            if key not in ds.attrs:
+                raise lio.InputFileError(f"{path}: fracture file lacks the attribute {key!r}")
+        summaries.append(fracture.summarize(ds, int(ds.attrs["packing_seed"]),
+                                            str(ds.attrs["rho_m_requested"])))  # fmt: skip
+    study = fracture.aggregate(summaries)
+    inputs = sorted((str(f), lio.sha256(f)) for f in args.runs)
+    digest = hashlib.sha256("".join(f"{n} {h}\n" for n, h in inputs).encode()).hexdigest()
+    study.attrs.update(n_runs=len(summaries), input_files=" ".join(n for n, _ in inputs),
+                       input_sha256=digest)  # fmt: skip
+    lio.write_output(study, out, kind="fracture_study",
+                     title="Fracture study: strength over the parameter grid",
+                     command="fracture-summary")  # fmt: skip
+    log.info("fracture-summary: wrote %s: %s", out, dict(study.sizes))
+
+
 def _cmd_dem(args: argparse.Namespace) -> None:
     from lemsim import dem
 
@@ -279,8 +331,19 @@ def _cmd_figure(args: argparse.Namespace) -> None:
     from lemsim import figures
 
     outs = [lio.check_output_path(o) for o in args.out]
+    if args.kind != "response" and len(args.file) != 1:
+        raise ValueError(f"figure {args.kind}: expected one input file, got {len(args.file)}")
+    if args.kind == "response":
+        fig = figures.response_figure([lio.read(f, "fracture") for f in args.file])
+        figures.save(fig, *outs)
+        return
+    args.file = args.file[0]
     if args.kind == "phases":
         fig = figures.phases_figure(lio.read(args.file, "lattice"))
+    elif args.kind == "cracks":
+        fig = figures.crack_figure(lio.read(args.file, "fracture"))
+    elif args.kind == "strength":
+        fig = figures.strength_figure(lio.read(args.file, "fracture_study"))
     elif args.kind == "forces":
         fig = figures.force_comparison_figure(lio.read(args.file, "comparison"))
     else:
@@ -352,6 +415,28 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--out", required=True, help="output run netCDF file")
     solve.set_defaults(func=_cmd_solve)
 
+    frac = sub.add_parser(
+        "fracture",
+        parents=[common],
+        help="event-driven elastic-brittle fracture of a lattice",
+        description="Break the bonds one at a time at the load factor where each reaches "
+        "its threshold (MODEL.md §3-§4): response curve, broken-bond log, strength.",
+    )
+    frac.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
+    _add_dataclass_options(frac, SolveParams, choices=SolveParams.CHOICES)
+    _add_dataclass_options(frac, FractureParams)
+    frac.add_argument("--out", required=True, help="output fracture netCDF file")
+    frac.set_defaults(func=_cmd_fracture)
+
+    fsum = sub.add_parser(
+        "fracture-summary",
+        parents=[common],
+        help="combine fracture runs into fracture_study.nc (strength over the grid)",
+    )
+    fsum.add_argument("runs", nargs="+", help="fracture files (lemsim fracture)")
+    fsum.add_argument("--out", required=True, help="output fracture study netCDF file")
+    fsum.set_defaults(func=_cmd_fracture_summary)
+
     dem = sub.add_parser(
         "dem",
         parents=[common],
@@ -401,14 +486,19 @@ def build_parser() -> argparse.ArgumentParser:
     fig = sub.add_parser("figure", parents=[common], help="draw a figure")
     fig.add_argument(
         "kind",
-        choices=["phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6"],
+        choices=["phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
+                 "response", "strength"],
         help="phases: quick look at a lattice; forces: lattice against DEM; fig1-fig6: the "
-        "paper's figures from study.nc",
-    )
+        "paper's figures from study.nc; cracks: crack map of a fracture run; response: "
+        "response curves of fracture runs; strength: strength against rho_m and the "
+        "interface threshold from fracture_study.nc",
+    )  # fmt: skip
     fig.add_argument(
         "file",
+        nargs="+",
         help="input netCDF file (a lattice for phases, a comparison for forces, study.nc for "
-        "fig1-fig6)",
+        "fig1-fig6, a fracture run for cracks, fracture runs for response, "
+        "fracture_study.nc for strength)",
     )
     fig.add_argument("--run", help="run file drawn by the maps (fig1, fig2, fig3)")
     fig.add_argument(

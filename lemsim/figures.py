@@ -333,3 +333,119 @@ def fig6(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
 FIGURES = {"fig1": fig1, "fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6}
 #: Figures that draw one run file as well as study.nc.
 NEEDS_RUN = ("fig1", "fig2", "fig3")
+
+
+#: Colours of the broken bonds of each class (p, m, pm, pp) on crack maps.
+CLASS_COLOURS = ("#8e44ad", "#c0392b", "#e67e22", "#111111")
+
+
+def _rho_key(rho: str) -> float:
+    return float("inf") if rho == "max" else float(rho)
+
+
+def crack_figure(ds: xr.Dataset) -> plt.Figure:
+    """Final crack map of a fracture run: broken bonds coloured by class over the phases."""
+    from lemsim.lattice import BOND_NAMES
+
+    phase = ds["node_phase"].values.astype(int)
+    x, y = ds["node_x"].values, ds["node_y"].values
+    image, extent = cell_image(x, y, phase, float(ds.attrs["spacing"]))
+    w, h = float(ds.attrs["width"]), float(ds.attrs["height"])
+    fig, ax = plt.subplots(figsize=(7.0, 7.0 * h / w + 0.6), dpi=150, layout="constrained")
+    pale = [PHASE_COLOURS[0], "#e3dccf", "#bcd3f2"]
+    ax.imshow(image, origin="lower", extent=extent, cmap=ListedColormap(pale), vmin=-0.5,
+              vmax=2.5, interpolation="nearest")  # fmt: skip
+    _outlines(ax, ds, colour="#8a7d6a")
+    broken = ds["bond_broken"].values.astype(bool)
+    i, j = ds["bond_i"].values[broken], ds["bond_j"].values[broken]
+    cls = ds["bond_class"].values[broken]
+    for c, (name, colour) in enumerate(zip(BOND_NAMES, CLASS_COLOURS, strict=True)):
+        on = cls == c
+        if not on.any():
+            continue
+        segs = np.stack([np.column_stack([x[i[on]], y[i[on]]]),
+                         np.column_stack([x[j[on]], y[j[on]]])], axis=1)  # fmt: skip
+        frac = float(ds["broken_fraction"].values[c])
+        label = f"{name}: {on.sum()} ({100 * frac:.2g} %)"
+        ax.add_collection(LineCollection(segs, colors=colour, linewidths=1.2, label=label))
+    ax.set_xlim(0, w)
+    ax.set_ylim(0, h)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x$ / $\bar d$")
+    ax.set_ylabel(r"$y$ / $\bar d$")
+    ax.legend(loc="upper right", fontsize=7, title="broken bonds", title_fontsize=7)
+    ax.set_title(
+        f"{ds.attrs['loading']}, ρm = {float(ds.attrs['rho_m']):.3f}, interface threshold "
+        f"{float(ds.attrs['tension_pm']):g}; {ds.attrs['n_events']} events, "
+        f"{ds.attrs['status']}",
+        fontsize=9,
+    )
+    return fig
+
+
+def response_figure(runs: list[xr.Dataset]) -> plt.Figure:
+    """Response curves |stress| against |strain| of fracture runs, one panel per loading.
+
+    Each curve joins the events' (strain, stress) points: the stress at which each bond
+    breaks. Colour: rho_m; line style: interface threshold.
+    """
+    loadings = [ld for ld in ("tension", "compression") if any(r.attrs["loading"] == ld
+                                                              for r in runs)]  # fmt: skip
+    fig, axes = plt.subplots(1, len(loadings), figsize=(5.5 * len(loadings), 4.2),
+                             layout="constrained", squeeze=False)  # fmt: skip
+    rhos = sorted({str(r.attrs["rho_m_requested"]) for r in runs}, key=_rho_key)
+    pms = sorted({float(r.attrs["tension_pm"]) for r in runs})
+    styles = ("-", "--", ":", "-.")
+    for ax, loading in zip(axes[0], loadings, strict=True):
+        for r in runs:
+            if r.attrs["loading"] != loading:
+                continue
+            rho, pm = str(r.attrs["rho_m_requested"]), float(r.attrs["tension_pm"])
+            strain = np.concatenate([[0.0], np.abs(r["event_strain"].values)])
+            stress = np.concatenate([[0.0], np.abs(r["event_stress"].values)])
+            ax.plot(1e3 * strain, 1e3 * stress, styles[pms.index(pm) % len(styles)],
+                    color=f"C{rhos.index(rho)}", lw=1,
+                    label=f"ρm {rho}, pm {pm:g}")  # fmt: skip
+        ax.set_xlabel(r"$|\varepsilon_{yy}|$ ($10^{-3}$)")
+        ax.set_ylabel(r"$|\sigma_{yy}|$ ($10^{-3}\,k_m/\bar d$)")
+        ax.set_title(loading)
+        ax.legend(fontsize=7)
+    return fig
+
+
+def strength_figure(study: xr.Dataset) -> plt.Figure:
+    """Strength (|peak stress|) against rho_m and against the interface threshold.
+
+    Seed means with the seeds' standard deviation as error bars; one curve per loading and
+    per value of the other parameter.
+    """
+    peak = np.abs(study["peak_stress"])
+    mean, std = peak.mean("seed"), peak.std("seed")
+    rhos = sorted(study["rho_m"].values.tolist(), key=_rho_key)
+    obtained = study["rho_m_obtained"].mean(["seed", "tension_pm", "loading"])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
+    for li, loading in enumerate(study["loading"].values.tolist()):
+        for pi, pm in enumerate(study["tension_pm"].values.tolist()):
+            sel = {"loading": loading, "tension_pm": pm}
+            xs = [float(obtained.sel(rho_m=r)) for r in rhos]
+            axes[0].errorbar(xs, 1e3 * mean.sel(sel).sel(rho_m=rhos).values,
+                             yerr=1e3 * std.sel(sel).sel(rho_m=rhos).values,
+                             fmt="os"[li] + "-", color=f"C{pi}", ms=4, capsize=2,
+                             mfc="none" if li else None,
+                             label=f"{loading}, interface {pm:g}")  # fmt: skip
+        for ri, rho in enumerate(rhos):
+            sel = {"loading": loading, "rho_m": rho}
+            pms = study["tension_pm"].values
+            axes[1].errorbar(pms, 1e3 * mean.sel(sel).values, yerr=1e3 * std.sel(sel).values,
+                             fmt="os"[li] + "-", color=f"C{ri}", ms=4, capsize=2,
+                             mfc="none" if li else None,
+                             label=f"{loading}, ρm {rho}")  # fmt: skip
+    axes[0].set_xlabel(r"$\rho^m$ (obtained)")
+    axes[1].set_xlabel(r"interface tensile threshold ($k_m a$)")
+    axes[1].set_xscale("log")
+    for ax, tag in zip(axes, "ab", strict=True):
+        ax.set_ylabel(r"strength $|\sigma_{peak}|$ ($10^{-3}\,k_m/\bar d$)")
+        ax.set_yscale("log")
+        ax.legend(fontsize=7)
+        ax.set_title(f"({tag})", loc="left")
+    return fig

@@ -46,6 +46,15 @@ REQUIRED = {
         ("contact_p", "contact_q", "f_n", "f_t", "macro_stress_yy", "macro_strain_yy"),
         ("loading", "k_n", "method"),
     ),
+    "fracture": (
+        (
+            "node_x", "node_y", "node_phase", "bond_i", "bond_j", "bond_class",
+            "event_strain", "event_stress", "event_bond", "event_class", "bond_broken",
+            "broken_fraction", "peak_stress", "peak_strain", "effective_modulus",
+        ),
+        ("spacing", "width", "height", "loading", "kp_over_km", "tension_pm", "status"),
+    ),
+    "fracture_study": (("peak_stress", "broken_fraction", "effective_modulus"), ()),
     "summary": (("pdf_sigma_yy", "moment_sigma_yy", "effective_modulus"), ()),
     "study": (("pdf_sigma_yy", "moment_sigma_yy", "effective_modulus"), ()),
     "comparison": (

@@ -63,6 +63,15 @@ def _mkl():
         return None
 
 
+def _mkl_threads() -> int:
+    """MKL's thread count (1 when MKL is absent)."""
+    if _mkl() is None:
+        return 1
+    import pypardiso
+
+    return int(pypardiso.PyPardisoSolver().libmkl.MKL_Get_Max_Threads())
+
+
 def pardiso_available() -> bool:
     """Whether MKL PARDISO can be loaded (``pip install 'lemsim[fast]'``)."""
     return _mkl() is not None
@@ -102,7 +111,9 @@ class _Pardiso:
         self._iparm[1] = 2  # METIS nested dissection
         self._iparm[7] = 0  # no iterative refinement inside PARDISO (CG does it)
         self._iparm[17] = -1
-        self._iparm[33] = 1  # conditional numerical reproducibility on one thread count
+        # Several threads need conditional numerical reproducibility for the same bytes on
+        # every run, at 3-4x the cost of a solve; one thread is reproducible without it.
+        self._iparm[33] = 1 if _mkl_threads() > 1 else 0
         self._a = np.zeros(self._upper.size)
         self._analysed = False
 

@@ -421,3 +421,75 @@ class DemParams:
             f.name: "none" if getattr(self, f.name) is None else getattr(self, f.name)
             for f in fields(self)
         }
+
+
+#: Bond classes in the order of the lattice's class flags (p, m, pm, pp).
+_CLASSES = ("p", "m", "pm", "pp")
+
+
+@dataclass(frozen=True)
+class FractureParams:
+    """Thresholds and stopping rules of an event-driven fracture run (MODEL.md §3, §4).
+
+    Thresholds are bond forces in units of ``k_m`` times the lattice spacing ``a``, so that
+    they describe the same material at every resolution: a matrix bond with
+    ``tension_m = 1e-3`` breaks at an elongation of ``1e-3 a``. A bond breaks for good when
+    its tension exceeds ``tension_<class>`` or its compression exceeds
+    ``compression_<class>``. Contact bonds (``pp``) carry no tension under the unilateral
+    contact law, so ``tension_pp`` only acts under ``contact_law: bilateral``.
+
+    The defaults follow a concrete-like ordering: the matrix is weaker than the grains
+    (5x), the interface weaker than the matrix (half), compression strengths ten times the
+    tensile ones.
+
+    Parameters
+    ----------
+    tension_p, tension_m, tension_pm, tension_pp
+        Tensile thresholds of the particle, matrix, interface and contact bonds, > 0.
+    compression_p, compression_m, compression_pm, compression_pp
+        Compressive thresholds (magnitudes), > 0.
+    stop_fraction
+        The run stops once the stress at which the next bond breaks falls below this
+        fraction of the peak stress, in [0, 1) (0: until the sample disconnects).
+    max_events
+        Cap on the number of broken bonds; reaching it ends the run with status
+        ``max_events`` (not an error: the log so far is exact).
+    refactor_period
+        Number of low-rank modifications (broken bonds and contact changes) held against
+        one factorization before the matrix is refactorized, >= 1.
+    """
+
+    tension_p: float = 5e-3
+    tension_m: float = 1e-3
+    tension_pm: float = 5e-4
+    tension_pp: float = 5e-3
+    compression_p: float = 5e-2
+    compression_m: float = 1e-2
+    compression_pm: float = 5e-3
+    compression_pp: float = 5e-2
+    stop_fraction: float = 0.1
+    max_events: int = 100_000
+    refactor_period: int = 64
+
+    def __post_init__(self) -> None:
+        for mode in ("tension", "compression"):
+            for c in _CLASSES:
+                name = f"{mode}_{c}"
+                value = getattr(self, name)
+                _require(_is_real(value) and value > 0.0, name, "a number > 0", value)
+        _require(_is_real(self.stop_fraction) and 0.0 <= self.stop_fraction < 1.0,
+                 "stop_fraction", "a number in [0, 1)", self.stop_fraction)  # fmt: skip
+        for name in ("max_events", "refactor_period"):
+            value = getattr(self, name)
+            _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                     name, "an integer >= 1", value)  # fmt: skip
+
+    def thresholds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tensile and compressive thresholds per class (p, m, pm, pp), in k_m a."""
+        t = np.array([getattr(self, f"tension_{c}") for c in _CLASSES])
+        c = np.array([getattr(self, f"compression_{c}") for c in _CLASSES])
+        return t, c
+
+    def as_attrs(self) -> dict[str, int | float]:
+        """The parameters as netCDF global attributes."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}

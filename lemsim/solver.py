@@ -56,7 +56,10 @@ log = logging.getLogger(__name__)
 
 #: Lateral contraction of the initial guess (a typical Poisson ratio of the lattice).
 POISSON_GUESS = 0.3
-#: Settled iterations without halving the residual after which the solve gives up.
+#: Settled iterations that reduce the residual by less than STALL_FACTOR after which the
+#: solve gives up (at a degenerate contact, touching with zero force, Newton converges
+#: only linearly, with ratios up to about 0.9).
+STALL_FACTOR = 0.95
 STALL_STEPS = 4
 #: Response to an eps-scaled unit random load above which a dof counts as floppy, and the
 #: accuracy that probe needs (it separates order one from order 1e-5).
@@ -412,9 +415,11 @@ def solve(
     def energy(u: np.ndarray) -> float:
         return bond_energy(system.elongation(u), k, unilateral)
 
-    def forces(u: np.ndarray) -> np.ndarray:
-        d = system.elongation(u)
-        return k * np.where(unilateral, np.minimum(d, 0.0), d)
+    def forces(u: np.ndarray, closed: np.ndarray) -> np.ndarray:
+        # Of the contact state, not of min(d, 0): a contact kept closed inside the
+        # hysteresis band carries its (tiny) tension, as in the matrix, so that a settled
+        # state converges quadratically instead of linearly.
+        return k * np.where(unilateral & ~closed, 0.0, system.elongation(u))
 
     def state(d: np.ndarray, previous: np.ndarray) -> np.ndarray:
         return np.where(np.abs(d) <= band, previous, d < 0.0) & unilateral
@@ -494,7 +499,7 @@ def solve(
         new = state(d, closed)
         changed.append(int(np.sum(new != closed)))
         closed = new
-        n = forces(u)
+        n = forces(u, closed)
         full = BT @ n
         g = np.where(free, full, 0.0)
         scale = float(np.linalg.norm(full[cons])) or 1.0
@@ -502,7 +507,7 @@ def solve(
         settled = changed[-1] == 0 and iteration > 1
         if residual <= params.tolerance and settled:
             break
-        stalled = stalled + 1 if settled and residual > 0.5 * previous else 0
+        stalled = stalled + 1 if settled and residual > STALL_FACTOR * previous else 0
         previous = residual
         if stalled >= STALL_STEPS:
             raise SolverError(

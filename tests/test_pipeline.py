@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 import yaml
 
-from lemsim.params import DemParams, PackingParams, SolveParams
+from lemsim.params import DemParams, FractureParams, PackingParams, SolveParams
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
@@ -47,6 +47,8 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
                     else:
                         assert abs(ds.attrs["rho_m"] - rho) <= 1.0 / ds.sizes["node"]
                 assert (tmp_path / f"results/figures/phases/{name}.png").stat().st_size > 0
+                if study == "fracture":
+                    continue
                 for loading in cfg["solve"]["loadings"]:
                     for kp in cfg["solve"][study]["kp_over_km"]:
                         run = tmp_path / f"results/runs/{name}/{loading}_kp{kp:g}.nc"
@@ -76,11 +78,13 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
         for ext in ("png", "pdf"):
             assert (tmp_path / f"results/figures/fig{fig}.{ext}").stat().st_size > 1000
     _check_study(tmp_path, cfg)
+    _check_fracture(tmp_path, cfg)
     report = snakemake(tmp_path, "--configfile", str(ROOT / "config/ci.yaml"),
                        "--report", str(tmp_path / "report.html"))  # fmt: skip
     assert report.returncode == 0, report.stderr[-2000:]
     html = (tmp_path / "report.html").read_text(errors="ignore")
     assert "Figures" in html and "fig6.png" in html
+    assert "Fracture" in html and "strength.png" in html
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -136,6 +140,39 @@ def _check_study(workdir, cfg):
         assert st["comparison_pdf_f_n"].sizes["method"] == 2
 
 
+def _check_fracture(workdir, cfg):
+    """Every fracture run, its crack map, fracture_study.nc and the two fracture figures."""
+    sample, grid, fr = (cfg["packing"]["samples"]["fracture"], cfg["lattice"]["fracture"],
+                        cfg["fracture"])  # fmt: skip
+    peaks = {}
+    for seed in sample["seeds"]:
+        for rho in grid["rho_m"]:
+            stem = f"n{sample['n_particles']}_s{seed}/nd{grid['nodes_per_diameter']}_rho_m{rho}"
+            for loading in fr["loadings"]:
+                for pm in fr["tension_pm"]:
+                    name = f"{stem}/{loading}_kp{fr['kp_over_km']:g}_pm{pm:g}"
+                    with xr.open_dataset(workdir / f"results/fracture/{name}.nc") as ds:
+                        assert ds.attrs["lemsim_kind"] == "fracture"
+                        assert ds.attrs["status"] in ("softened", "disconnected", "max_events")
+                        assert ds.attrs["tension_pm"] == pm
+                        assert ds.attrs["max_event_residual"] <= ds.attrs["tolerance"]
+                        sign = 1 if loading == "tension" else -1
+                        assert sign * float(ds["peak_stress"]) > 0
+                        assert ds.sizes["event"] == int(ds["bond_broken"].sum())
+                        peaks[seed, rho, loading, pm] = float(ds["peak_stress"])
+                    crack = workdir / f"results/figures/cracks/{name}.png"
+                    assert crack.stat().st_size > 1000
+    with xr.open_dataset(workdir / "results/fracture_study.nc") as st:
+        assert st.attrs["lemsim_kind"] == "fracture_study"
+        for (seed, rho, loading, pm), peak in peaks.items():
+            cell = st["peak_stress"].sel(seed=seed, rho_m=str(rho), loading=loading,
+                                         tension_pm=pm)  # fmt: skip
+            assert float(cell) == peak
+    for fig in ("strength", "response"):
+        for ext in ("png", "pdf"):
+            assert (workdir / f"results/figures/{fig}.{ext}").stat().st_size > 1000
+
+
 def test_full_grid_plans(tmp_path):
     proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"))
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -151,6 +188,13 @@ def test_full_grid_plans(tmp_path):
         * len(cfg["solve"][study]["kp_over_km"])
         * len(cfg["solve"]["loadings"])
         for study, s in samples.items()
+        if study != "fracture"
+    )
+    n_frac = (
+        len(samples["fracture"]["seeds"])
+        * len(cfg["lattice"]["fracture"]["rho_m"])
+        * len(cfg["fracture"]["loadings"])
+        * len(cfg["fracture"]["tension_pm"])
     )
     out = " ".join((proc.stdout + proc.stderr).split())
     assert f"pack {n_pack}" in out
@@ -163,6 +207,8 @@ def test_full_grid_plans(tmp_path):
     assert f"force_figure {n_cmp}" in out
     n_stress = n_run - n_dem * len(cfg["solve"]["dem"]["kp_over_km"])
     assert f"summarize {n_stress}" in out and "aggregate 1" in out and "figure 6" in out
+    assert f"fracture {n_frac}" in out and f"crack_figure {n_frac}" in out
+    assert "fracture_summary 1" in out and "strength_figure 1" in out
 
 
 def test_lint_is_clean(tmp_path):
@@ -207,6 +253,12 @@ def test_lint_is_clean(tmp_path):
         ({"dem": {"method": "implicit"}}, "method"),
         ({"dem": {"increments": 0}}, "increments"),
         ({"dem": {"kn": 1.0}}, "kn"),
+        ({"fracture": {"tension_pm": [0]}}, "tension_pm"),
+        ({"fracture": {"tension_pm": []}}, "tension_pm"),
+        ({"fracture": {"stop_fraction": 1.0}}, "stop_fraction"),
+        ({"fracture": {"loadings": ["shear"]}}, "loadings"),
+        ({"fracture": {"tension_mm": 1e-3}}, "tension_mm"),
+        ({"fracture": {"refactor_period": 0}}, "refactor_period"),
     ],
 )
 def test_bad_config_stops_before_any_job(tmp_path, config, key):
@@ -224,6 +276,7 @@ def test_bad_config_stops_before_any_job(tmp_path, config, key):
         ("packing", PackingParams, {"samples"}),
         ("solve", SolveParams, {"loadings", "stress", "dem"}),
         ("dem", DemParams, set()),
+        ("fracture", FractureParams, {"loadings", "kp_over_km", "tension_pm"}),
     ],
 )
 def test_schema_defaults_agree_with_the_parameter_dataclass(section, cls, grid_keys):

@@ -4,9 +4,9 @@ import dataclasses
 
 from snakemake.exceptions import WorkflowError
 
-from lemsim.params import DemParams, LatticeParams, PackingParams, SolveParams
+from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 
-STUDIES = ("stress", "dem")
+STUDIES = ("stress", "dem", "fracture")
 
 
 def fmt(value):
@@ -36,12 +36,19 @@ def check_config():
                 LatticeParams(nodes_per_diameter=grid["nodes_per_diameter"], rho_m=rho_m)
             except ValueError as exc:
                 raise WorkflowError(f"config lattice.{study}: {exc}") from None
-        for kp in config["solve"][study]["kp_over_km"]:
+        kps = (config["solve"][study]["kp_over_km"] if study != "fracture"
+               else [config["fracture"]["kp_over_km"]])  # fmt: skip
+        for kp in kps:
             for loading in config["solve"]["loadings"]:
                 try:
                     solve_params(loading, kp)
                 except ValueError as exc:
                     raise WorkflowError(f"config solve: {exc}") from None
+    for pm in config["fracture"]["tension_pm"]:
+        try:
+            fracture_params(pm)
+        except ValueError as exc:
+            raise WorkflowError(f"config fracture: {exc}") from None
     bins = config["study"]["sigma_yy_bins"]
     if not bins["hi"] > bins["lo"]:
         raise WorkflowError(f"config study.sigma_yy_bins: expected lo < hi, got {bins}")
@@ -94,6 +101,59 @@ def solve_options(wildcards):
     )
 
 
+FRACTURE_KEYS = tuple(
+    f.name for f in dataclasses.fields(FractureParams) if f.name != "tension_pm"
+)
+
+
+def fracture_params(tension_pm):
+    """Validated fracture parameters of one run, from the config."""
+    given = {k: config["fracture"][k] for k in FRACTURE_KEYS if k in config["fracture"]}
+    return FractureParams(tension_pm=float(tension_pm), **given)
+
+
+def fracture_options(wildcards):
+    """The config's fracture and solve settings as lemsim fracture options."""
+    fracture = " ".join(
+        f"--{k.replace('_', '-')} {config['fracture'][k]}"
+        for k in FRACTURE_KEYS
+        if k in config["fracture"]
+    )
+    return f"{solve_options(wildcards)} {fracture}"
+
+
+def fracture_files(pattern, seeds=None):
+    """Every fracture run (or per-run output): lattice x loading x interface threshold."""
+    sample = config["packing"]["samples"]["fracture"]
+    grid = config["lattice"]["fracture"]
+    return sorted(
+        expand(
+            pattern,
+            n=sample["n_particles"],
+            seed=sample["seeds"] if seeds is None else seeds,
+            nd=grid["nodes_per_diameter"],
+            rho=[fmt(r) for r in grid["rho_m"]],
+            loading=config["fracture"]["loadings"],
+            kp=fmt(config["fracture"]["kp_over_km"]),
+            pm=[fmt(p) for p in config["fracture"]["tension_pm"]],
+        )
+    )
+
+
+def fracture_outputs():
+    """Every fracture run, crack map, the fracture study and its two figures."""
+    return [
+        *fracture_files(FRACTURE_RUN),
+        *fracture_files(CRACK_MAP),
+        "results/fracture_study.nc",
+        *[f"results/figures/{f}.{e}" for f in ("strength", "response") for e in ("png", "pdf")],
+    ]
+
+
+FRACTURE_RUN = "results/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc"
+CRACK_MAP = "results/figures/cracks/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.png"
+
+
 def packing_files():
     """Every packing the config asks for."""
     files = []
@@ -124,7 +184,7 @@ def lattice_files(pattern="results/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"):
 def run_files(pattern="results/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"):
     """Every solve of the grid: each lattice x loading x k_p / k_m of its study."""
     files = []
-    for study in STUDIES:
+    for study in ("stress", "dem"):
         sample = config["packing"]["samples"][study]
         grid = config["lattice"][study]
         files += expand(

@@ -57,6 +57,10 @@ properties:
             description: Packings for the lattice-versus-DEM force comparison (5000 particles).
             $ref: "#/$defs/sample_set"
             default: {n_particles: 5000, seeds: [1]}
+          fracture:
+            description: Packings for the event-driven fracture runs.
+            $ref: "#/$defs/sample_set"
+            default: {n_particles: 500, seeds: [1, 2, 3]}
   lattice:
     description: Discretization of each packing on a triangular lattice (MODEL.md §2).
     type: object
@@ -71,6 +75,10 @@ properties:
         description: Lattices of the DEM-comparison packings.
         $ref: "#/$defs/lattice_set"
         default: {nodes_per_diameter: 10, rho_m: [0.05]}
+      fracture:
+        description: Lattices of the fracture packings.
+        $ref: "#/$defs/lattice_set"
+        default: {nodes_per_diameter: 10, rho_m: [0.05, 0.12, max]}
   solve:
     description: Elastic equilibrium of every lattice under uniaxial loading (MODEL.md §3-§6).
     type: object
@@ -183,6 +191,86 @@ properties:
         type: integer
         minimum: 1
         default: 1
+  fracture:
+    description: >
+      Event-driven elastic-brittle fracture of the fracture lattices (MODEL.md §3-§4); strain,
+      contact law, platens, solver and tolerances come from the solve section.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      loadings:
+        description: Loadings of the fracture runs.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [tension, compression]}
+        default: [tension, compression]
+      kp_over_km:
+        description: Particle over matrix bond stiffness k_p / k_m of the fracture runs.
+        type: number
+        exclusiveMinimum: 0
+        default: 25
+      tension_pm:
+        description: >
+          Interface (particle-matrix) tensile thresholds, in units of k_m times the lattice
+          spacing: one run per value (the grid's interface-strength axis).
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: number, exclusiveMinimum: 0}
+        default: [2.5e-4, 5.0e-4, 1.0e-3]
+      tension_p:
+        description: Tension threshold of the particle bonds, a force in units of k_m times the lattice spacing.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.005
+      tension_m:
+        description: Tension threshold of the matrix bonds, a force in units of k_m times the lattice spacing.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.001
+      tension_pp:
+        description: Tension threshold of the contact (particle-particle) bonds, a force in units of k_m times the lattice spacing (acts only under contact_law bilateral).
+        type: number
+        exclusiveMinimum: 0
+        default: 0.005
+      compression_p:
+        description: Compression threshold of the particle bonds, a force in units of k_m times the lattice spacing.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.05
+      compression_m:
+        description: Compression threshold of the matrix bonds, a force in units of k_m times the lattice spacing.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.01
+      compression_pm:
+        description: Compression threshold of the interface (particle-matrix) bonds, a force in units of k_m times the lattice spacing.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.005
+      compression_pp:
+        description: Compression threshold of the contact (particle-particle) bonds, a force in units of k_m times the lattice spacing.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.05
+      stop_fraction:
+        description: The run stops once the stress at the next break falls below this fraction of the peak (0 runs until the sample disconnects).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.1
+      max_events:
+        description: Cap on the broken bonds of one run (reaching it ends the run with status max_events).
+        type: integer
+        minimum: 1
+        default: 100000
+      refactor_period:
+        description: Low-rank modifications (breaks, contact changes) held against one factorization before it is refactorized.
+        type: integer
+        minimum: 1
+        default: 64
   study:
     description: Aggregation of the stress-study runs into results/study.nc and the figures.
     type: object

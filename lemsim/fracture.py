@@ -1,0 +1,574 @@
+"""Event-driven elastic-brittle fracture of the lattice (MODEL.md §3, §4).
+
+From an unstressed, undamaged reference the equilibrium is positively homogeneous in the
+imposed strain (the energy is quadratic on each cone of contact states), so with the bonds
+that are left the forces at a load factor ``lambda`` are ``lambda`` times those at the unit
+strain ``params.strain``. Each event therefore:
+
+1. takes the equilibrium at unit strain with the current bonds (contacts unilateral),
+2. finds the smallest ``lambda`` at which one bond reaches its threshold (tension or
+   compression, per class), records ``(lambda strain, lambda sigma)`` on the response curve,
+3. breaks that bond for good and restores the equilibrium (contacts may open or close).
+
+The run stops when the stress at the next event falls below ``stop_fraction`` of the peak
+(``softened``), when no path of load-carrying bonds joins the platens any more
+(``disconnected``), or after ``max_events`` (``max_events``).
+
+Speed: every matrix of the run is ``A0 + G S G^T``, the matrix ``A0`` of the last
+factorization plus a rank-r change (one column of ``G`` per bond whose stiffness changed
+since: broken bonds, contacts opened or closed). Woodbury's identity applies its inverse
+with the held factorization: ``K^-1 v = y - W (I + S H)^-1 S G^T y`` with ``y = A0^-1 v``,
+``W = A0^-1 G`` and ``H = G^T W``, so a new modification costs one triangular-solve pair
+(its column of ``W``) and the Newton step that restores equilibrium after it costs none:
+the new out-of-balance force lies in the span of ``G``, and ``K^-1 G = W (I + S H)^-1``.
+After ``refactor_period`` modifications the matrix is refactorized (numeric phase only: the
+pattern never changes). The regularization ``eps`` of :mod:`lemsim.solver` is proximal here
+too: each Newton step is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the
+breaks stay put and the converged forces carry no bias; the out-of-balance force is checked
+after every event against ``params.tolerance`` and one more step is taken where it is above.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import xarray as xr
+
+from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
+from lemsim.linear import Factorization, SolverError
+from lemsim.params import FractureParams, SolveParams
+from lemsim.run import _PROVENANCE, FORCE_UNITS, STRESS_UNITS
+from lemsim.solver import (
+    HYSTERESIS,
+    STALL_FACTOR,
+    STALL_STEPS,
+    LatticeSystem,
+    Solution,
+    bond_energy,
+    connected_to_both,
+    solve,
+)
+
+log = logging.getLogger(__name__)
+
+STATUSES = ("softened", "disconnected", "max_events")
+#: Top-platen force, relative to the intact sample's, below which connectivity is checked.
+DISCONNECTED = 1e-6
+#: Bond forces, relative to the intact sample's largest, below which a bond carries nothing.
+NOISE = 1e-9
+#: Platen reactions, relative to the intact sample's, below which the residual is taken
+#: relative to this fraction of the intact reactions instead.
+RESIDUAL_FLOOR = 1e-3
+
+
+@dataclass(frozen=True)
+class FractureResult:
+    """The log of an event-driven fracture run.
+
+    Per-event arrays (one entry per broken bond, in order) are the state just before the
+    break unless said otherwise. Strains and stresses are signed (tension positive),
+    stresses in units of k_m per mean diameter, forces in k_m mean diameters.
+
+    Attributes
+    ----------
+    load_factor
+        ``lambda``: the multiple of the unit strain at which the bond breaks.
+    strain, stress
+        The response curve: ``lambda strain`` and ``lambda F_top / W``.
+    stress_after
+        ``lambda F_top / W`` with the bond broken and equilibrium restored (same strain).
+    bond, bond_class, compressive
+        The broken bond, its class, and whether it broke in compression.
+    force
+        Its force at the break (the threshold, signed).
+    contacts_changed, newton_iterations, residual
+        Contacts opened or closed, Newton steps and the relative out-of-balance force of
+        the equilibrium after the break.
+    broken
+        Per bond: broken by the end of the run.
+    break_event
+        Per bond: the event that broke it, -1 for intact bonds.
+    bond_force
+        Bond forces of the final state at the unit strain.
+    intact
+        The solve of the intact sample at the unit strain.
+    effective_modulus
+        Initial slope ``F_top / (W strain)`` of the intact sample.
+    status
+        ``softened``, ``disconnected`` or ``max_events``.
+    factorizations, triangular_solves
+        Numeric factorizations and triangular-solve pairs (one per right-hand side) of the
+        event loop, the intact solve excluded.
+    """
+
+    load_factor: np.ndarray
+    strain: np.ndarray
+    stress: np.ndarray
+    stress_after: np.ndarray
+    bond: np.ndarray
+    bond_class: np.ndarray
+    compressive: np.ndarray
+    force: np.ndarray
+    contacts_changed: np.ndarray
+    newton_iterations: np.ndarray
+    residual: np.ndarray
+    broken: np.ndarray
+    break_event: np.ndarray
+    bond_force: np.ndarray
+    intact: Solution
+    effective_modulus: float
+    status: str
+    factorizations: int
+    triangular_solves: int
+
+    @property
+    def peak_event(self) -> int:
+        """Index of the event at the largest |stress| (-1 without events)."""
+        return int(np.argmax(np.abs(self.stress))) if self.stress.size else -1
+
+    @property
+    def peak_stress(self) -> float:
+        """Strength: the stress of the peak event (signed), 0 without events."""
+        return float(self.stress[self.peak_event]) if self.stress.size else 0.0
+
+    @property
+    def peak_strain(self) -> float:
+        """Strain of the peak event (signed), 0 without events."""
+        return float(self.strain[self.peak_event]) if self.stress.size else 0.0
+
+
+class LowRankSolver:
+    """Inverse of ``A0 + G S G^T`` from a factorization of ``A0`` and r held columns.
+
+    ``G`` has one column per modified bond: its row of the elongation operator restricted
+    to the free dofs; ``S`` holds the stiffness changes (any sign, zero allowed).
+
+    Parameters
+    ----------
+    factorization
+        Exact factorization whose pattern is the system's.
+    elongation
+        ``B`` with the columns of the dofs that are not free zeroed, CSR.
+    capacity
+        Columns held before :meth:`add` asks for a refactorization.
+    """
+
+    def __init__(self, factorization: Factorization, elongation: sp.csr_matrix, capacity: int):
+        self._f = factorization
+        self._b = elongation
+        self.capacity = capacity
+        self._w = np.empty((elongation.shape[1], capacity), order="F")
+        self._h = np.zeros((capacity, capacity))
+        self.bonds = np.zeros(0, dtype=np.int64)
+        self.s = np.zeros(0)
+        self._lu = None
+        self.factorizations = 0
+        self.pairs = 0
+
+    @property
+    def rank(self) -> int:
+        """Columns held."""
+        return self.bonds.size
+
+    def reset(self, data: np.ndarray) -> None:
+        """Factorize ``A0`` (CSR values) and drop every held column."""
+        self._f.factor(data)
+        self.factorizations += 1
+        self.bonds = np.zeros(0, dtype=np.int64)
+        self.s = np.zeros(0)
+        self._lu = None
+
+    def fits(self, bonds: np.ndarray) -> bool:
+        """Whether modifying ``bonds`` stays within the capacity."""
+        return self.rank + np.setdiff1d(bonds, self.bonds).size <= self.capacity
+
+    def add(self, bonds: np.ndarray, dk: np.ndarray) -> np.ndarray:
+        """Add the stiffness changes ``dk`` of ``bonds``; returns their column positions."""
+        pos = np.full(bonds.size, -1)
+        old = np.isin(bonds, self.bonds)
+        if old.any():
+            order = np.argsort(self.bonds)
+            where = order[np.searchsorted(self.bonds[order], bonds[old])]
+            np.add.at(self.s, where, dk[old])
+            pos[old] = where
+        new = bonds[~old]
+        r, m = self.rank, new.size
+        if m:
+            g = self._b[new].T.toarray()
+            w = self._f.solve(g if m > 1 else g[:, 0])
+            self.pairs += m
+            self._w[:, r : r + m] = w.reshape(-1, m)
+            self.bonds = np.concatenate([self.bonds, new])
+            self.s = np.concatenate([self.s, dk[~old]])
+            rows = self._b[new] @ self._w[:, : r + m]  # G_new^T W, (m, r + m)
+            self._h[r : r + m, : r + m] = rows
+            self._h[: r + m, r : r + m] = rows.T
+            pos[~old] = np.arange(r, r + m)
+        n = self.rank
+        self._lu = sla.lu_factor(np.eye(n) + self.s[:, None] * self._h[:n, :n])
+        return pos
+
+    def solve(self, v: np.ndarray) -> np.ndarray:
+        """``(A0 + G S G^T)^-1 v`` (one triangular-solve pair)."""
+        y = self._f.solve(v)
+        self.pairs += 1
+        if self.rank == 0:
+            return y
+        t = sla.lu_solve(self._lu, self.s * (self._b[self.bonds] @ y))
+        return y - self._w[:, : self.rank] @ t
+
+    def solve_columns(self, pos: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """``(A0 + G S G^T)^-1 G_J c`` for the held columns ``pos`` (no triangular solve)."""
+        e = np.zeros(self.rank)
+        np.add.at(e, pos, c)
+        return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
+
+
+def fracture(
+    lattice: Lattice,
+    params: SolveParams,
+    fparams: FractureParams,
+    name: str = "lattice",
+    callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+) -> FractureResult:
+    """Break the bonds of ``lattice`` one at a time under a monotonic load (see module).
+
+    Parameters
+    ----------
+    lattice
+        The discretized sample.
+    params
+        Loading (its sign), unit strain, stiffnesses, contact law, platens, solver and
+        tolerances, as for :func:`lemsim.solver.solve`; the solver must be exact.
+    fparams
+        Thresholds and stopping rules.
+    name
+        Names the sample in error messages.
+    callback
+        Called after each event's equilibrium as ``callback(event, bond_force, broken)``
+        (forces at the unit strain).
+
+    Returns
+    -------
+    FractureResult
+
+    Raises
+    ------
+    ValueError
+        If the solver is ``amg`` or no path of bonds joins the platens.
+    SolverError
+        If an equilibrium is not restored within ``max_active_set_iterations`` Newton
+        steps, with the residual.
+    """
+    if params.solver == "amg":
+        raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
+                         "pardiso or superlu), got 'amg'")  # fmt: skip
+    backend = params.solver if params.solver in ("pardiso", "superlu") else "direct"
+    params = replace(params, solver=backend)
+    what = f"{name} ({params.loading}, fracture)"
+    sign = 1.0 if params.loading == "tension" else -1.0
+    cls = lattice.bond_class
+    k = params.class_stiffness()[cls]
+    intact = solve(lattice, params, name=name)
+    system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
+    free = system.free
+    B, BT = system.B, system.BT
+    cons, top = system.constrained, system.top
+    unilateral = (cls == BOND_PP) & (params.contact_law == "unilateral")
+    eps = params.regularization * float(k.min())
+    band = HYSTERESIS * params.strain * lattice.spacing
+    t_cls, c_cls = fparams.thresholds()
+    unit = params.k_m * lattice.spacing
+    f_t, f_c = t_cls[cls] * unit, c_cls[cls] * unit
+
+    broken = np.zeros(k.size, dtype=bool)
+    u = intact.u.ravel().copy()
+    closed = unilateral & intact.bond_active
+    keff = np.where(unilateral & ~closed, 0.0, k)
+    factorization = Factorization(system.pattern, backend)
+    lowrank = LowRankSolver(factorization, (B @ sp.diags(free.astype(float))).tocsr(),
+                            fparams.refactor_period)  # fmt: skip
+    lowrank.reset(system.values(keff, eps))
+
+    # Residuals are relative to the platen reactions, floored at a fraction of the intact
+    # sample's: a sample that has (nearly) come apart has next to nothing left to balance,
+    # and its fragments' round-off would otherwise never meet a relative tolerance.
+    floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[cons]))
+
+    def scaled(full: np.ndarray, g: np.ndarray) -> float:
+        return float(np.linalg.norm(g)) / max(float(np.linalg.norm(full[cons])), floor, 1e-300)
+
+    def equilibrium(u: np.ndarray, keff: np.ndarray):
+        d = B @ u
+        full = BT @ (keff * d)
+        g = np.where(free, full, 0.0)
+        return d, full, g, scaled(full, g)
+
+    def settle(u, closed, keff, bonds, dk):
+        """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``."""
+        changed = 0
+        alive = np.where(broken, 0.0, k)
+        uni = unilateral & ~broken
+        d, full, g, res = equilibrium(u, keff - _spread(bonds, dk, k.size))
+        previous, stalled = np.inf, 0
+        for iteration in range(1, params.max_active_set_iterations + 1):
+            new = np.where(np.abs(d) <= band, closed, d < 0.0) & uni
+            flip = np.flatnonzero(new != closed)
+            changed += flip.size
+            closed = new
+            if flip.size:
+                step_dk = np.where(new[flip], k[flip], -keff[flip])
+                keff[flip] += step_dk
+                bonds = np.concatenate([bonds, flip])
+                dk = np.concatenate([dk, step_dk])
+            if bonds.size:
+                # The previous state's out-of-balance force g, plus the changed bonds' forces.
+                c = dk * d[bonds]
+                g = g + np.where(free, B[bonds].T @ c, 0.0)
+                full = BT @ (keff * d)
+                res_before, res = res, scaled(full, g)
+                if lowrank.fits(bonds):
+                    pos = lowrank.add(bonds, dk)
+                    cheap = res_before <= params.tolerance
+                else:
+                    lowrank.reset(system.values(keff, eps))
+                    cheap = False
+            elif res <= params.tolerance:
+                return u, closed, d, full, res, iteration, changed
+            else:
+                cheap = False
+                stalled = stalled + 1 if res > STALL_FACTOR * previous else 0
+                if stalled >= STALL_STEPS:
+                    raise SolverError(
+                        f"{what}: after event {len(log_bond)} the contact set has settled but "
+                        f"the residual stagnates at {res:.3e} > tolerance "
+                        f"{params.tolerance:.1e} (round-off floor; raise the tolerance)"
+                    )
+            previous = res
+            step = -lowrank.solve_columns(pos, c) if cheap else -lowrank.solve(g)
+            bonds, dk = np.zeros(0, dtype=np.int64), np.zeros(0)
+            w0 = bond_energy(d, alive, uni)
+            slope = float(g @ step)
+            t = 1.0
+            slack = 1e-13 * abs(w0)
+            while t > 1e-10 and bond_energy(B @ (u + t * step), alive, uni) > (
+                w0 + 1e-4 * t * slope + slack
+            ):
+                t *= 0.5
+            u = u + t * step
+            log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g, rank %d",
+                      what, iteration, flip.size, res, t, lowrank.rank)  # fmt: skip
+            d, full, g, res = equilibrium(u, keff)
+        raise SolverError(
+            f"{what}: the equilibrium after event {len(log_bond)} did not settle in "
+            f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations): "
+            f"relative residual {res:.3e}"
+        )
+
+    log_bond: list[int] = []
+    rows: list[tuple] = []
+    break_event = np.full(k.size, -1, dtype=np.int64)
+    u, closed, d, full, res, _, _ = settle(u, closed, keff, np.zeros(0, dtype=np.int64),
+                                           np.zeros(0))  # fmt: skip
+    f0 = float(full[2 * top + 1].sum())
+    n0 = float(np.abs(keff * d).max())
+    modulus = f0 / lattice.width / (sign * params.strain)
+    peak = 0.0
+    status = "max_events"
+    previous_after = None
+    while True:
+        n = keff * d
+        f_top = float(full[2 * top + 1].sum())
+        sigma = f_top / lattice.width
+        if previous_after is not None:
+            rows[-1] = (*rows[-1][:3], previous_after * sigma, *rows[-1][4:])
+        if abs(f_top) <= DISCONNECTED * abs(f0):
+            # Load-carrying: forces above round-off (fragments that came apart keep touching
+            # contacts closed at zero force, which join them in the graph but carry nothing).
+            carrying = (keff > 0) & (np.abs(n) > NOISE * n0)
+            both = connected_to_both(system.n_nodes, system.bond_i, system.bond_j, carrying,
+                                     system.bottom, system.top)  # fmt: skip
+            if not (both[system.bond_i] & both[system.bond_j] & carrying).any():
+                status = "disconnected"
+                break
+        ratio = np.maximum(n / f_t, -n / f_c)
+        ratio[broken] = 0.0
+        b = int(np.argmax(ratio))
+        if ratio[b] <= 0.0:
+            status = "disconnected"
+            break
+        lam = 1.0 / ratio[b]
+        stress = lam * sigma
+        peak = max(peak, abs(stress))
+        if abs(stress) < fparams.stop_fraction * peak:
+            status = "softened"
+            break
+        if len(log_bond) >= fparams.max_events:
+            status = "max_events"
+            break
+        event = len(log_bond)
+        broken[b] = True
+        break_event[b] = event
+        log_bond.append(b)
+        dk_b = -keff[b]
+        keff[b] = 0.0
+        closed[b] = False
+        u, closed, d, full, res, its, changed = settle(u, closed, keff, np.array([b]),
+                                                       np.array([dk_b]))  # fmt: skip
+        rows.append((lam, lam * sign * params.strain, stress, np.nan, float(n[b]), changed,
+                     its, res))  # fmt: skip
+        previous_after = lam
+        if callback is not None:
+            callback(event, keff * d, broken.copy())
+        if event % 100 == 0:
+            log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d", what,
+                     event, lam * sign * params.strain, stress, peak, lowrank.rank)  # fmt: skip
+    table = np.array(rows, dtype=float).reshape(-1, 8)
+    bonds = np.array(log_bond, dtype=np.int64)
+    return FractureResult(
+        load_factor=table[:, 0],
+        strain=table[:, 1],
+        stress=table[:, 2],
+        stress_after=table[:, 3],
+        bond=bonds,
+        bond_class=cls[bonds],
+        compressive=table[:, 4] < 0,
+        force=table[:, 4] * table[:, 0],
+        contacts_changed=table[:, 5].astype(np.int64),
+        newton_iterations=table[:, 6].astype(np.int64),
+        residual=table[:, 7],
+        broken=broken,
+        break_event=break_event,
+        bond_force=keff * d,
+        intact=intact,
+        effective_modulus=modulus,
+        status=status,
+        factorizations=lowrank.factorizations,
+        triangular_solves=lowrank.pairs,
+    )
+
+
+def _spread(bonds: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    out = np.zeros(n)
+    np.add.at(out, bonds, values)
+    return out
+
+
+def to_dataset(
+    lattice_ds: xr.Dataset, result: FractureResult, params: SolveParams, fparams: FractureParams
+) -> xr.Dataset:
+    """The ``fracture`` file: the lattice's variables, the event log and the summary.
+
+    Dims ``event`` (one per broken bond, in order) and ``bond_class`` (p, m, pm, pp) join
+    the lattice's ``node``, ``bond`` and ``particle``.
+    """
+    ds = lattice_ds.drop_vars("node_d2", errors="ignore")
+    ds.attrs = {k: v for k, v in lattice_ds.attrs.items() if k not in _PROVENANCE}
+    for key in ("input_file", "input_sha256"):
+        if key in ds.attrs:
+            ds.attrs["packing_" + key.removeprefix("input_")] = ds.attrs.pop(key)
+    cls = lattice_ds["bond_class"].values
+    total = np.bincount(cls, minlength=len(BOND_NAMES))
+    broken = np.bincount(cls[result.broken], minlength=len(BOND_NAMES))
+    fraction = np.divide(broken, total, out=np.zeros(len(BOND_NAMES)), where=total > 0)
+    stress = {"units": STRESS_UNITS}
+    force = {"units": FORCE_UNITS}
+    one = {"units": "1"}
+    x, y = lattice_ds["node_x"].values, lattice_ds["node_y"].values
+    i, j = lattice_ds["bond_i"].values[result.bond], lattice_ds["bond_j"].values[result.bond]
+    ev, mode_flags = "event", {"flag_values": np.array([0, 1], dtype=np.int8),
+                               "flag_meanings": "tension compression"}  # fmt: skip
+    ds = ds.assign_coords(bond_class_name=("bond_class", list(BOND_NAMES)))
+    ds = ds.assign(
+        {
+            "event_load_factor": (ev, result.load_factor, {**one, "long_name":
+                                  "load factor lambda: multiple of the unit strain at the break"}),
+            "event_strain": (ev, result.strain, {**one, "long_name":
+                             "macroscopic strain at the break, tension positive"}),
+            "event_stress": (ev, result.stress, {**stress, "long_name":
+                             "macroscopic stress F_top / W at the break, tension positive"}),
+            "event_stress_after": (ev, result.stress_after, {**stress, "long_name":
+                                   "macroscopic stress at the same strain once the bond broke"}),
+            "event_bond": (ev, result.bond.astype(np.int32), {**one, "long_name":
+                           "index of the broken bond"}),
+            "event_class": (ev, result.bond_class.astype(np.int8), {
+                **one, "flag_values": np.arange(len(BOND_NAMES), dtype=np.int8),
+                "flag_meanings": " ".join(BOND_NAMES), "long_name": "class of the broken bond"}),
+            "event_mode": (ev, result.compressive.astype(np.int8), {**one, **mode_flags,
+                           "long_name": "threshold reached: tension or compression"}),
+            "event_force": (ev, result.force, {**force, "long_name":
+                            "axial force of the bond at the break, tension positive"}),
+            "event_x": (ev, 0.5 * (x[i] + x[j]), {"units": "d_mean",
+                        "long_name": "bond midpoint x"}),
+            "event_y": (ev, 0.5 * (y[i] + y[j]), {"units": "d_mean",
+                        "long_name": "bond midpoint y"}),
+            "event_contacts_changed": (ev, result.contacts_changed.astype(np.int32), {**one,
+                                       "long_name": "contacts opened or closed by the break"}),
+            "event_residual": (ev, result.residual, {**one, "long_name": "out-of-balance "
+                               "force over the norm of the platen reactions after the break"}),
+            "bond_broken": ("bond", result.broken.astype(np.int8), {
+                **one, "flag_values": np.array([0, 1], dtype=np.int8),
+                "flag_meanings": "intact broken", "long_name": "bond broken by the end"}),
+            "bond_break_event": ("bond", result.break_event.astype(np.int32), {
+                **one, "long_name": "event that broke the bond, -1 if intact"}),
+            "broken_fraction": ("bond_class", fraction, {**one, "long_name":
+                                "fraction of the bonds of each class broken by the end"}),
+            "broken_count": ("bond_class", broken.astype(np.int32), {**one, "long_name":
+                             "broken bonds of each class"}),
+            "peak_stress": ((), result.peak_stress, {**stress, "long_name":
+                            "strength: stress at the peak of the response, signed"}),
+            "peak_strain": ((), result.peak_strain, {**one, "long_name":
+                            "strain at the peak of the response, signed"}),
+            "effective_modulus": ((), result.effective_modulus, {**stress, "long_name":
+                                  "initial modulus F_top / (W strain) of the intact sample"}),
+        }
+    )  # fmt: skip
+    ds.attrs.update(
+        {
+            **params.as_attrs(),
+            **fparams.as_attrs(),
+            "status": result.status,
+            "n_events": int(result.bond.size),
+            "peak_event": result.peak_event,
+            "factorizations": result.factorizations,
+            "triangular_solves": result.triangular_solves,
+            "max_event_residual": float(result.residual.max()) if result.residual.size else 0.0,
+        }
+    )
+    return ds
+
+
+def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
+    """One fracture run's scalars with length-1 grid dims, for :func:`aggregate`.
+
+    Grid dims: ``rho_m`` (as requested, a string like the stress study's), ``tension_pm``
+    (the interface strength), ``loading`` and ``seed``.
+    """
+    keep = ["broken_fraction", "broken_count", "peak_stress", "peak_strain",
+            "effective_modulus"]  # fmt: skip
+    out = ds[keep].reset_coords(drop=False)
+    out["n_events"] = ((), np.int32(ds.attrs["n_events"]), {"units": "1",
+                       "long_name": "broken bonds"})  # fmt: skip
+    out["rho_m_obtained"] = ((), float(ds.attrs["rho_m"]), {"units": "1",
+                             "long_name": "matrix fraction of the lattice"})  # fmt: skip
+    out["strength_over_modulus"] = ((), float(ds["peak_stress"]) / float(
+        ds["effective_modulus"]), {"units": "1", "long_name": "peak stress over the "
+                                   "initial modulus (an equivalent peak strain)"})  # fmt: skip
+    grid = {"rho_m": [rho_m], "tension_pm": [float(ds.attrs["tension_pm"])],
+            "loading": [str(ds.attrs["loading"])], "seed": [int(seed)]}  # fmt: skip
+    out = out.expand_dims(grid)
+    out.attrs = {}
+    return out
+
+
+def aggregate(summaries: list[xr.Dataset]) -> xr.Dataset:
+    """The fracture study: the summaries combined over their grid dims."""
+    ds = xr.combine_by_coords(summaries, combine_attrs="drop")
+    ds["rho_m"].attrs.update(long_name="matrix fraction as requested", units="1")
+    ds["tension_pm"].attrs.update(long_name="interface tensile threshold", units="k_m a")
+    return ds
