@@ -48,6 +48,7 @@ def main() -> None:
     ap.add_argument("--nd", type=int, default=10)
     ap.add_argument("--rho", type=float, default=0.05)
     ap.add_argument("--loading", default="compression")
+    ap.add_argument("--contact-law", default="unilateral")
     ap.add_argument("--events", type=int, default=200)
     ap.add_argument("--periods", type=int, nargs="+", default=[16, 32, 64, 128])
     ap.add_argument("--repeat", type=int, default=3)
@@ -55,11 +56,12 @@ def main() -> None:
     pk = make_packing(PackingParams(n_particles=args.n, seed=1))
     lat = build_lattice(pk.x, pk.radius, pk.box,
                         LatticeParams(nodes_per_diameter=args.nd, rho_m=args.rho))  # fmt: skip
-    params = SolveParams(loading=args.loading)
+    params = SolveParams(loading=args.loading, contact_law=args.contact_law)
     dofs = 2 * lat.node_x.size
     threads = os.environ.get("MKL_NUM_THREADS", "all")
     print(f"{args.n} disks, {args.nd} nodes/d, rho_m {args.rho}: {dofs} dofs, "
-          f"{args.loading}, {args.events} events, {platform.processor() or platform.machine()},"
+          f"{args.loading}, {args.contact_law} contacts, {args.events} events, "
+          f"{platform.processor() or platform.machine()},"
           f" MKL threads {threads}, backend {linear.choose_backend('direct', dofs)}\n")  # fmt: skip
     rows = []
     final = None

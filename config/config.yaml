@@ -10,7 +10,7 @@ packing:
       seeds: [1, 2, 3, 4, 5]
     fracture:
       n_particles: 500
-      seeds: [1, 2, 3]
+      seeds: [1, 2]
     dem:
       n_particles: 5000
       seeds: [1]
@@ -44,6 +44,6 @@ fracture:
   loadings: [tension, compression]
   kp_over_km: 25
   tension_pm: [2.5e-4, 5.0e-4, 1.0e-3]
-  stop_fraction: 0.1
+  stop_fraction: 0.3
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}

@@ -205,13 +205,24 @@ class LowRankSolver:
             self._w[:, r : r + m] = w.reshape(-1, m)
             self.bonds = np.concatenate([self.bonds, new])
             self.s = np.concatenate([self.s, dk[~old]])
-            rows = self._b[new] @ self._w[:, : r + m]  # G_new^T W, (m, r + m)
+            rows = self._gtw(new, r + m)
             self._h[r : r + m, : r + m] = rows
             self._h[: r + m, r : r + m] = rows.T
             pos[~old] = np.arange(r, r + m)
         n = self.rank
         self._lu = sla.lu_factor(np.eye(n) + self.s[:, None] * self._h[:n, :n])
         return pos
+
+    def _gtw(self, bonds: np.ndarray, r: int) -> np.ndarray:
+        """``G_bonds^T W[:, :r]`` from the four entries of each row of ``B`` (no copy of W)."""
+        b = self._b
+        start = b.indptr[bonds]
+        nnz = b.indptr[bonds + 1] - start
+        where = start[:, None] + np.arange(nnz.max(initial=0))[None, :]
+        valid = np.arange(where.shape[1])[None, :] < nnz[:, None]
+        where = np.where(valid, where, 0)
+        cols, vals = b.indices[where], np.where(valid, b.data[where], 0.0)
+        return np.einsum("bk,bkr->br", vals, self._w[cols, :r])
 
     def solve(self, v: np.ndarray) -> np.ndarray:
         """``(A0 + G S G^T)^-1 v`` (one triangular-solve pair)."""
@@ -309,12 +320,16 @@ def fracture(
         g = np.where(free, full, 0.0)
         return d, full, g, scaled(full, g)
 
-    def settle(u, closed, keff, bonds, dk):
-        """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``."""
+    def settle(u, d, full, res, closed, keff, bonds, dk):
+        """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``.
+
+        ``d``, ``full`` and ``res`` are the elongations, nodal forces and residual of ``u``
+        before the changes.
+        """
         changed = 0
         alive = np.where(broken, 0.0, k)
         uni = unilateral & ~broken
-        d, full, g, res = equilibrium(u, keff - _spread(bonds, dk, k.size))
+        g = np.where(free, full, 0.0)
         previous, stalled = np.inf, 0
         for iteration in range(1, params.max_active_set_iterations + 1):
             new = np.where(np.abs(d) <= band, closed, d < 0.0) & uni
@@ -329,8 +344,8 @@ def fracture(
             if bonds.size:
                 # The previous state's out-of-balance force g, plus the changed bonds' forces.
                 c = dk * d[bonds]
-                g = g + np.where(free, B[bonds].T @ c, 0.0)
-                full = BT @ (keff * d)
+                full = full + B[bonds].T @ c
+                g = np.where(free, full, 0.0)
                 res_before, res = res, scaled(full, g)
                 if lowrank.fits(bonds):
                     pos = lowrank.add(bonds, dk)
@@ -352,18 +367,23 @@ def fracture(
             previous = res
             step = -lowrank.solve_columns(pos, c) if cheap else -lowrank.solve(g)
             bonds, dk = np.zeros(0, dtype=np.int64), np.zeros(0)
+            # Armijo on the true energy; the elongations are linear in the step.
+            dstep = B @ step
             w0 = bond_energy(d, alive, uni)
             slope = float(g @ step)
             t = 1.0
             slack = 1e-13 * abs(w0)
-            while t > 1e-10 and bond_energy(B @ (u + t * step), alive, uni) > (
+            while t > 1e-10 and bond_energy(d + t * dstep, alive, uni) > (
                 w0 + 1e-4 * t * slope + slack
             ):
                 t *= 0.5
             u = u + t * step
+            d = d + t * dstep
             log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g, rank %d",
                       what, iteration, flip.size, res, t, lowrank.rank)  # fmt: skip
-            d, full, g, res = equilibrium(u, keff)
+            full = BT @ (keff * d)
+            g = np.where(free, full, 0.0)
+            res = scaled(full, g)
         raise SolverError(
             f"{what}: the equilibrium after event {len(log_bond)} did not settle in "
             f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations): "
@@ -373,8 +393,9 @@ def fracture(
     log_bond: list[int] = []
     rows: list[tuple] = []
     break_event = np.full(k.size, -1, dtype=np.int64)
-    u, closed, d, full, res, _, _ = settle(u, closed, keff, np.zeros(0, dtype=np.int64),
-                                           np.zeros(0))  # fmt: skip
+    d, full, _, res = equilibrium(u, keff)
+    u, closed, d, full, res, _, _ = settle(u, d, full, res, closed, keff,
+                                           np.zeros(0, dtype=np.int64), np.zeros(0))  # fmt: skip
     f0 = float(full[2 * top + 1].sum())
     n0 = float(np.abs(keff * d).max())
     modulus = f0 / lattice.width / (sign * params.strain)
@@ -418,8 +439,8 @@ def fracture(
         dk_b = -keff[b]
         keff[b] = 0.0
         closed[b] = False
-        u, closed, d, full, res, its, changed = settle(u, closed, keff, np.array([b]),
-                                                       np.array([dk_b]))  # fmt: skip
+        u, closed, d, full, res, its, changed = settle(u, d, full, res, closed, keff,
+                                                       np.array([b]), np.array([dk_b]))  # fmt: skip
         rows.append((lam, lam * sign * params.strain, stress, np.nan, float(n[b]), changed,
                      its, res))  # fmt: skip
         previous_after = lam
@@ -451,12 +472,6 @@ def fracture(
         factorizations=lowrank.factorizations,
         triangular_solves=lowrank.pairs,
     )
-
-
-def _spread(bonds: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
-    out = np.zeros(n)
-    np.add.at(out, bonds, values)
-    return out
 
 
 def to_dataset(

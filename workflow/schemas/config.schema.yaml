@@ -60,7 +60,7 @@ properties:
           fracture:
             description: Packings for the event-driven fracture runs.
             $ref: "#/$defs/sample_set"
-            default: {n_particles: 500, seeds: [1, 2, 3]}
+            default: {n_particles: 500, seeds: [1, 2]}
   lattice:
     description: Discretization of each packing on a triangular lattice (MODEL.md §2).
     type: object
