@@ -375,7 +375,7 @@ def crack_figure(ds: xr.Dataset) -> plt.Figure:
     ax.set_ylabel(r"$y$ / $\bar d$")
     ax.legend(loc="upper right", fontsize=7, title="broken bonds", title_fontsize=7)
     ax.set_title(
-        f"{ds.attrs['loading']}, ρm = {float(ds.attrs['rho_m']):.3f}, interface threshold "
+        f"{ds.attrs['loading']}, $\\rho^m$ = {float(ds.attrs['rho_m']):.3f}, interface threshold "
         f"{float(ds.attrs['tension_pm']):g}; {ds.attrs['n_events']} events, "
         f"{ds.attrs['status']}",
         fontsize=9,
@@ -405,7 +405,7 @@ def response_figure(runs: list[xr.Dataset]) -> plt.Figure:
             stress = np.concatenate([[0.0], np.abs(r["event_stress"].values)])
             ax.plot(1e3 * strain, 1e3 * stress, styles[pms.index(pm) % len(styles)],
                     color=f"C{rhos.index(rho)}", lw=1,
-                    label=f"ρm {rho}, pm {pm:g}")  # fmt: skip
+                    label=f"$\\rho^m$ {rho}, interface {pm:g}")  # fmt: skip
         ax.set_xlabel(r"$|\varepsilon_{yy}|$ ($10^{-3}$)")
         ax.set_ylabel(r"$|\sigma_{yy}|$ ($10^{-3}\,k_m/\bar d$)")
         ax.set_title(loading)
@@ -439,7 +439,7 @@ def strength_figure(study: xr.Dataset) -> plt.Figure:
             axes[1].errorbar(pms, 1e3 * mean.sel(sel).values, yerr=1e3 * std.sel(sel).values,
                              fmt="os"[li] + "-", color=f"C{ri}", ms=4, capsize=2,
                              mfc="none" if li else None,
-                             label=f"{loading}, ρm {rho}")  # fmt: skip
+                             label=f"{loading}, $\\rho^m$ {rho}")  # fmt: skip
     axes[0].set_xlabel(r"$\rho^m$ (obtained)")
     axes[1].set_xlabel(r"interface tensile threshold ($k_m a$)")
     axes[1].set_xscale("log")
