@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import inspect
 import logging
 import re
@@ -203,10 +202,8 @@ def _cmd_fracture_summary(args: argparse.Namespace) -> None:
         summaries.append(fracture.summarize(ds, int(ds.attrs["packing_seed"]),
                                             str(ds.attrs["rho_m_requested"])))  # fmt: skip
     study = fracture.aggregate(summaries)
-    inputs = sorted((str(f), lio.sha256(f)) for f in args.runs)
-    digest = hashlib.sha256("".join(f"{n} {h}\n" for n, h in inputs).encode()).hexdigest()
-    study.attrs.update(n_runs=len(summaries), input_files=" ".join(n for n, _ in inputs),
-                       input_sha256=digest)  # fmt: skip
+    files, digest = lio.combined_sha256(args.runs)
+    study.attrs.update(n_runs=len(summaries), input_files=files, input_sha256=digest)
     lio.write_output(study, out, kind="fracture_study",
                      title="Fracture study: strength over the parameter grid",
                      command="fracture-summary")  # fmt: skip
@@ -317,10 +314,9 @@ def _cmd_aggregate(args: argparse.Namespace) -> None:
         ds.attrs = {}
     ds = study.aggregate(summaries, comparisons)
     # One checksum over every input (path as given and SHA-256 of each, sorted by path).
-    inputs = sorted((str(f), lio.sha256(f)) for f in [*args.summaries, *args.comparison])
-    digest = hashlib.sha256("".join(f"{n} {h}\n" for n, h in inputs).encode()).hexdigest()
-    ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons),
-                    input_files=" ".join(n for n, _ in inputs), input_sha256=digest)  # fmt: skip
+    files, digest = lio.combined_sha256([*args.summaries, *args.comparison])
+    ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons), input_files=files,
+                    input_sha256=digest)  # fmt: skip
     lio.write_output(ds, out, kind="study",
                      title="Study: stress and force distributions over the parameter grid",
                      command="aggregate")  # fmt: skip

@@ -150,6 +150,11 @@ WEAK_BELOW, STRONG_ABOVE = 0.5, 2.0
 SIGMA_LABEL = r"$\sigma_{yy}/\bar\sigma_{yy}$"
 
 
+def _rho_key(rho: str) -> float:
+    """Sort key of a rho_m label: its value, 'max' (filled pores) last."""
+    return float("inf") if rho == "max" else float(rho)
+
+
 def _rho_choices(study: xr.Dataset, count: int = 3) -> list[str]:
     """Up to ``count`` matrix fractions: the thinnest, the one nearest 0.12, filled pores."""
     labels = list(study["rho_m"].values)
@@ -166,7 +171,7 @@ def _rho_choices(study: xr.Dataset, count: int = 3) -> list[str]:
             break
         if r not in out:
             out.append(r)
-    return sorted(out[:count], key=lambda r: np.inf if r == "max" else float(r))
+    return sorted(out[:count], key=_rho_key)
 
 
 def _map_kp(study: xr.Dataset) -> float:
@@ -337,10 +342,6 @@ NEEDS_RUN = ("fig1", "fig2", "fig3")
 
 #: Colours of the broken bonds of each class (p, m, pm, pp) on crack maps.
 CLASS_COLOURS = ("#8e44ad", "#c0392b", "#e67e22", "#111111")
-
-
-def _rho_key(rho: str) -> float:
-    return float("inf") if rho == "max" else float(rho)
 
 
 def crack_figure(ds: xr.Dataset) -> plt.Figure:

@@ -42,7 +42,7 @@ import xarray as xr
 from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
 from lemsim.linear import Factorization, SolverError
 from lemsim.params import FractureParams, SolveParams
-from lemsim.run import _PROVENANCE, FORCE_UNITS, STRESS_UNITS
+from lemsim.run import FORCE_UNITS, STRESS_UNITS, lattice_base
 from lemsim.solver import (
     HYSTERESIS,
     STALL_FACTOR,
@@ -482,11 +482,7 @@ def to_dataset(
     Dims ``event`` (one per broken bond, in order) and ``bond_class`` (p, m, pm, pp) join
     the lattice's ``node``, ``bond`` and ``particle``.
     """
-    ds = lattice_ds.drop_vars("node_d2", errors="ignore")
-    ds.attrs = {k: v for k, v in lattice_ds.attrs.items() if k not in _PROVENANCE}
-    for key in ("input_file", "input_sha256"):
-        if key in ds.attrs:
-            ds.attrs["packing_" + key.removeprefix("input_")] = ds.attrs.pop(key)
+    ds = lattice_base(lattice_ds)
     cls = lattice_ds["bond_class"].values
     total = np.bincount(cls, minlength=len(BOND_NAMES))
     broken = np.bincount(cls[result.broken], minlength=len(BOND_NAMES))

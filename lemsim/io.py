@@ -96,6 +96,17 @@ def sha256(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
+def combined_sha256(paths: list[str | os.PathLike]) -> tuple[str, str]:
+    """Provenance of an output made from many files.
+
+    Returns the paths as given (sorted, space-separated) and one SHA-256 over the lines
+    ``path checksum`` of every file.
+    """
+    inputs = sorted((str(f), sha256(f)) for f in paths)
+    digest = hashlib.sha256("".join(f"{n} {h}\n" for n, h in inputs).encode()).hexdigest()
+    return " ".join(n for n, _ in inputs), digest
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it to ``path`` only on success.

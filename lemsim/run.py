@@ -88,18 +88,28 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
     )
 
 
+def lattice_base(lattice_ds: xr.Dataset) -> xr.Dataset:
+    """The lattice's variables and parameters that a file computed on it starts from.
+
+    ``node_d2`` (NaN on particle nodes) describes the matrix placement, not the result, and
+    is left out; the lattice file's own provenance is dropped and its input (the packing)
+    kept as ``packing_file`` and ``packing_sha256``.
+    """
+    ds = lattice_ds.drop_vars("node_d2", errors="ignore")
+    ds.attrs = {k: v for k, v in lattice_ds.attrs.items() if k not in _PROVENANCE}
+    for key in ("input_file", "input_sha256"):
+        if key in ds.attrs:
+            ds.attrs["packing_" + key.removeprefix("input_")] = ds.attrs.pop(key)
+    return ds
+
+
 def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.Dataset:
     """The ``run`` file: the lattice dataset's variables plus the solution (see module)."""
     sol = result.solution
     node, bond, contact = "node", "bond", "contact"
     c = result.contacts
     flags = lstress.NODE_CLASSES
-    # node_d2 (NaN on particle nodes) describes the matrix placement, not the run.
-    ds = lattice_ds.drop_vars("node_d2", errors="ignore")
-    ds.attrs = {k: v for k, v in lattice_ds.attrs.items() if k not in _PROVENANCE}
-    for key in ("input_file", "input_sha256"):
-        if key in ds.attrs:
-            ds.attrs["packing_" + key.removeprefix("input_")] = ds.attrs.pop(key)
+    ds = lattice_base(lattice_ds)
     disp = {"units": "d_mean"}
     stress = {"units": STRESS_UNITS}
     force = {"units": FORCE_UNITS}
