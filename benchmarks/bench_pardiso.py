@@ -7,7 +7,9 @@ closed) it times lemsim's PARDISO wrapper, side by side and ``--repeat`` times e
 (medians): the symbolic analysis (phase 11), a numeric factorization (22) and one solve
 (33), with the classic or the two-level factorization (``iparm[23]`` 0 or 1) and with or
 without conditional numerical reproducibility (``iparm[33]``), and the SHA-256 of the
-solution's bytes (equal digests across runs: reproducible).
+solution's bytes (equal digests across runs: reproducible). With lemsim's settings it then
+times the solve phase with several right-hand sides at once (``--nrhs``), per column: what a
+batch of low-rank columns (the fracture loop's Woodbury updates) costs against one solve.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ def main() -> None:
     ap.add_argument("--nd", type=int, default=10)
     ap.add_argument("--rho", type=float, default=0.05)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--nrhs", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64])
     args = ap.parse_args()
     pk = make_packing(PackingParams(n_particles=args.n, seed=1))
     lat = build_lattice(pk.x, pk.radius, pk.box,
@@ -64,6 +67,24 @@ def main() -> None:
             med = {p: statistics.median(t) for p, t in times.items()}
             print(f"| {two_level} | {cnr} | {med['11']:.2f} | {med['22']:.2f} | {med['33']:.3f} "
                   f"| {', '.join(sorted(digests))} |")  # fmt: skip
+
+    f = linear.Factorization(system.pattern, "pardiso")
+    f.factor(data)
+    f.solve(b)  # the first solve after a factorization pays for its own set-up
+    rng = np.random.default_rng(0)
+    print("\n| right-hand sides | solve (ms) | per column (ms) | per column / one solve |")
+    print("|---|---|---|---|")
+    one = None
+    for m in sorted({1, *args.nrhs}):
+        rhs = rng.standard_normal((b.size, m)) if m > 1 else rng.standard_normal(b.size)
+        times = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            f.solve(rhs)
+            times.append(time.perf_counter() - t0)
+        per = statistics.median(times) / m
+        one = per if one is None else one  # m = 1 comes first
+        print(f"| {m} | {per * m * 1e3:.1f} | {per * 1e3:.2f} | {per / one:.2f} |")
 
 
 if __name__ == "__main__":
