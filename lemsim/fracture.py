@@ -201,7 +201,7 @@ class LowRankSolver:
         new = bonds[~old]
         r, m = self.rank, new.size
         if m:
-            g = self._b[new].T.toarray()
+            g = self._b[new].T.toarray(order="F")
             w = self._f.solve(g if m > 1 else g[:, 0])
             self.pairs += m
             self._w[:, r : r + m] = w.reshape(-1, m)
@@ -333,17 +333,19 @@ def fracture(
         changed = 0
         alive = np.where(broken, 0.0, k)
         uni = unilateral & ~broken
+        live = contacts[~broken[contacts]]  # closed is False off these (invariant)
+        closed = closed.copy()
         g = np.where(free, full, 0.0)
         previous, stalled, t = np.inf, 0, 1.0
         states: list[bytes] = []
         residuals: list[float] = []
         for iteration in range(1, params.max_active_set_iterations + 1):
-            new = np.where(np.abs(d) <= band, closed, d < 0.0) & uni
-            flip = np.flatnonzero(new != closed)
+            dc, cc = d[live], closed[live]
+            flip = live[np.where(np.abs(dc) <= band, cc, dc < 0.0) != cc]
             changed += flip.size
-            closed = new
+            closed[flip] = ~closed[flip]
             if flip.size:
-                step_dk = np.where(new[flip], k[flip], -keff[flip])
+                step_dk = np.where(closed[flip], k[flip], -keff[flip])
                 keff[flip] += step_dk
                 bonds = np.concatenate([bonds, flip])
                 dk = np.concatenate([dk, step_dk])

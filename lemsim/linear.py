@@ -123,10 +123,10 @@ class _Pardiso:
     def _call(self, phase: int, b: np.ndarray | None = None) -> np.ndarray:
         i32 = ctypes.POINTER(ctypes.c_int32)
         f64 = ctypes.POINTER(ctypes.c_double)
-        if b is None:
-            b = np.zeros(self._n)
+        if b is None:  # phases without a right-hand side: PARDISO reads neither array
+            b = np.zeros(1)
         b = np.asfortranarray(b, dtype=float)
-        x = np.zeros_like(b)
+        x = np.empty_like(b)
         error = ctypes.c_int32(0)
         nrhs = 1 if b.ndim == 1 else b.shape[1]
         _mkl()(
@@ -154,7 +154,7 @@ class _Pardiso:
                 f"({what.get(error.value, 'see the MKL documentation')}); the matrix is not "
                 "positive definite or is singular"
             )
-        return np.ascontiguousarray(x)
+        return x
 
     def factor(self, data: np.ndarray) -> None:
         self._a = np.ascontiguousarray(data[self._upper], dtype=float)

@@ -259,12 +259,22 @@ def step_length(
         The largest ``t = 2^-j <= 1`` (down to 1e-10) whose energy decrease is at least
         1e-4 of the linear prediction ``t slope``.
     """
-    w0 = bond_energy(delta, k, unilateral)
+    # E(t) = Q(t) - sum over the unilateral bonds of 1/2 k max(delta + t step, 0)^2, with Q
+    # the quadratic energy of every bond taken as bilateral: Q(t) - Q(0) = b t + c t^2 / 2
+    # from two sums over all bonds, and only the unilateral bonds (a few percent) per trial.
+    kd, ks = k * delta, k * step
+    b, c = float(kd @ step), float(ks @ step)
+    uni = np.flatnonzero(unilateral)
+    du, su, ku = delta[uni], step[uni], k[uni]
+    open0 = np.maximum(du, 0.0)
+    w0 = 0.5 * (float(kd @ delta) - float(ku @ (open0 * open0)))
     slack = 1e-13 * abs(w0)  # energy differences below round-off decide nothing
     t = 1.0
-    while t > 1e-10 and bond_energy(delta + t * step, k, unilateral) > (
-        w0 + 1e-4 * t * slope + slack
-    ):
+    while t > 1e-10:
+        open_t = np.maximum(du + t * su, 0.0)
+        change = b * t + 0.5 * c * t * t - 0.5 * float(ku @ (open_t * open_t - open0 * open0))
+        if change <= 1e-4 * t * slope + slack:
+            break
         t *= 0.5
     return t
 

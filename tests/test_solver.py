@@ -30,6 +30,7 @@ from lemsim.solver import (
     bond_geometry,
     elongation_operator,
     solve,
+    step_length,
 )
 from lemsim.stress import cell_area
 
@@ -406,3 +407,29 @@ def test_fixed_pattern_assembly_equals_the_sparse_product(lattice_80):
     data[system._zero] = 0.0
     data[system.diagonal[~f]] = 1.0
     np.testing.assert_allclose(data, a.data, atol=1e-13)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_line_search_meets_armijo_on_the_directly_summed_energy(seed):
+    # The step length works from sums that split off the unilateral bonds; checked here
+    # against the energy summed bond by bond, on steps long enough to be shortened.
+    rng = np.random.default_rng(seed)
+    m = 400
+    delta, k = rng.standard_normal(m), rng.uniform(0.5, 2.0, m)
+    unilateral = rng.random(m) < 0.5
+    k[rng.random(m) < 0.05] = 0.0  # broken bonds
+    grad = k * np.where(unilateral, np.minimum(delta, 0.0), delta)
+    step = -(1.0 + 9.0 * rng.random()) * grad + 0.3 * rng.standard_normal(m)
+    slope = float(grad @ step)
+    assert slope < 0.0
+
+    def armijo(t):
+        return bond_energy(delta + t * step, k, unilateral) <= (
+            bond_energy(delta, k, unilateral) + 1e-4 * t * slope + 1e-12
+        )
+
+    t = step_length(delta, step, k, unilateral, slope)
+    assert 1e-10 < t <= 1.0
+    assert armijo(t)
+    if t < 1.0:
+        assert not armijo(2.0 * t)  # the longer trial was rightly refused
