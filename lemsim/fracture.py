@@ -315,14 +315,11 @@ def fracture(
     # and its fragments' round-off would otherwise never meet a relative tolerance.
     floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[cons]))
 
-    def scaled(full: np.ndarray, g: np.ndarray) -> float:
-        return float(np.linalg.norm(g)) / max(float(np.linalg.norm(full[cons])), floor, 1e-300)
-
-    def equilibrium(u: np.ndarray, keff: np.ndarray):
-        d = B @ u
-        full = BT @ (keff * d)
+    def out_of_balance(full: np.ndarray) -> tuple[np.ndarray, float]:
+        """The force on the free dofs of the nodal forces ``full``, and its relative norm."""
         g = np.where(free, full, 0.0)
-        return d, full, g, scaled(full, g)
+        scale = max(float(np.linalg.norm(full[cons])), floor, 1e-300)
+        return g, float(np.linalg.norm(g)) / scale
 
     def settle(u, d, full, res, closed, keff, bonds, dk):
         """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``.
@@ -353,8 +350,8 @@ def fracture(
                 # The previous state's out-of-balance force g, plus the changed bonds' forces.
                 c = dk * d[bonds]
                 full = full + B[bonds].T @ c
-                g = np.where(free, full, 0.0)
-                res_before, res = res, scaled(full, g)
+                res_before = res
+                g, res = out_of_balance(full)
                 if lowrank.fits(bonds):
                     pos = lowrank.add(bonds, dk)
                     cheap = res_before <= params.tolerance
@@ -392,8 +389,7 @@ def fracture(
             log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g, rank %d",
                       what, iteration, flip.size, res, t, lowrank.rank)  # fmt: skip
             full = BT @ (keff * d)
-            g = np.where(free, full, 0.0)
-            res = scaled(full, g)
+            g, res = out_of_balance(full)
         raise SolverError(
             f"{what}: the equilibrium after event {len(log_bond)} did not settle in "
             f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations): "
@@ -403,7 +399,9 @@ def fracture(
     log_bond: list[int] = []
     rows: list[tuple] = []
     break_event = np.full(k.size, -1, dtype=np.int64)
-    d, full, _, res = equilibrium(u, keff)
+    d = B @ u
+    full = BT @ (keff * d)
+    _, res = out_of_balance(full)
     u, closed, d, full, res, _, _ = settle(u, d, full, res, closed, keff,
                                            np.zeros(0, dtype=np.int64), np.zeros(0))  # fmt: skip
     f0 = float(full[2 * top + 1].sum())
