@@ -17,55 +17,14 @@ from pathlib import Path
 import xarray as xr
 
 from lemsim import __version__
+from lemsim.contract import InputFileError, validate
+
+__all__ = [
+    "InputFileError", "atomic_path", "check_output_path", "combined_sha256", "describe",
+    "input_attrs", "read", "sha256", "with_provenance", "write_atomic", "write_output",
+]  # fmt: skip
 
 CONVENTIONS = "CF-1.10"
-
-#: Variables and attributes each kind of file must hold.
-REQUIRED = {
-    "packing": (
-        ("x", "y", "radius"),
-        ("width", "height", "solid_fraction", "coordination", "n_rattlers", "max_overlap", "seed"),
-    ),
-    "lattice": (
-        (
-            "node_x", "node_y", "node_phase", "node_particle", "node_bridge", "bond_i",
-            "bond_j", "bond_class", "particle_x", "particle_y", "particle_radius",
-        ),
-        ("spacing", "rho_m", "width", "height", "nx", "ny"),
-    ),
-    "run": (
-        (
-            "node_x", "node_y", "node_phase", "bond_i", "bond_j", "bond_class", "u_x", "u_y",
-            "sigma_xx", "sigma_yy", "sigma_xy", "node_class", "bond_force", "bond_active",
-            "contact_p", "contact_q", "f_n", "f_t", "macro_stress_yy", "macro_strain_yy",
-            "effective_modulus", "solver_residual", "active_set_iterations",
-        ),
-        ("spacing", "rho_m", "width", "height", "loading", "kp_over_km", "contact_law"),
-    ),
-    "dem": (
-        ("contact_p", "contact_q", "f_n", "f_t", "macro_stress_yy", "macro_strain_yy"),
-        ("loading", "k_n", "method"),
-    ),
-    "fracture": (
-        (
-            "node_x", "node_y", "node_phase", "bond_i", "bond_j", "bond_class",
-            "event_strain", "event_stress", "event_bond", "event_class", "bond_broken",
-            "broken_fraction", "peak_stress", "peak_strain", "effective_modulus",
-        ),
-        ("spacing", "width", "height", "loading", "kp_over_km", "tension_pm", "status"),
-    ),
-    "fracture_study": (("peak_stress", "broken_fraction", "effective_modulus"), ()),
-    "summary": (("pdf_sigma_yy", "moment_sigma_yy", "effective_modulus"), ()),
-    "study": (("pdf_sigma_yy", "moment_sigma_yy", "effective_modulus"), ()),
-    "comparison": (
-        ("pdf_f_n", "pdf_f_t", "pdf_f_t_over_f_n", "ks_f_n", "ks_f_t", "ks_f_t_over_f_n"),
-        ("loading", "n_shared_pairs"),
-    ),
-}  # fmt: skip
-
-
-class InputFileError(ValueError):
-    """An input file is missing, unreadable, of the wrong kind or lacks a variable."""
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
@@ -166,13 +125,14 @@ def write_output(
 
 
 def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
-    """Load a lemsim netCDF file of the given kind into memory, checking its contents.
+    """Load a lemsim netCDF file of the given kind into memory and validate its contents.
 
     Raises
     ------
     InputFileError
-        If the file is missing or unreadable, was written for another kind, or lacks a
-        required variable or attribute; the message names the file and what was expected.
+        If the file is missing or unreadable, was written for another kind, or breaks the
+        data contract of that kind (:func:`lemsim.contract.validate`); the message names the
+        file, the variable or attribute, what was expected and the first offending index.
     """
     path = Path(path)
     if not path.is_file():
@@ -185,13 +145,7 @@ def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
     found = ds.attrs.get("lemsim_kind")
     if found != kind:
         raise InputFileError(f"{path}: expected a {kind} file, got lemsim_kind={found!r}")
-    variables, attrs = REQUIRED[kind]
-    for name in variables:
-        if name not in ds.variables:
-            raise InputFileError(f"{path}: {kind} file lacks the variable {name!r}")
-    for name in attrs:
-        if name not in ds.attrs:
-            raise InputFileError(f"{path}: {kind} file lacks the attribute {name!r}")
+    validate(ds, kind, path)
     return ds
 
 

@@ -360,6 +360,7 @@ def test_sample_without_a_path_between_the_platens_is_a_clear_error(tmp_path, ca
     with xr.open_dataset(packing_file) as ds:
         ds = ds.load()
     ds["radius"] = ds["radius"] * 0.4
+    ds.attrs["solid_fraction"] *= 0.4**2  # the contract: the disks' area over the box's
     ds.to_netcdf(loose)
     lat = tmp_path / "lat.nc"
     argv = ["discretize", "-q", str(loose), "--nodes-per-diameter", "6", "--rho-m", "0"]

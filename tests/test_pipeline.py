@@ -1,33 +1,19 @@
 """The Snakemake workflow on the reduced grid, run from a clean directory."""
 
-import os
 import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
 import yaml
+from snakerun import ENV, ROOT, SNAKEMAKE, snakemake
 
 from lemsim.params import DemParams, FractureParams, PackingParams, SolveParams
 
-ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
-# The rules call the `lemsim` entry point of the environment running the tests.
-ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
 
-
-def snakemake(workdir, *args):
-    return subprocess.run(
-        [*SNAKEMAKE, "-d", str(workdir), *args], capture_output=True, text=True, env=ENV
-    )
-
-
-def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_path):
-    proc = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
-    assert proc.returncode == 0, proc.stderr[-3000:]
+def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(ci_grid):
+    tmp_path = ci_grid
     cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
     for study, sample in cfg["packing"]["samples"].items():
         for seed in sample["seeds"]:
@@ -79,12 +65,6 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
             assert (tmp_path / f"results/figures/fig{fig}.{ext}").stat().st_size > 1000
     _check_study(tmp_path, cfg)
     _check_fracture(tmp_path, cfg)
-    report = snakemake(tmp_path, "--configfile", str(ROOT / "config/ci.yaml"),
-                       "--report", str(tmp_path / "report.html"))  # fmt: skip
-    assert report.returncode == 0, report.stderr[-2000:]
-    html = (tmp_path / "report.html").read_text(errors="ignore")
-    assert "Figures" in html and "fig6.png" in html
-    assert "Fracture" in html and "strength.png" in html
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -93,6 +73,7 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(tmp_pa
     more["solve"]["stress"]["kp_over_km"].append(5)
     (tmp_path / "more.yaml").write_text(yaml.safe_dump(more))
     plan = snakemake(tmp_path, "-n", "--configfile", str(tmp_path / "more.yaml"))
+    (tmp_path / "more.yaml").unlink()
     assert plan.returncode == 0, plan.stderr[-2000:]
     text = " ".join((plan.stdout + plan.stderr).split())
     stress = cfg["packing"]["samples"]["stress"]

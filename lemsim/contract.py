@@ -1,0 +1,647 @@
+"""The data contract checked on every read: what each kind of lemsim file must hold.
+
+:func:`validate` runs on every file a command reads (through :func:`lemsim.io.read`), before
+any work, so that a file edited by hand or written by a user's own code is refused with one
+line naming the file, the variable or attribute, what was expected and the first offending
+index, never with a traceback or a silently wrong result. The checks, in order:
+
+1. **Structure.** Each variable the kind needs is present, with its dimensions, an integer
+   or floating dtype, and the sizes those dimensions have elsewhere in the file.
+2. **Values.** Floating variables are finite (the study files may hold NaN where their grid
+   has no run); ranges (radii, stiffness ratios and thresholds > 0, fractions in [0, 1]);
+   flag variables hold their codes; index variables point inside the dimension they index
+   (-1 only where the contract says "none").
+3. **Parameters.** The parameter attributes are re-validated by the frozen dataclass that
+   made them (:mod:`lemsim.params`), so an attribute is held to exactly the rule of its CLI
+   option.
+4. **Consistency.** Attributes against arrays (counts, spacing, width, the lattice rows),
+   and arrays against each other: nodes on the triangular lattice of the spacing, bonds
+   joining neighbours and no void node, bond classes agreeing with the node phases and
+   particles, bridges on matrix nodes only, the scalars of a run agreeing with each other.
+
+Each rule has a name (``Rule.name``) that the tests list one by one, corrupting a real file
+in the way the rule guards against.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
+
+#: Node phases, bond classes and node classes (the codes of lemsim.lattice and lemsim.stress).
+PHASES = (0, 1, 2)
+BOND_CLASSES = (0, 1, 2, 3)
+NODE_CLASSES = (0, 1, 2, 3)
+FLAG = (0, 1)
+LOADINGS = ("tension", "compression")
+FRACTURE_STATUS = ("disconnected", "softened", "max_events")
+
+
+class InputFileError(ValueError):
+    """An input file is missing, unreadable, of the wrong kind or breaks the data contract."""
+
+
+@dataclass(frozen=True)
+class Var:
+    """What one variable must hold.
+
+    Parameters
+    ----------
+    dims
+        Its dimensions, in order.
+    dtype
+        ``"f"`` floating or ``"i"`` integer.
+    finite
+        Floating values must be finite (``False``: NaN allowed, where a grid has no run).
+    lo, hi
+        Inclusive bounds (``None``: unbounded).
+    positive
+        Values must be > 0.
+    codes
+        The flag values allowed.
+    index_of
+        The dimension whose positions the values index, ``[0, size)``.
+    none
+        With ``index_of``: -1 is allowed too (the contract's "none").
+    optional
+        May be absent (older files or optional outputs); checked when present.
+    """
+
+    dims: tuple[str, ...]
+    dtype: str = "f"
+    finite: bool = True
+    lo: float | None = None
+    hi: float | None = None
+    positive: bool = False
+    codes: tuple[int, ...] | None = None
+    index_of: str | None = None
+    none: bool = False
+    optional: bool = False
+
+
+def _f(*dims: str, **kw) -> Var:
+    return Var(tuple(dims), "f", **kw)
+
+
+def _i(*dims: str, **kw) -> Var:
+    return Var(tuple(dims), "i", **kw)
+
+
+LATTICE_VARS: dict[str, Var] = {
+    "node_x": _f("node"),
+    "node_y": _f("node"),
+    "node_phase": _i("node", codes=PHASES),
+    "node_particle": _i("node", index_of="particle", none=True),
+    "node_bridge": _i("node", "pair", index_of="particle", none=True),
+    "bond_i": _i("bond", index_of="node"),
+    "bond_j": _i("bond", index_of="node"),
+    "bond_class": _i("bond", codes=BOND_CLASSES),
+    "particle_x": _f("particle"),
+    "particle_y": _f("particle"),
+    "particle_radius": _f("particle", positive=True),
+    "particle_source": _i("particle", lo=0, optional=True),
+}
+LATTICE_ATTRS = ("spacing", "rho_m", "width", "height", "nx", "ny")
+
+RUN_VARS: dict[str, Var] = {
+    "u_x": _f("node"),
+    "u_y": _f("node"),
+    "sigma_xx": _f("node"),
+    "sigma_yy": _f("node"),
+    "sigma_xy": _f("node"),
+    "node_class": _i("node", codes=NODE_CLASSES),
+    "node_loaded": _i("node", codes=FLAG, optional=True),
+    "bond_force": _f("bond"),
+    "bond_active": _i("bond", codes=FLAG),
+    "contact_p": _i("contact", index_of="particle"),
+    "contact_q": _i("contact", index_of="particle"),
+    "f_n": _f("contact"),
+    "f_t": _f("contact"),
+    "branch_x": _f("contact", optional=True),
+    "branch_y": _f("contact", optional=True),
+    "force_mismatch": _f("contact", lo=0.0, optional=True),
+    "macro_stress_yy": _f(),
+    "macro_strain_yy": _f(),
+    "effective_modulus": _f(),
+    "solver_residual": _f(lo=0.0),
+    "active_set_iterations": _i(lo=0),
+}
+
+FRACTURE_VARS: dict[str, Var] = {
+    "event_load_factor": _f("event", lo=0.0, optional=True),
+    "event_strain": _f("event"),
+    "event_stress": _f("event"),
+    "event_stress_after": _f("event", optional=True),
+    "event_bond": _i("event", index_of="bond"),
+    "event_class": _i("event", codes=BOND_CLASSES),
+    "event_mode": _i("event", codes=FLAG, optional=True),
+    "event_force": _f("event", optional=True),
+    "event_x": _f("event", optional=True),
+    "event_y": _f("event", optional=True),
+    "event_contacts_changed": _i("event", lo=0, optional=True),
+    "event_residual": _f("event", lo=0.0, optional=True),
+    "bond_broken": _i("bond", codes=FLAG),
+    "bond_break_event": _i("bond", index_of="event", none=True, optional=True),
+    "broken_fraction": _f("bond_class", lo=0.0, hi=1.0),
+    "broken_count": _i("bond_class", lo=0, optional=True),
+    "peak_stress": _f(),
+    "peak_strain": _f(),
+    "effective_modulus": _f(),
+}
+
+PACKING_VARS: dict[str, Var] = {
+    "x": _f("particle"),
+    "y": _f("particle"),
+    "radius": _f("particle", positive=True),
+    "rattler": _i("particle", codes=FLAG, optional=True),
+    "n_contacts": _i("particle", lo=0, optional=True),
+}
+
+DEM_VARS: dict[str, Var] = {
+    "contact_p": _i("contact", index_of="particle"),
+    "contact_q": _i("contact", index_of="particle"),
+    "branch_x": _f("contact", optional=True),
+    "branch_y": _f("contact", optional=True),
+    "f_n": _f("contact"),
+    "f_t": _f("contact"),
+    "contact_bonded": _i("contact", codes=FLAG, optional=True),
+    "contact_sliding": _i("contact", codes=FLAG, optional=True),
+    "particle_x": _f("particle", optional=True),
+    "particle_y": _f("particle", optional=True),
+    "particle_radius": _f("particle", positive=True, optional=True),
+    "u_x": _f("particle", optional=True),
+    "u_y": _f("particle", optional=True),
+    "theta": _f("particle", optional=True),
+    "macro_stress_yy": _f(),
+    "macro_strain_yy": _f(),
+    "effective_modulus": _f(optional=True),
+    "unbalanced_force_ratio": _f(lo=0.0, optional=True),
+}
+
+_STUDY_GRID = ("rho_m", "kp_over_km", "loading", "seed")
+SUMMARY_VARS: dict[str, Var] = {
+    "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0),
+    "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment"),
+    "effective_modulus": _f(*_STUDY_GRID),
+}
+STUDY_VARS: dict[str, Var] = {
+    name: dataclasses.replace(var, finite=False) for name, var in SUMMARY_VARS.items()
+}
+COMPARISON_VARS: dict[str, Var] = {
+    **{f"pdf_{n}": _f("method", f"bin_{n}", lo=0.0) for n in ("f_n", "f_t", "f_t_over_f_n")},
+    **{f"ks_{n}": _f(lo=0.0, hi=1.0) for n in ("f_n", "f_t", "f_t_over_f_n")},
+}
+_FRACTURE_GRID = ("rho_m", "tension_pm", "loading", "seed")
+FRACTURE_STUDY_VARS: dict[str, Var] = {
+    "peak_stress": _f(*_FRACTURE_GRID, finite=False),
+    "broken_fraction": _f(*_FRACTURE_GRID, "bond_class", finite=False, lo=0.0, hi=1.0),
+    "effective_modulus": _f(*_FRACTURE_GRID, finite=False),
+}
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A consistency rule: its name, what it checks, and the function raising on failure."""
+
+    name: str
+    check: Callable[[_File], None]
+
+
+class _File:
+    """A dataset being validated, with the helpers that raise the contract's one-line error."""
+
+    def __init__(self, ds: xr.Dataset, path: str | Path, kind: str) -> None:
+        self.ds = ds
+        self.path = Path(path)
+        self.kind = kind
+
+    def fail(self, what: str, expected: str, got: object = None, index: object = None) -> None:
+        at = "" if index is None else f" at index {index}"
+        tail = "" if got is None else f", got {got}{at}"
+        raise InputFileError(f"{self.path}: {self.kind} file, {what}: expected {expected}{tail}")
+
+    def missing(self, what: str) -> None:
+        raise InputFileError(f"{self.path}: {self.kind} file lacks the {what}")
+
+    def values(self, name: str) -> np.ndarray:
+        return self.ds[name].values
+
+    def size(self, dim: str) -> int:
+        return int(self.ds.sizes.get(dim, 0))
+
+    def attr(self, name: str) -> object:
+        if name not in self.ds.attrs:
+            self.missing(f"attribute {name!r}")
+        return self.ds.attrs[name]
+
+    def number(self, name: str, positive: bool = False, integer: bool = False) -> float:
+        value = self.attr(name)
+        ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+            value, (bool, np.bool_)
+        )
+        ok = ok and math.isfinite(float(value)) and (not integer or float(value).is_integer())
+        if not ok or (positive and float(value) <= 0):
+            kind = "an integer" if integer else "a finite number"
+            self.fail(f"attribute {name!r}", kind + (" > 0" if positive else ""), _r(value))
+        return int(value) if integer else float(value)
+
+    def mismatch(
+        self,
+        what: str,
+        expected: str | np.ndarray | Callable[[int], object],
+        mask: np.ndarray,
+        got: np.ndarray,
+    ) -> None:
+        """Fail at the first True of ``mask``, quoting ``expected`` and ``got`` there.
+
+        ``expected`` is one text for every entry, an array, or a function of the index
+        (evaluated only on failure, so that large files pay for no text).
+        """
+        bad = np.flatnonzero(mask)
+        if bad.size:
+            k = int(bad[0])
+            if callable(expected):
+                text = str(expected(k))
+            elif isinstance(expected, str):
+                text = expected
+            else:
+                text = _show(expected[k])
+            self.fail(what, text, _show(got[k]), k)
+
+
+def _show(value: object) -> str:
+    value = np.asarray(value)
+    return str(value.tolist()) if value.ndim else repr(value.item())
+
+
+def _r(value: object) -> str:
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
+def _first(mask: np.ndarray) -> tuple[int, ...] | int:
+    index = np.argwhere(mask)[0]
+    return int(index[0]) if index.size == 1 else tuple(int(i) for i in index)
+
+
+def _check_var(f: _File, name: str, spec: Var) -> None:
+    ds = f.ds
+    if name not in ds.variables:
+        if spec.optional:
+            return
+        f.missing(f"variable {name!r} (dims {spec.dims})")
+    da = ds[name]
+    if da.dims != spec.dims:
+        f.fail(f"variable {name!r}", f"dims {spec.dims}", da.dims)
+    kind = da.dtype.kind
+    if spec.dtype == "i" and kind not in "iu":
+        f.fail(f"variable {name!r}", "an integer dtype", da.dtype)
+    if spec.dtype == "f" and kind not in "fiu":
+        f.fail(f"variable {name!r}", "a floating dtype", da.dtype)
+    v = da.values
+    if spec.dtype == "f" and kind == "f":
+        if spec.finite:
+            bad = ~np.isfinite(v)
+            if bad.any():
+                f.fail(f"variable {name!r}", "finite values", _show(v[bad][0]), _first(bad))
+        v = np.where(np.isnan(v), 0.0 if spec.lo is None else spec.lo, v)
+    if spec.positive and (v <= 0).any():
+        f.fail(f"variable {name!r}", "values > 0", _show(v[v <= 0][0]), _first(v <= 0))
+    for bound, bad in ((spec.lo, v < spec.lo if spec.lo is not None else None),
+                       (spec.hi, v > spec.hi if spec.hi is not None else None)):  # fmt: skip
+        if bad is not None and bad.any():
+            side = ">=" if bound == spec.lo else "<="
+            f.fail(f"variable {name!r}", f"values {side} {bound}", _show(v[bad][0]), _first(bad))
+    if spec.codes is not None:
+        bad = ~np.isin(v, spec.codes)
+        if bad.any():
+            f.fail(f"variable {name!r}", f"one of the codes {list(spec.codes)}",
+                   _show(v[bad][0]), _first(bad))  # fmt: skip
+    if spec.index_of is not None:
+        n = f.size(spec.index_of)
+        lo = -1 if spec.none else 0
+        bad = (v < lo) | (v >= n)
+        if bad.any():
+            none = " or -1 (none)" if spec.none else ""
+            f.fail(f"variable {name!r}", f"{spec.index_of} indices in [0, {n}){none}",
+                   _show(v[bad][0]), _first(bad))  # fmt: skip
+
+
+def _check_vars(f: _File, specs: dict[str, Var]) -> None:
+    for name, spec in specs.items():
+        _check_var(f, name, spec)
+
+
+def _params(f: _File, cls: type, names: tuple[str, ...] | None = None, none: str = "") -> None:
+    """Re-validate the parameter attributes through the dataclass that wrote them."""
+    kwargs = {}
+    for field in dataclasses.fields(cls):
+        if names is not None and field.name not in names:
+            continue
+        if field.name not in f.ds.attrs:
+            f.missing(f"attribute {field.name!r} (a parameter of {cls.__name__})")
+        value = f.ds.attrs[field.name]
+        if isinstance(value, np.integer):
+            value = int(value)
+        elif isinstance(value, np.floating):
+            value = float(value)
+        elif isinstance(value, np.ndarray):
+            value = value.tolist()
+        kwargs[field.name] = None if none and value == none else value
+    _construct(f, cls, kwargs)
+
+
+def _construct(f: _File, cls: type, kwargs: dict) -> None:
+    """Build ``cls`` from attribute values; its own validation names the bad one."""
+    clean = {k: int(v) if isinstance(v, np.integer) else v for k, v in kwargs.items()}
+    try:
+        cls(**clean)
+    except (ValueError, TypeError) as exc:
+        name, _, expected = str(exc).partition(": expected ")
+        f.fail(f"attribute {name!r}", expected or str(exc))
+
+
+# --- consistency rules ------------------------------------------------------------------
+
+
+def _lattice_rows(f: _File) -> None:
+    spacing = f.number("spacing", positive=True)
+    nx, ny = f.number("nx", integer=True), f.number("ny", integer=True)
+    width, height = f.number("width", positive=True), f.number("height", positive=True)
+    if nx * ny != f.size("node"):
+        f.fail("attributes 'nx', 'ny'", f"nx * ny = the node count {f.size('node')}",
+               f"{nx} * {ny} = {nx * ny}")  # fmt: skip
+    row = math.sqrt(3.0) / 2.0 * spacing
+    expect = (int(math.floor(width / spacing - 0.5 + 1e-9)) + 1,
+              int(math.floor(height / row + 1e-9)) + 1)  # fmt: skip
+    if (nx, ny) != expect:
+        f.fail(
+            "attributes 'width', 'height'",
+            f"the rectangle of nx = {nx}, ny = {ny} nodes at "
+            f"spacing {spacing:g} (nx, ny = {expect} for it)",
+            f"{width:g} x {height:g}",
+        )
+    if "nodes_per_diameter" in f.ds.attrs:
+        nd = f.number("nodes_per_diameter", integer=True)
+        if not math.isclose(spacing, 1.0 / nd, rel_tol=1e-12):
+            f.fail("attribute 'spacing'", f"1 / nodes_per_diameter = {1.0 / nd:.12g}",
+                   _r(spacing))  # fmt: skip
+
+
+def _lattice_positions(f: _File) -> None:
+    spacing = float(f.ds.attrs["spacing"])
+    nx = int(f.ds.attrs["nx"])
+    j, i = np.divmod(np.arange(f.size("node")), nx)
+    for name, expected in (("node_x", (i + 0.5 * (j % 2)) * spacing),
+                           ("node_y", j * spacing * math.sqrt(3.0) / 2.0)):  # fmt: skip
+        got = f.values(name)
+        f.mismatch(f"variable {name!r} (the node on the lattice row, spacing {spacing:g})",
+                   expected, np.abs(got - expected) > 1e-9 * spacing, got)  # fmt: skip
+
+
+def _lattice_bonds(f: _File) -> None:
+    bi, bj = f.values("bond_i"), f.values("bond_j")
+    f.mismatch("variable 'bond_j' (bond_i < bond_j)", bi + 1, bj <= bi, bj)
+    x, y = f.values("node_x"), f.values("node_y")
+    length = np.hypot(x[bj] - x[bi], y[bj] - y[bi])
+    spacing = float(f.ds.attrs["spacing"])
+    f.mismatch(f"variable 'bond_j' (a neighbour of bond_i, at the spacing {spacing:g})",
+               f"{spacing:g}", np.abs(length - spacing) > 1e-6 * spacing,
+               length)  # fmt: skip
+    phase = f.values("node_phase")
+    end_phase = np.minimum(phase[bi], phase[bj])
+    f.mismatch("variable 'bond_i' (no bond ends on a void node)",
+               "both ends of phase 1 or 2, lowest end phase", end_phase == 0,
+               end_phase)  # fmt: skip
+
+
+def _lattice_classes(f: _File) -> None:
+    phase, part = f.values("node_phase"), f.values("node_particle")
+    is_p = phase == 1
+    f.mismatch("variable 'node_particle' (a particle id on particle nodes, -1 elsewhere)",
+               lambda k: "a particle id" if is_p[k] else "-1", is_p != (part >= 0),
+               part)  # fmt: skip
+    bridge = f.values("node_bridge")
+    is_m = phase == 2
+    ok_m = (bridge[:, 0] >= 0) & (bridge[:, 0] < bridge[:, 1])
+    ok_other = (bridge == -1).all(axis=1)
+    f.mismatch("variable 'node_bridge' (a pair p < q on matrix nodes, (-1, -1) elsewhere)",
+               lambda k: "p < q" if is_m[k] else "[-1, -1]", np.where(is_m, ~ok_m, ~ok_other),
+               bridge)  # fmt: skip
+    bi, bj, cls = f.values("bond_i"), f.values("bond_j"), f.values("bond_class")
+    pi, pj = phase[bi], phase[bj]
+    both_p = (pi == 1) & (pj == 1)
+    expected = np.full(bi.size, 2)
+    expected[both_p & (part[bi] == part[bj])] = 0
+    expected[both_p & (part[bi] != part[bj])] = 3
+    expected[(pi == 2) & (pj == 2)] = 1
+    f.mismatch("variable 'bond_class' (the class its end nodes give)", expected,
+               cls != expected, cls)  # fmt: skip
+
+
+def _lattice_counts(f: _File) -> None:
+    if "n_particles" in f.ds.attrs and f.number("n_particles", integer=True) != f.size("particle"):
+        f.fail("attribute 'n_particles'", f"the particle count {f.size('particle')}",
+               f.ds.attrs["n_particles"])  # fmt: skip
+    cls = f.values("bond_class")
+    for code, name in enumerate(("p", "m", "pm", "pp")):
+        key = f"n_bonds_{name}"
+        if key in f.ds.attrs and f.number(key, integer=True) != int(np.sum(cls == code)):
+            f.fail(f"attribute {key!r}", f"the count of class-{name} bonds "
+                   f"{int(np.sum(cls == code))}", f.ds.attrs[key])  # fmt: skip
+    n_matrix = int(np.sum(f.values("node_phase") == 2))
+    rho = f.number("rho_m")
+    if not math.isclose(rho, n_matrix / f.size("node"), rel_tol=1e-9, abs_tol=1e-15):
+        f.fail("attribute 'rho_m'", f"the matrix node fraction {n_matrix / f.size('node'):.9g}",
+               _r(rho))  # fmt: skip
+
+
+def _lattice_params(f: _File) -> None:
+    if "nodes_per_diameter" not in f.ds.attrs:
+        return
+    rho = str(f.ds.attrs.get("rho_m_requested", "max"))
+    if rho != "max":
+        try:
+            rho = float(rho)
+        except ValueError:
+            f.fail("attribute 'rho_m_requested'", "a number or 'max'", _r(rho))
+    _construct(f, LatticeParams, {"nodes_per_diameter": f.ds.attrs["nodes_per_diameter"],
+                                  "rho_m": rho})  # fmt: skip
+
+
+def _packing_consistency(f: _File) -> None:
+    width, height = f.number("width", positive=True), f.number("height", positive=True)
+    for name, side in (("x", width), ("y", height)):
+        v = f.values(name)
+        f.mismatch(f"variable {name!r} (a centre inside the periodic box [0, {side:g}))",
+                   f"in [0, {side:g})", (v < 0) | (v >= side), v)  # fmt: skip
+    n = f.size("particle")
+    if f.number("n_particles", integer=True) != n:
+        f.fail("attribute 'n_particles'", f"the particle count {n}", f.ds.attrs["n_particles"])
+    phi = float(np.pi * np.sum(f.values("radius") ** 2) / (width * height))
+    if not math.isclose(f.number("solid_fraction"), phi, rel_tol=1e-9):
+        f.fail("attribute 'solid_fraction'", f"the disks' area over the box's {phi:.9g}",
+               _r(f.ds.attrs["solid_fraction"]))  # fmt: skip
+    if "rattler" in f.ds and f.number("n_rattlers", integer=True) != int(f.values("rattler").sum()):
+        f.fail("attribute 'n_rattlers'", f"the rattler count {int(f.values('rattler').sum())}",
+               f.ds.attrs["n_rattlers"])  # fmt: skip
+    _params(f, PackingParams)
+
+
+def _pairs(f: _File) -> None:
+    p, q = f.values("contact_p"), f.values("contact_q")
+    f.mismatch("variable 'contact_q' (contact_p < contact_q)", p + 1, q <= p, q)
+
+
+def _run_consistency(f: _File) -> None:
+    _params(f, SolveParams, none="default")
+    strain = float(f.values("macro_strain_yy"))
+    sign = 1.0 if f.ds.attrs["loading"] == "tension" else -1.0
+    expected = sign * float(f.ds.attrs["strain"])
+    if not math.isclose(strain, expected, rel_tol=1e-12):
+        f.fail("variable 'macro_strain_yy'", f"{expected:g} (the attribute 'strain', signed by "
+               f"the loading {f.ds.attrs['loading']!r})", _r(strain))  # fmt: skip
+    modulus = float(f.values("macro_stress_yy")) / strain
+    if not math.isclose(float(f.values("effective_modulus")), modulus, rel_tol=1e-9):
+        f.fail("variable 'effective_modulus'", f"macro_stress_yy / macro_strain_yy = "
+               f"{modulus:.9g}", _r(float(f.values("effective_modulus"))))  # fmt: skip
+    phase, node_class = f.values("node_phase"), f.values("node_class")
+    expected = np.where(phase == 0, 0, np.where(phase == 2, 3, 1))
+    bad = np.where(phase == 1, ~np.isin(node_class, (1, 2)), node_class != expected)
+    f.mismatch(
+        "variable 'node_class' (0 on void, 1 or 2 on particle, 3 on matrix nodes)",
+        lambda k: "1 or 2" if phase[k] == 1 else expected[k],
+        bad,
+        node_class,
+    )
+    _pairs(f)
+
+
+def _fracture_consistency(f: _File) -> None:
+    _params(f, SolveParams, none="default")
+    _params(f, FractureParams)
+    status = f.ds.attrs.get("status")
+    if status not in FRACTURE_STATUS:
+        f.fail("attribute 'status'", " or ".join(FRACTURE_STATUS), _r(status))
+    n_event = f.size("event")
+    if "n_events" in f.ds.attrs and f.number("n_events", integer=True) != n_event:
+        f.fail("attribute 'n_events'", f"the event count {n_event}", f.ds.attrs["n_events"])
+    event_bond = f.values("event_bond")
+    cls = f.values("bond_class")[event_bond]
+    f.mismatch("variable 'event_class' (the class of the bond event_bond)", cls,
+               f.values("event_class") != cls, f.values("event_class"))  # fmt: skip
+    broken = np.zeros(f.size("bond"), dtype=bool)
+    broken[event_bond] = True
+    got = f.values("bond_broken")
+    f.mismatch("variable 'bond_broken' (1 exactly on the bonds of the event log)",
+               broken.astype(int), got != broken, got)  # fmt: skip
+
+
+def _dem_consistency(f: _File) -> None:
+    _params(f, DemParams, none="none")
+    _pairs(f)
+
+
+def _grid_labels(f: _File, dims: tuple[str, ...]) -> None:
+    for dim in dims:
+        if dim not in f.ds.coords:
+            f.missing(f"coordinate {dim!r} (a grid dimension)")
+    loading = f.values("loading")
+    bad = ~np.isin(loading, LOADINGS)
+    if bad.any():
+        f.fail("coordinate 'loading'", " or ".join(LOADINGS), _r(loading[bad][0]), _first(bad))
+    for name in f.ds.coords:
+        if str(name).startswith("bin_"):
+            centres = f.values(name)
+            steps = np.diff(centres)
+            if steps.size and not (steps > 0).all():
+                f.fail(
+                    f"coordinate {name!r}",
+                    "increasing bin centres",
+                    _show(centres[int(np.argmax(steps <= 0)) + 1]),
+                    int(np.argmax(steps <= 0)) + 1,
+                )
+
+
+def _study_consistency(f: _File) -> None:
+    _grid_labels(f, _STUDY_GRID)
+    kp = f.values("kp_over_km")
+    f.mismatch("coordinate 'kp_over_km' (k_p / k_m > 0)", "> 0", ~(kp > 0), kp)
+
+
+def _fracture_study_consistency(f: _File) -> None:
+    _grid_labels(f, _FRACTURE_GRID)
+
+
+def _comparison_consistency(f: _File) -> None:
+    method = [str(m) for m in f.values("method")]
+    if method != ["lattice", "dem"]:
+        f.fail("coordinate 'method'", "['lattice', 'dem']", method)
+    if f.ds.attrs.get("loading") not in LOADINGS:
+        f.fail("attribute 'loading'", " or ".join(LOADINGS), _r(f.ds.attrs.get("loading")))
+    if f.number("n_shared_pairs", integer=True) < 1:
+        f.fail("attribute 'n_shared_pairs'", "at least 1", f.ds.attrs["n_shared_pairs"])
+
+
+_LATTICE_RULES = (
+    Rule("lattice rows", _lattice_rows),
+    Rule("node positions", _lattice_positions),
+    Rule("bonds", _lattice_bonds),
+    Rule("classes", _lattice_classes),
+    Rule("counts", _lattice_counts),
+)
+
+
+@dataclass(frozen=True)
+class Kind:
+    """The contract of one kind of file: its variables and attributes, then its rules."""
+
+    variables: dict[str, Var]
+    attrs: tuple[str, ...]
+    rules: tuple[Rule, ...]
+
+
+KINDS: dict[str, Kind] = {
+    "packing": Kind(PACKING_VARS, ("width", "height", "solid_fraction", "coordination",
+                    "n_rattlers", "max_overlap", "seed"),
+                    (Rule("packing", _packing_consistency),)),
+    "lattice": Kind({**LATTICE_VARS, "node_d2": _f("node", finite=False, optional=True)},
+                    LATTICE_ATTRS, (*_LATTICE_RULES, Rule("parameters", _lattice_params))),
+    "run": Kind({**LATTICE_VARS, **RUN_VARS}, (*LATTICE_ATTRS, "loading", "kp_over_km",
+                "contact_law"), (*_LATTICE_RULES, Rule("run", _run_consistency))),
+    "fracture": Kind({**LATTICE_VARS, **FRACTURE_VARS}, (*LATTICE_ATTRS, "loading",
+                     "kp_over_km", "tension_pm", "status"),
+                     (*_LATTICE_RULES, Rule("fracture", _fracture_consistency))),
+    "dem": Kind(DEM_VARS, ("loading", "k_n", "method"), (Rule("dem", _dem_consistency),)),
+    "summary": Kind(SUMMARY_VARS, (), (Rule("study", _study_consistency),)),
+    "study": Kind(STUDY_VARS, (), (Rule("study", _study_consistency),)),
+    "comparison": Kind(COMPARISON_VARS, ("loading", "n_shared_pairs"),
+                       (Rule("comparison", _comparison_consistency),)),
+    "fracture_study": Kind(FRACTURE_STUDY_VARS, (),
+                           (Rule("fracture study", _fracture_study_consistency),)),
+}  # fmt: skip
+
+
+def validate(ds: xr.Dataset, kind: str, path: str | Path) -> None:
+    """Check ``ds``, read from ``path``, against the contract of ``kind`` (module docstring).
+
+    Raises
+    ------
+    InputFileError
+        At the first breach, naming the file, the variable or attribute, what was expected
+        and, for arrays, the first offending index.
+    """
+    spec = KINDS[kind]
+    f = _File(ds, path, kind)
+    for name in spec.attrs:
+        f.attr(name)
+    _check_vars(f, spec.variables)
+    for rule in spec.rules:
+        rule.check(f)

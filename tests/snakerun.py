@@ -1,0 +1,37 @@
+"""Running the workflow from the tests: the Snakemake command of this environment."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CI_CONFIG = ROOT / "config/ci.yaml"
+SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
+# The rules call the `lemsim` entry point of the environment running the tests.
+ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+
+
+def snakemake(workdir, *args, timeout=None, env=None):
+    """``snakemake -d WORKDIR ARGS`` in a subprocess; the completed process."""
+    return subprocess.run(
+        [*SNAKEMAKE, "-d", str(workdir), *args],
+        capture_output=True,
+        text=True,
+        env=ENV if env is None else env,
+        timeout=timeout,
+    )
+
+
+def result_files(workdir):
+    """The pipeline's outputs under ``workdir/results``, relative paths, sorted.
+
+    ``results/benchmarks`` (each job's wall time and memory) is left out: it is a
+    measurement, not a result.
+    """
+    base = Path(workdir) / "results"
+    return sorted(
+        p.relative_to(workdir)
+        for p in base.rglob("*")
+        if p.is_file() and "benchmarks" not in p.relative_to(base).parts[:1]
+    )

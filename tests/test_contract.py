@@ -1,0 +1,381 @@
+"""The data contract on every read: real files of the CI grid, corrupted one rule at a time.
+
+Each case corrupts a file the pipeline wrote in the way one rule of lemsim.contract guards
+against, runs the command that reads that kind of file, and checks what a user sees: exit
+status 2, one line naming the file and the variable or attribute (and the first offending
+index for arrays), no traceback, no output file.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from lemsim import contract
+from lemsim.cli import main
+from lemsim.io import read
+
+#: One real file of each kind in the CI grid's results, and a command that reads it.
+SOURCES = {
+    "packing": "packings/n100_s1.nc",
+    "lattice": "lattices/n100_s1/nd8_rho_m0.05.nc",
+    "run": "runs/n200_s1/nd10_rho_m0.05/tension_kp25.nc",
+    "dem": "dem/n500_s1/nd8_rho_m0.05/tension.nc",
+    "fracture": "fracture/n100_s1/nd8_rho_m0.05/tension_kp25_pm0.001.nc",
+    "summary": "summaries/n200_s1/nd10_rho_m0.05/tension_kp25.nc",
+    "study": "study.nc",
+    "comparison": "dem/n500_s1/nd8_rho_m0.05/tension_kp25_comparison.nc",
+    "fracture_study": "fracture_study.nc",
+}
+DEM_RUN = "runs/n500_s1/nd8_rho_m0.05/tension_kp25.nc"
+
+
+def command(kind, path, results, out):
+    """The lemsim command line that reads ``path`` as a file of ``kind``."""
+    path, out = str(path), str(out)
+    return {
+        "packing": ["discretize", path, "--nodes-per-diameter", "4", "--out", out],
+        "lattice": ["solve", path, "--out", out],
+        "run": ["summarize", path, "--out", out],
+        "dem": ["compare", str(results / DEM_RUN), path, "--out", out],
+        "fracture": ["fracture-summary", path, "--out", out],
+        "summary": ["aggregate", path, "--out", out],
+        "study": ["figure", "fig4", path, "--out", out + ".png"],
+        "comparison": ["figure", "forces", path, "--out", out + ".png"],
+        "fracture_study": ["figure", "strength", path, "--out", out + ".png"],
+    }[kind]
+
+
+@pytest.fixture(scope="module")
+def results(ci_grid):
+    return ci_grid / "results"
+
+
+def load(results, kind):
+    with xr.open_dataset(results / SOURCES[kind]) as ds:
+        return ds.load()
+
+
+def refused(tmp_path, capsys, results, kind, ds, *names, index=None):
+    """Write the corrupted ``ds``, run the command reading it; check the refusal."""
+    bad = tmp_path / f"corrupt_{kind}.nc"
+    ds.to_netcdf(bad)
+    out = tmp_path / "out.nc"
+    capsys.readouterr()
+    argv = command(kind, bad, results, out)
+    rc = main([argv[0], "-q", *argv[1:]])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert str(bad) in err, err
+    for name in names:
+        assert repr(name) in err or name in err, (name, err)
+    if index is not None:
+        assert f"at index {index}" in err, err
+    assert not list(tmp_path.glob("out.nc*")), "an output was written"
+    return err
+
+
+# --- every file lemsim writes satisfies the contract -----------------------------------
+
+
+def test_every_file_of_the_ci_grid_satisfies_its_contract(results):
+    files = sorted(results.rglob("*.nc"))
+    kinds = set()
+    for path in files:
+        with xr.open_dataset(path) as ds:
+            kind = ds.attrs["lemsim_kind"]
+        read(path, kind)
+        kinds.add(kind)
+    assert kinds == set(contract.KINDS), kinds
+
+
+# --- generic rules: one case per variable and check, derived from the contract's table ---
+
+
+def _generic_cases():
+    for kind, spec in contract.KINDS.items():
+        for name, var in spec.variables.items():
+            if not var.optional:
+                yield kind, name, "missing"
+            yield kind, name, "dims"
+            if var.dtype == "i":
+                yield kind, name, "dtype"
+            if var.dtype == "f" and var.finite and var.dims:
+                yield kind, name, "finite"
+            if var.positive:
+                yield kind, name, "positive"
+            if var.lo is not None and var.dims:
+                yield kind, name, "lo"
+            if var.hi is not None:
+                yield kind, name, "hi"
+            if var.codes is not None:
+                yield kind, name, "codes"
+            if var.index_of is not None:
+                yield kind, name, "index"
+
+
+def _corrupt(ds, name, check):
+    """``ds`` with ``name`` broken by ``check``; the flat index broken, or None."""
+    if check == "missing":
+        return ds.drop_vars(name), None
+    da = ds[name]
+    if check == "dims":
+        ds[name] = xr.DataArray(np.zeros(3, dtype=da.dtype), dims="wrong_dim")
+        return ds, None
+    if check == "dtype":
+        ds[name] = da.astype(float) + 0.5
+        return ds, None
+    values = da.values.copy()
+    flat = values.reshape(-1)
+    k = flat.size // 2
+    spec_var = next(v for s in contract.KINDS.values() for n, v in s.variables.items()
+                    if n == name and v.dims == da.dims)  # fmt: skip
+    if check == "finite":
+        flat[k] = np.nan
+    elif check == "positive":
+        flat[k] = 0
+    elif check == "lo":
+        flat[k] = spec_var.lo - 1
+    elif check == "hi":
+        flat[k] = spec_var.hi + 1
+    elif check == "codes":
+        flat[k] = 7
+    elif check == "index":
+        flat[k] = ds.sizes[spec_var.index_of]
+    ds[name] = (da.dims, values, da.attrs)
+    index = np.unravel_index(k, values.shape) if values.ndim > 1 else k
+    if values.ndim > 1:
+        index = tuple(int(i) for i in index)
+    return ds, index if values.ndim else None
+
+
+@pytest.mark.parametrize(("kind", "name", "check"), list(_generic_cases()))
+def test_a_variable_breaking_its_rule_is_refused_by_name(tmp_path, capsys, results, kind, name,
+                                                         check):  # fmt: skip
+    ds = load(results, kind)
+    if name not in ds.variables:
+        pytest.skip(f"{name} is optional and this {kind} file does not hold it")
+    ds, index = _corrupt(ds, name, check)
+    expect = {"missing": "lacks the variable", "dims": "expected dims", "dtype": "integer dtype",
+              "finite": "finite values", "positive": "values > 0", "lo": "values >=",
+              "hi": "values <=", "codes": "one of the codes",
+              "index": "indices in [0, "}  # fmt: skip
+    err = refused(tmp_path, capsys, results, kind, ds, name, index=index)
+    assert expect[check] in err, err
+
+
+# --- consistency rules: attributes against arrays, arrays against each other --------------
+
+
+def _lattice_like(kind):
+    """Cases of the lattice rules, which lattice, run and fracture files share."""
+
+    def nx(ds):
+        ds.attrs["nx"] += 1
+        return "nx * ny"
+
+    def width(ds):
+        ds.attrs["width"] *= 1.5
+        return "'width', 'height'"
+
+    def spacing(ds):
+        ds.attrs["nodes_per_diameter"] += 1
+        return "'spacing'"
+
+    def node_x(ds):
+        ds["node_x"].values[5] += 0.3 * ds.attrs["spacing"]
+        return "'node_x'"
+
+    def bond_order(ds):
+        ds["bond_j"].values[7] = ds["bond_i"].values[7]
+        return "bond_i < bond_j"
+
+    def bond_neighbour(ds):
+        ds["bond_j"].values[7] = ds.sizes["node"] - 1
+        return "a neighbour of bond_i"
+
+    def bond_void(ds):
+        end = ds["bond_j"].values[9]
+        ds["node_phase"].values[end] = 0
+        return "no bond ends on a void node"
+
+    def node_particle(ds):
+        node = int(np.flatnonzero(ds["node_phase"].values == 1)[3])
+        ds["node_particle"].values[node] = -1
+        return "'node_particle'"
+
+    def node_bridge(ds):
+        node = int(np.flatnonzero(ds["node_phase"].values == 2)[3])
+        ds["node_bridge"].values[node] = [-1, -1]
+        return "'node_bridge'"
+
+    def bond_class(ds):
+        k = int(np.flatnonzero(ds["bond_class"].values == 0)[4])
+        ds["bond_class"].values[k] = 1
+        return "'bond_class'"
+
+    def count(ds):
+        ds.attrs["n_bonds_pp"] += 1
+        return "'n_bonds_pp'"
+
+    def rho_m(ds):
+        ds.attrs["rho_m"] *= 1.1
+        return "'rho_m'"
+
+    rules = {"lattice rows": [nx, width, spacing], "node positions": [node_x],
+             "bonds": [bond_order, bond_neighbour, bond_void],
+             "classes": [node_particle, node_bridge, bond_class],
+             "counts": [count, rho_m]}  # fmt: skip
+    return [(kind, rule, f) for rule, cases in rules.items() for f in cases]
+
+
+def _others():
+    def packing_nan(ds):  # the issue's example: a centre x[3] that is NaN
+        ds["x"].values[3] = np.nan
+        return "'x'"
+
+    def packing_box(ds):
+        ds["x"].values[3] = ds.attrs["width"] + 0.5
+        return "inside the periodic box"
+
+    def packing_phi(ds):
+        ds.attrs["solid_fraction"] = 0.5
+        return "'solid_fraction'"
+
+    def packing_rattlers(ds):
+        ds.attrs["n_rattlers"] += 2
+        return "'n_rattlers'"
+
+    def packing_param(ds):
+        ds.attrs["pressure"] = -1.0
+        return "'pressure'"
+
+    def lattice_rho_requested(ds):
+        ds.attrs["rho_m_requested"] = "lots"
+        return "'rho_m_requested'"
+
+    def run_kp(ds):
+        ds.attrs["kp_over_km"] = -25.0
+        return "'kp_over_km'"
+
+    def run_loading(ds):
+        ds.attrs["loading"] = "shear"
+        return "'loading'"
+
+    def run_strain(ds):
+        ds["macro_strain_yy"] = ds["macro_strain_yy"] * 2
+        return "'macro_strain_yy'"
+
+    def run_modulus(ds):
+        ds["effective_modulus"] = ds["effective_modulus"] * 2
+        return "'effective_modulus'"
+
+    def run_node_class(ds):
+        node = int(np.flatnonzero(ds["node_phase"].values == 2)[0])
+        ds["node_class"].values[node] = 1
+        return "'node_class'"
+
+    def contact_order(ds):
+        ds["contact_q"].values[2] = ds["contact_p"].values[2]
+        return "contact_p < contact_q"
+
+    def fracture_status(ds):
+        ds.attrs["status"] = "exploded"
+        return "'status'"
+
+    def fracture_events(ds):
+        ds.attrs["n_events"] += 1
+        return "'n_events'"
+
+    def fracture_class(ds):
+        ds["event_class"].values[0] = (ds["event_class"].values[0] + 1) % 4
+        return "'event_class'"
+
+    def fracture_broken(ds):
+        k = int(np.flatnonzero(ds["bond_broken"].values == 0)[0])
+        ds["bond_broken"].values[k] = 1
+        return "'bond_broken'"
+
+    def fracture_threshold(ds):
+        ds.attrs["tension_pm"] = 0.0
+        return "'tension_pm'"
+
+    def dem_method(ds):
+        ds.attrs["method"] = "magic"
+        return "'method'"
+
+    def study_loading(ds):
+        return ds.assign_coords(loading=["shear", *ds["loading"].values[1:]]), "'loading'"
+
+    def study_kp(ds):
+        return ds.assign_coords(kp_over_km=-ds["kp_over_km"].values), "'kp_over_km'"
+
+    def study_no_seed(ds):
+        return ds.drop_vars("seed"), "'seed'"
+
+    def study_bins(ds):
+        return ds.assign_coords(bin_sigma_yy=ds["bin_sigma_yy"].values[::-1]), "'bin_sigma_yy'"
+
+    def comparison_method(ds):
+        return ds.assign_coords(method=["dem", "lattice"]), "'method'"
+
+    def comparison_pairs(ds):
+        ds.attrs["n_shared_pairs"] = 0
+        return "'n_shared_pairs'"
+
+    return [
+        ("packing", "packing", packing_nan), ("packing", "packing", packing_box),
+        ("packing", "packing", packing_phi), ("packing", "packing", packing_rattlers),
+        ("packing", "packing", packing_param),
+        ("lattice", "parameters", lattice_rho_requested),
+        ("run", "run", run_kp), ("run", "run", run_loading), ("run", "run", run_strain),
+        ("run", "run", run_modulus), ("run", "run", run_node_class),
+        ("run", "run", contact_order),
+        ("fracture", "fracture", fracture_status), ("fracture", "fracture", fracture_events),
+        ("fracture", "fracture", fracture_class), ("fracture", "fracture", fracture_broken),
+        ("fracture", "fracture", fracture_threshold),
+        ("dem", "dem", dem_method), ("dem", "dem", contact_order),
+        ("summary", "study", study_loading), ("summary", "study", study_bins),
+        ("study", "study", study_loading), ("study", "study", study_kp),
+        ("study", "study", study_no_seed),
+        ("fracture_study", "fracture study", study_loading),
+        ("comparison", "comparison", comparison_method),
+        ("comparison", "comparison", comparison_pairs),
+    ]  # fmt: skip
+
+
+CASES = [*_lattice_like("lattice"), *_lattice_like("run"), *_lattice_like("fracture"),
+         *_others()]  # fmt: skip
+
+
+@pytest.mark.parametrize(("kind", "rule", "corrupt"), CASES,
+                         ids=[f"{k}-{f.__name__}" for k, _, f in CASES])  # fmt: skip
+def test_an_inconsistent_file_is_refused_by_name(tmp_path, capsys, results, kind, rule, corrupt):
+    ds = load(results, kind)
+    changed = corrupt(ds)
+    if isinstance(changed, tuple):
+        ds, name = changed
+    else:
+        name = changed
+    refused(tmp_path, capsys, results, kind, ds, name.strip("'"))
+
+
+def test_every_rule_of_the_contract_has_a_case():
+    tested = {(kind, rule) for kind, rule, _ in CASES}
+    for kind, spec in contract.KINDS.items():
+        for rule in spec.rules:
+            assert (kind, rule.name) in tested, f"no case for the rule {rule.name!r} of {kind}"
+
+
+def test_the_issue_example_bond_j_out_of_range(tmp_path, capsys, results):
+    ds = load(results, "lattice")
+    ds["bond_j"].values[11] = ds.sizes["node"] + 5
+    err = refused(tmp_path, capsys, results, "lattice", ds, "bond_j", index=11)
+    assert f"node indices in [0, {ds.sizes['node']})" in err
+
+
+def test_source_files_exist(results):
+    for kind, rel in SOURCES.items():
+        assert Path(results / rel).is_file(), (kind, rel)
