@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lemsim import __version__
+from lemsim import __version__, resources
 from lemsim import io as lio
 from lemsim import lattice as llat
 from lemsim.linear import SolverError
@@ -70,6 +70,8 @@ def _dataclass_from_args(cls: type, args: argparse.Namespace):
 def _cmd_pack(args: argparse.Namespace) -> None:
     params = _dataclass_from_args(PackingParams, args)
     out = lio.check_output_path(args.out)
+    resources.require(resources.particles_estimate(params.n_particles),
+                      f"{params.n_particles} particles", "lower --n-particles")  # fmt: skip
     start = time.perf_counter()
 
     def progress(stage: int, steps: int, residual: float, p_ratio: float, phi: float) -> None:
@@ -112,8 +114,16 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     packing = lio.read(args.packing, "packing")
+    box = float(packing.attrs["width"])
+    nx, ny = llat.lattice_shape(params.width or box, params.height or box,
+                                1.0 / params.nodes_per_diameter)  # fmt: skip
+    resources.require(
+        resources.lattice_estimate(nx * ny),
+        f"{nx * ny:.3g} lattice nodes at nodes_per_diameter={params.nodes_per_diameter}",
+        "lower --nodes-per-diameter or cut a smaller --width/--height",
+    )
     x = np.column_stack([packing["x"].values, packing["y"].values])
-    lattice = llat.build_lattice(x, packing["radius"].values, float(packing.attrs["width"]), params)
+    lattice = llat.build_lattice(x, packing["radius"].values, box, params)
     ds = llat.to_dataset(lattice, params)
     ds.attrs.update(
         packing_seed=packing.attrs["seed"],
@@ -134,9 +144,20 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
-def _read_lattice(path: str) -> tuple[xr.Dataset, llat.Lattice, str]:
-    """A lattice file, the lattice in it, and the file's name (naming the sample)."""
+def _read_lattice(
+    path: str, refactor_period: int | None = None
+) -> tuple[xr.Dataset, llat.Lattice, str]:
+    """A lattice file, the lattice in it, and the file's name (naming the sample).
+
+    Refuses a lattice whose solve (a fracture run with ``refactor_period``) would not fit
+    in the memory available.
+    """
     ds = lio.read(path, "lattice")
+    dofs = 2 * int(np.count_nonzero(ds["node_phase"].values))
+    estimate = (resources.solve_estimate(dofs) if refactor_period is None
+                else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
+    resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
+                      "coarsen the lattice (lemsim discretize --nodes-per-diameter)")  # fmt: skip
     return ds, llat.from_dataset(ds), Path(path).name
 
 
@@ -174,7 +195,7 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
     fparams = _dataclass_from_args(FractureParams, args)
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
-    ds, lattice, name = _read_lattice(args.lattice)
+    ds, lattice, name = _read_lattice(args.lattice, fparams.refactor_period)
     result = fracture.fracture(lattice, params, fparams, name=name)
     frac_ds = fracture.to_dataset(ds, result, params, fparams)
     frac_ds.attrs.update(lio.input_attrs(args.lattice))
@@ -229,6 +250,8 @@ def _cmd_dem(args: argparse.Namespace) -> None:
             f"--lattice {args.lattice}: made from another packing than {args.packing} "
             "(its input_sha256 differs)"
         )
+    resources.require(resources.particles_estimate(ds.sizes["particle"]),
+                      f"{ds.sizes['particle']} particles", "use a smaller sample")  # fmt: skip
     lattice = llat.from_dataset(ds)
     net = dem.network(lattice)
 
@@ -338,6 +361,9 @@ def _cmd_figure(args: argparse.Namespace) -> None:
         figures.save(fig, *outs)
         return
     args.file = args.file[0]
+    maps = {"phases": args.file, "cracks": args.file, "fig1": args.run, "fig3": args.run}
+    if maps.get(args.kind):
+        _guard_map(maps[args.kind])
     if args.kind == "phases":
         fig = figures.phases_figure(lio.read(args.file, "lattice"))
     elif args.kind == "cracks":
@@ -353,6 +379,19 @@ def _cmd_figure(args: argparse.Namespace) -> None:
         run = lio.read(args.run, "run") if args.run else None
         fig = figures.FIGURES[args.kind](study, run)
     figures.save(fig, *outs)
+
+
+def _guard_map(path: str) -> None:
+    """Refuse a map figure whose cells would not fit in memory (before reading the file)."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path) as nc:
+            nodes = len(nc.dimensions["node"]) if "node" in nc.dimensions else 0
+    except OSError:
+        return  # the reader names the unreadable file
+    resources.require(resources.figure_estimate(nodes), f"{nodes:.3g} cells "
+                      f"of {path}", "draw a coarser lattice")  # fmt: skip
 
 
 def _cmd_info(args: argparse.Namespace) -> None:

@@ -34,15 +34,18 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from lemsim.lattice import BOND_NAMES, PHASE_NAMES, lattice_shape
 from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
+from lemsim.stress import NODE_CLASSES as NODE_CLASS_NAMES
 
-#: Node phases, bond classes and node classes (the codes of lemsim.lattice and lemsim.stress).
-PHASES = (0, 1, 2)
-BOND_CLASSES = (0, 1, 2, 3)
-NODE_CLASSES = (0, 1, 2, 3)
+#: The flag codes of node phases, bond classes and node classes, and of 0/1 flags.
+PHASES = tuple(range(len(PHASE_NAMES)))
+BOND_CLASSES = tuple(range(len(BOND_NAMES)))
+NODE_CLASSES = tuple(range(len(NODE_CLASS_NAMES)))
 FLAG = (0, 1)
-LOADINGS = ("tension", "compression")
-FRACTURE_STATUS = ("disconnected", "softened", "max_events")
+LOADINGS = SolveParams.CHOICES["loading"]
+#: How a fracture run ended (the ``status`` attribute of a fracture file).
+FRACTURE_STATUS = ("softened", "disconnected", "max_events")
 
 
 class InputFileError(ValueError):
@@ -378,9 +381,7 @@ def _lattice_rows(f: _File) -> None:
     if nx * ny != f.size("node"):
         f.fail("attributes 'nx', 'ny'", f"nx * ny = the node count {f.size('node')}",
                f"{nx} * {ny} = {nx * ny}")  # fmt: skip
-    row = math.sqrt(3.0) / 2.0 * spacing
-    expect = (int(math.floor(width / spacing - 0.5 + 1e-9)) + 1,
-              int(math.floor(height / row + 1e-9)) + 1)  # fmt: skip
+    expect = lattice_shape(width, height, spacing)
     if (nx, ny) != expect:
         f.fail(
             "attributes 'width', 'height'",

@@ -58,7 +58,6 @@ from lemsim.solver import (
 
 log = logging.getLogger(__name__)
 
-STATUSES = ("softened", "disconnected", "max_events")
 #: Top-platen force, relative to the intact sample's, below which connectivity is checked.
 DISCONNECTED = 1e-6
 #: Bond forces, relative to the intact sample's largest, below which a bond carries nothing.

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from lemsim import __version__
+from lemsim import __version__, resources
 from lemsim.contract import InputFileError, validate
 
 __all__ = [
@@ -139,7 +139,15 @@ def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
         raise InputFileError(f"{path}: no such file (expected a {kind} netCDF file)")
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
+            nbytes = sum(v.nbytes for v in ds.variables.values())
+            resources.require(
+                resources.read_estimate(nbytes),
+                f"reading {path} ({resources.format_bytes(nbytes)} of variables)",
+                "use a machine or job with more memory",
+            )
             ds = ds.load()
+    except resources.ResourceError:
+        raise
     except Exception as exc:  # netCDF4/HDF5 raise a variety of types for corrupt files
         raise InputFileError(f"{path}: not a readable netCDF file ({exc})") from exc
     found = ds.attrs.get("lemsim_kind")

@@ -125,10 +125,16 @@ def sample_particles(
     return SampleParticles(x=centres[image, src], radius=radius[src], source=src)
 
 
-def lattice_nodes(width: float, height: float, spacing: float) -> tuple[int, int, np.ndarray]:
-    """Row length, row count and positions ``(n, 2)`` of the nodes inside the rectangle."""
+def lattice_shape(width: float, height: float, spacing: float) -> tuple[int, int]:
+    """Row length and row count of the lattice nodes inside the rectangle (no allocation)."""
     nx = int(math.floor(width / spacing - 0.5 + 1e-9)) + 1
     ny = int(math.floor(height / (spacing * math.sqrt(3.0) / 2.0) + 1e-9)) + 1
+    return nx, ny
+
+
+def lattice_nodes(width: float, height: float, spacing: float) -> tuple[int, int, np.ndarray]:
+    """Row length, row count and positions ``(n, 2)`` of the nodes inside the rectangle."""
+    nx, ny = lattice_shape(width, height, spacing)
     j, i = np.divmod(np.arange(nx * ny), nx)
     pos = np.empty((nx * ny, 2))
     pos[:, 0] = (i + 0.5 * (j % 2)) * spacing
