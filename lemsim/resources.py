@@ -9,7 +9,7 @@ available, before allocating anything in proportion to that size.
 The estimates are affine in the size, with the costs measured by
 ``benchmarks/bench_memory.py`` (peak resident memory above that of a process that only
 imports the CLI; docs/benchmarks.md, "Memory guard"): they exceed the measured peaks by
-3-70 %.
+1-40 % (2x for the small fixed cost of a packing).
 
 The memory available is the smallest of the kernel's ``MemAvailable``, the cgroup limit of
 the process (a container, a SLURM job) less its usage, and ``LEMSIM_MEMORY_LIMIT`` (bytes,

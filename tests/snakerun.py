@@ -35,3 +35,23 @@ def result_files(workdir):
         for p in base.rglob("*")
         if p.is_file() and "benchmarks" not in p.relative_to(base).parts[:1]
     )
+
+
+def unavailable(reason):
+    """Skip a test whose tool is not installed here, saying so; in CI, fail instead.
+
+    ``.ci/run`` installs every tool the tests need, so under CI a missing one is a broken
+    set-up, never a pass.
+    """
+    import pytest
+
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason} (.ci/run should have installed it)")
+    pytest.skip(f"{reason}; .ci/run installs it")
+
+
+def artifacts_dir():
+    """Where tests keep files for a person to look at after the run (screenshots, logs)."""
+    path = Path(os.environ.get("LEMSIM_ARTIFACTS", ROOT / "artifacts"))
+    path.mkdir(parents=True, exist_ok=True)
+    return path

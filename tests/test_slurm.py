@@ -1,0 +1,84 @@
+"""The cluster profile run for real: the CI grid through SLURM, byte for byte a local run.
+
+A single-node SLURM cluster is brought up on this machine (tests/slurm_cluster.py), and
+``snakemake --profile workflow/profiles/slurm`` runs the reduced grid through the executor
+plugin, every job submitted with sbatch. Where SLURM cannot be brought up the test is
+skipped, saying why; under CI (where .ci/run installs it) it fails instead.
+"""
+
+import re
+import subprocess
+import time
+
+import pytest
+import slurm_cluster
+import xarray as xr
+from snakerun import CI_CONFIG, ROOT, artifacts_dir, result_files, snakemake, unavailable
+
+PROFILE = ROOT / "workflow/profiles/slurm"
+#: A hang (a job state never seen) must fail the test, not stall CI.
+TIMEOUT_S = 1200
+
+
+@pytest.fixture(scope="module")
+def test_cluster(tmp_path_factory):
+    reason = slurm_cluster.missing()
+    if reason:
+        unavailable(reason)
+    try:
+        import snakemake_executor_plugin_slurm  # noqa: F401
+    except ImportError:
+        unavailable("snakemake-executor-plugin-slurm is not installed (the test extra)")
+    with slurm_cluster.cluster(tmp_path_factory.mktemp("slurm")) as partition:
+        yield partition
+
+
+def profile_run(workdir, *targets):
+    return snakemake(
+        workdir, "--profile", str(PROFILE), "--configfile", str(CI_CONFIG),
+        # No accounting database on the test cluster: job states from squeue, checked
+        # every 2 s instead of after 40 s.
+        "--slurm-status-command", "squeue", "--slurm-init-seconds-before-status-checks", "2",
+        *targets, timeout=TIMEOUT_S,
+    )  # fmt: skip
+
+
+def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, ci_grid,
+                                                                     test_cluster):  # fmt: skip
+    workdir = tmp_path / "cluster_run"
+    start = time.monotonic()
+    proc = profile_run(workdir)
+    wall = time.monotonic() - start
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-4000:]
+    submitted = set(re.findall(r"SLURM jobid (\d+)", out))
+    total = int(re.search(r"^total\s+(\d+)", out, flags=re.M).group(1))
+    assert len(submitted) == total - 1, (len(submitted), total)  # every job but `all`
+    states = subprocess.run(["squeue", "-h", "-t", "all", "-o", "%i %T"], capture_output=True,
+                            text=True, check=True).stdout.split("\n")  # fmt: skip
+    completed = {line.split()[0] for line in states if line.endswith("COMPLETED")}
+    assert submitted <= completed, submitted - completed
+    files = result_files(workdir)
+    assert files == result_files(ci_grid) and len(files) > 50
+    for rel in files:
+        assert (workdir / rel).read_bytes() == (ci_grid / rel).read_bytes(), rel
+    (artifacts_dir() / "slurm_run.txt").write_text(
+        f"{len(submitted)} SLURM jobs, {wall:.0f} s wall, {len(files)} result files "
+        f"byte-identical to the local run\n"
+    )
+    print(f"{len(submitted)} SLURM jobs in {wall:.0f} s, {len(files)} files identical")
+
+    # A failing job: a corrupted lattice makes its solve fail on the cluster; snakemake
+    # reports the rule, exits non-zero and keeps no output of that job.
+    lattice = workdir / "results/lattices/n200_s1/nd10_rho_m0.05.nc"
+    run = "results/runs/n200_s1/nd10_rho_m0.05/tension_kp25.nc"
+    with xr.open_dataset(lattice) as ds:
+        ds = ds.load()
+    ds["bond_j"].values[0] = ds.sizes["node"]
+    ds.to_netcdf(lattice)
+    proc = profile_run(workdir, run)
+    assert proc.returncode != 0
+    assert "Error in rule solve" in proc.stdout + proc.stderr
+    log = (workdir / "logs/solve/n200_s1_nd10_rho_m0.05_tension_kp25.log").read_text()
+    assert "bond_j" in log and "node indices" in log, log
+    assert not (workdir / run).exists()
