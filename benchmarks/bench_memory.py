@@ -1,8 +1,9 @@
 """Peak resident memory of each lemsim command against its size, and the guard's estimate.
 
 Calibrates the per-unit costs of lemsim.resources: each command runs in a fresh process
-whose peak resident set (ru_maxrss) less that of a process that only imports lemsim.cli is
-divided by the size the command's memory grows with. The last column is the guard's estimate
+whose peak resident set (VmHWM; ru_maxrss would count the parent's at the fork) less that of
+a process that only imports lemsim.cli is divided by the size the command's memory grows
+with. The last column is the guard's estimate
 over that measured peak (above 1: the guard errs on the safe side).
 
     python benchmarks/bench_memory.py [--quick]
@@ -22,10 +23,11 @@ import xarray as xr
 from lemsim import resources
 
 PROBE = (
-    "import resource, sys\n"
+    "import sys\n"
     "from lemsim.cli import main\n"
     "rc = main(sys.argv[1:]) if len(sys.argv) > 1 else 0\n"
-    "print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, file=sys.stderr)\n"
+    "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM:')][0]\n"
+    "print('PEAK', int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
     "sys.exit(rc)\n"
 )
 

@@ -481,8 +481,9 @@ def _packing_consistency(f: _File) -> None:
     width, height = f.number("width", positive=True), f.number("height", positive=True)
     for name, side in (("x", width), ("y", height)):
         v = f.values(name)
-        f.mismatch(f"variable {name!r} (a centre inside the periodic box [0, {side:g}))",
-                   f"in [0, {side:g})", (v < 0) | (v >= side), v)  # fmt: skip
+        # [0, side] closed: folding a position into [0, side) can round up to side.
+        f.mismatch(f"variable {name!r} (a centre inside the periodic box [0, {side:g}])",
+                   f"in [0, {side:g}]", (v < 0) | (v > side), v)  # fmt: skip
     n = f.size("particle")
     if f.number("n_particles", integer=True) != n:
         f.fail("attribute 'n_particles'", f"the particle count {n}", f.ds.attrs["n_particles"])

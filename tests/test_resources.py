@@ -15,10 +15,11 @@ RUN = "runs/n200_s1/nd10_rho_m0.05/tension_kp25.nc"
 
 #: A process that runs the lemsim command line, then prints its own peak resident memory.
 PROBE = (
-    "import resource, sys\n"
+    "import sys\n"
     "from lemsim.cli import main\n"
     "rc = main(sys.argv[1:])\n"
-    "print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, file=sys.stderr)\n"
+    "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM:')][0]\n"
+    "print('PEAK', int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
     "sys.exit(rc)\n"
 )
 

@@ -76,7 +76,7 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, ci
         ds = ds.load()
     ds["bond_j"].values[0] = ds.sizes["node"]
     ds.to_netcdf(lattice)
-    proc = profile_run(workdir, run)
+    proc = profile_run(workdir, run, "--retries", "0")  # the profile retries once
     assert proc.returncode != 0
     assert "Error in rule solve" in proc.stdout + proc.stderr
     log = (workdir / "logs/solve/n200_s1_nd10_rho_m0.05_tension_kp25.log").read_text()
