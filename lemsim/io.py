@@ -21,7 +21,8 @@ from lemsim.contract import InputFileError, validate
 
 __all__ = [
     "InputFileError", "atomic_path", "check_output_path", "combined_sha256", "describe",
-    "input_attrs", "read", "sha256", "with_provenance", "write_atomic", "write_output",
+    "encoding", "input_attrs", "read", "sha256", "with_provenance", "write_atomic",
+    "write_output",
 ]  # fmt: skip
 
 CONVENTIONS = "CF-1.10"
@@ -107,13 +108,44 @@ def with_provenance(ds: xr.Dataset, kind: str, title: str, history: str) -> xr.D
     return out
 
 
+#: zlib level of the outputs: level 1 with the shuffle filter gets 2.4x on a run file, and
+#: higher levels gain 2 % more for 30 % more write time (docs/benchmarks.md).
+COMPLEVEL = 1
+#: Chunk length along a variable's first dimension, so that a slice reads a few chunks.
+CHUNK = 1 << 16
+#: Arrays with fewer entries stay contiguous: their chunk index would outweigh any gain
+#: (a run summary grew 2.6x with every array chunked).
+MIN_COMPRESSED = 4096
+
+
+def encoding(ds: xr.Dataset) -> dict[str, dict]:
+    """netCDF4 encoding of every numeric array of ``ds``: lossless zlib with shuffle, chunked.
+
+    Scalars, small arrays (below ``MIN_COMPRESSED`` entries) and strings are written
+    contiguous. Compression is lossless and deterministic, so the same data give the same
+    bytes.
+    """
+    enc = {}
+    for name, var in ds.variables.items():
+        if var.size < MIN_COMPRESSED or var.dtype.kind not in "biuf":
+            continue
+        enc[name] = {
+            "zlib": True,
+            "complevel": COMPLEVEL,
+            "shuffle": True,
+            "contiguous": False,
+            "chunksizes": (min(var.shape[0], CHUNK), *var.shape[1:]),
+        }
+    return enc
+
+
 def write_atomic(ds: xr.Dataset, path: str | os.PathLike) -> None:
-    """Write ``ds`` to netCDF4 at ``path`` through a temporary file and a rename.
+    """Write ``ds`` to netCDF4 at ``path``, compressed, through a temporary file and a rename.
 
     An interrupted or failed write leaves no file at ``path`` (nor the temporary one).
     """
     with atomic_path(path) as tmp:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding(ds))
 
 
 def write_output(
