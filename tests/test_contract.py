@@ -155,8 +155,8 @@ def _corrupt(ds, name, check):
 def test_a_variable_breaking_its_rule_is_refused_by_name(tmp_path, capsys, results, kind, name,
                                                          check):  # fmt: skip
     ds = load(results, kind)
-    if name not in ds.variables:
-        pytest.skip(f"{name} is optional and this {kind} file does not hold it")
+    # Optional variables too: the CI grid's files hold every one, so each rule is exercised.
+    assert name in ds.variables, f"the {kind} file {SOURCES[kind]} lacks {name}"
     ds, index = _corrupt(ds, name, check)
     expect = {"missing": "lacks the variable", "dims": "expected dims", "dtype": "integer dtype",
               "finite": "finite values", "positive": "values > 0", "lo": "values >=",
