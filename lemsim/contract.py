@@ -212,7 +212,7 @@ FRACTURE_STUDY_VARS: dict[str, Var] = {
 
 @dataclass(frozen=True)
 class Rule:
-    """A consistency rule: its name, what it checks, and the function raising on failure."""
+    """A consistency rule: its name (listed by the tests) and the check raising on failure."""
 
     name: str
     check: Callable[[_File], None]
@@ -314,14 +314,18 @@ def _check_var(f: _File, name: str, spec: Var) -> None:
             bad = ~np.isfinite(v)
             if bad.any():
                 f.fail(f"variable {name!r}", "finite values", _show(v[bad][0]), _first(bad))
-        v = np.where(np.isnan(v), 0.0 if spec.lo is None else spec.lo, v)
-    if spec.positive and (v <= 0).any():
-        f.fail(f"variable {name!r}", "values > 0", _show(v[v <= 0][0]), _first(v <= 0))
-    for bound, bad in ((spec.lo, v < spec.lo if spec.lo is not None else None),
-                       (spec.hi, v > spec.hi if spec.hi is not None else None)):  # fmt: skip
-        if bad is not None and bad.any():
-            side = ">=" if bound == spec.lo else "<="
-            f.fail(f"variable {name!r}", f"values {side} {bound}", _show(v[bad][0]), _first(bad))
+        else:  # NaN marks a grid point without a run: no bound applies to it
+            v = np.where(np.isnan(v), 0.0 if spec.lo is None else spec.lo, v)
+    bounds = []
+    if spec.positive:
+        bounds.append((v <= 0, "values > 0"))
+    if spec.lo is not None:
+        bounds.append((v < spec.lo, f"values >= {spec.lo}"))
+    if spec.hi is not None:
+        bounds.append((v > spec.hi, f"values <= {spec.hi}"))
+    for bad, expected in bounds:
+        if bad.any():
+            f.fail(f"variable {name!r}", expected, _show(v[bad][0]), _first(bad))
     if spec.codes is not None:
         bad = ~np.isin(v, spec.codes)
         if bad.any():
