@@ -341,33 +341,29 @@ def _check_var(f: _File, name: str, spec: Var) -> None:
                    _show(v[bad][0]), _first(bad))  # fmt: skip
 
 
-def _check_vars(f: _File, specs: dict[str, Var]) -> None:
-    for name, spec in specs.items():
-        _check_var(f, name, spec)
+def _params(f: _File, cls: type, none: str = "") -> None:
+    """Re-validate the parameter attributes through the dataclass that wrote them.
 
-
-def _params(f: _File, cls: type, names: tuple[str, ...] | None = None, none: str = "") -> None:
-    """Re-validate the parameter attributes through the dataclass that wrote them."""
+    ``none`` is the text the file holds for a parameter left at None (the default rule).
+    """
     kwargs = {}
     for field in dataclasses.fields(cls):
-        if names is not None and field.name not in names:
-            continue
         if field.name not in f.ds.attrs:
             f.missing(f"attribute {field.name!r} (a parameter of {cls.__name__})")
         value = f.ds.attrs[field.name]
-        if isinstance(value, np.integer):
-            value = int(value)
-        elif isinstance(value, np.floating):
-            value = float(value)
-        elif isinstance(value, np.ndarray):
-            value = value.tolist()
-        kwargs[field.name] = None if none and value == none else value
+        kwargs[field.name] = None if none and isinstance(value, str) and value == none else value
     _construct(f, cls, kwargs)
 
 
 def _construct(f: _File, cls: type, kwargs: dict) -> None:
     """Build ``cls`` from attribute values; its own validation names the bad one."""
-    clean = {k: int(v) if isinstance(v, np.integer) else v for k, v in kwargs.items()}
+    clean = {}
+    for key, value in kwargs.items():
+        if isinstance(value, np.generic):
+            value = value.item()
+        elif isinstance(value, np.ndarray):
+            value = value.tolist()
+        clean[key] = value
     try:
         cls(**clean)
     except (ValueError, TypeError) as exc:
@@ -648,6 +644,7 @@ def validate(ds: xr.Dataset, kind: str, path: str | Path) -> None:
     f = _File(ds, path, kind)
     for name in spec.attrs:
         f.attr(name)
-    _check_vars(f, spec.variables)
+    for name, var in spec.variables.items():
+        _check_var(f, name, var)
     for rule in spec.rules:
         rule.check(f)
