@@ -40,7 +40,7 @@ import scipy.sparse as sp
 import xarray as xr
 
 from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
-from lemsim.linear import Factorization, SolverError
+from lemsim.linear import EXACT_ORDER, Factorization, SolverError
 from lemsim.params import FractureParams, SolveParams
 from lemsim.run import FORCE_UNITS, STRESS_UNITS, lattice_base
 from lemsim.solver import (
@@ -279,8 +279,8 @@ def fracture(
     """
     if params.solver == "amg":
         raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
-                         "pardiso or superlu), got 'amg'")  # fmt: skip
-    backend = params.solver if params.solver in ("pardiso", "superlu") else "direct"
+                         "pardiso, cholmod or superlu), got 'amg'")  # fmt: skip
+    backend = params.solver if params.solver in EXACT_ORDER else "direct"
     params = replace(params, solver=backend)
     what = f"{name} ({params.loading}, fracture)"
     sign = 1.0 if params.loading == "tension" else -1.0

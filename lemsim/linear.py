@@ -10,15 +10,28 @@ Backends:
     MKL PARDISO (through the loader of ``pypardiso``; optional extra ``lemsim[fast]``),
     Cholesky factorization (matrix type 2) of the upper triangle: one symbolic analysis
     (METIS ordering), then a numeric factorization per set of values.
+``cholmod``
+    CHOLMOD (SuiteSparse's supernodal Cholesky) as bundled in ``cvxopt``, a base
+    dependency whose wheels carry their own SuiteSparse and OpenBLAS for Linux x86-64 and
+    aarch64, macOS and Windows: the fast exact path wherever MKL is missing. One symbolic
+    analysis (AMD ordering), then a numeric factorization per set of values, of the lower
+    triangle (the CSR upper triangle read as CSC).
 ``superlu``
     ``scipy.sparse.linalg.splu`` with a symmetric ordering; always available.
 ``amg``
     pyamg smoothed aggregation with the rigid-body modes as near-null space, applied as one
     V-cycle: not exact, so it is only ever used as a conjugate-gradient preconditioner.
 
-``auto`` picks ``pardiso`` when MKL loads, else ``superlu`` up to :data:`SUPERLU_LIMIT`
-unknowns and ``amg`` above (``benchmarks/bench_solver.py`` measures the choice);
-``direct`` picks the best exact one.
+``auto`` and ``direct`` pick the best exact backend that loads: ``pardiso``, else ``cholmod``,
+else ``superlu`` (``benchmarks/bench_solver.py`` measures the choice). Neither ever picks
+``amg``: on these lattices the regularized floppy modes leave CG on AMG V-cycles with an
+eigenvalue of order ``eps`` to resolve, and it can take thousands of iterations; ``amg`` is
+there for memory-bound problems, by name only, and raises with its residual when
+``max_cg_iterations`` is reached.
+
+The environment variable ``LEMSIM_DISABLE_BACKENDS`` (comma-separated names, e.g.
+``pardiso`` or ``pardiso,cholmod``) makes backends unavailable, as on a platform without
+them: the tests use it to keep the fallbacks exercised.
 """
 
 from __future__ import annotations
@@ -37,10 +50,9 @@ import scipy.sparse.linalg as spla
 
 log = logging.getLogger(__name__)
 
-#: Unknowns above which ``auto`` prefers AMG to SuperLU when PARDISO is missing.
-SUPERLU_LIMIT = 300_000
-
-BACKENDS = ("pardiso", "superlu", "amg")
+BACKENDS = ("pardiso", "cholmod", "superlu", "amg")
+#: The exact backends in the order ``auto`` and ``direct`` try them.
+EXACT_ORDER = ("pardiso", "cholmod", "superlu")
 
 
 class SolverError(RuntimeError):
@@ -72,24 +84,78 @@ def _mkl_threads() -> int:
     return int(pypardiso.PyPardisoSolver().libmkl.MKL_Get_Max_Threads())
 
 
+def disabled_backends() -> set[str]:
+    """The backends named in ``LEMSIM_DISABLE_BACKENDS`` (checked against BACKENDS)."""
+    text = os.environ.get("LEMSIM_DISABLE_BACKENDS", "")
+    names = {part.strip() for part in text.split(",") if part.strip()}
+    unknown = names - set(BACKENDS)
+    if unknown:
+        raise ValueError(
+            f"LEMSIM_DISABLE_BACKENDS: expected names among {', '.join(BACKENDS)}, got "
+            f"{', '.join(sorted(unknown))}"
+        )
+    return names
+
+
+@functools.cache
+def _cvxopt_cholmod():
+    """cvxopt's CHOLMOD module, or None."""
+    try:
+        from cvxopt import cholmod
+
+        return cholmod
+    except ImportError:
+        return None
+
+
 def pardiso_available() -> bool:
     """Whether MKL PARDISO can be loaded (``pip install 'lemsim[fast]'``)."""
-    return _mkl() is not None
+    return "pardiso" not in disabled_backends() and _mkl() is not None
+
+
+def cholmod_available() -> bool:
+    """Whether CHOLMOD can be loaded (cvxopt, a base dependency)."""
+    return "cholmod" not in disabled_backends() and _cvxopt_cholmod() is not None
+
+
+def available(name: str) -> bool:
+    """Whether backend ``name`` can be used here."""
+    if name == "pardiso":
+        return pardiso_available()
+    if name == "cholmod":
+        return cholmod_available()
+    return name not in disabled_backends()
+
+
+_INSTALL = {
+    "pardiso": "pypardiso and mkl (pip install 'lemsim[fast]'; x86-64 only)",
+    "cholmod": "cvxopt (pip install cvxopt)",
+    "superlu": "scipy",
+    "amg": "pyamg",
+}
 
 
 def choose_backend(name: str, n: int) -> str:
-    """The backend that ``name`` (``auto``, ``direct`` or a backend) resolves to for n dofs."""
+    """The backend that ``name`` (``auto``, ``direct`` or a backend) resolves to for n dofs.
+
+    ``n`` (the unknowns) does not change the choice today: the exact backends are ranked
+    by speed at every size measured (1e4 to 1e7 dofs, docs/benchmarks.md).
+    """
     if name in BACKENDS:
-        if name == "pardiso" and not pardiso_available():
-            raise ValueError("solver: pardiso needs pypardiso and mkl (pip install 'lemsim[fast]')")
+        if not available(name):
+            why = "disabled by LEMSIM_DISABLE_BACKENDS" if name in disabled_backends() else (
+                f"needs {_INSTALL[name]}")
+            raise ValueError(f"solver: {name} is not available here ({why})")
         return name
-    if name == "direct":
-        return "pardiso" if pardiso_available() else "superlu"
-    if name == "auto":
-        if pardiso_available():
-            return "pardiso"
-        return "superlu" if n <= SUPERLU_LIMIT else "amg"
-    raise ValueError(f"solver: expected auto, direct, amg, pardiso or superlu, got {name!r}")
+    if name in ("auto", "direct"):
+        for candidate in EXACT_ORDER:
+            if available(candidate):
+                return candidate
+        raise ValueError("solver: no exact backend is available (LEMSIM_DISABLE_BACKENDS "
+                         "disables every one)")
+    raise ValueError(
+        f"solver: expected auto, direct, amg, pardiso, cholmod or superlu, got {name!r}"
+    )
 
 
 class _Pardiso:
@@ -175,6 +241,43 @@ class _Pardiso:
                 pass
 
 
+class _Cholmod:
+    """CHOLMOD (cvxopt) on the lower triangle of a fixed pattern: symbolic once, numeric often."""
+
+    exact = True
+
+    def __init__(self, pattern: sp.csr_matrix) -> None:
+        from cvxopt import matrix, spmatrix
+
+        n = pattern.shape[0]
+        row = np.repeat(np.arange(n), np.diff(pattern.indptr))
+        self._upper = np.flatnonzero(pattern.indices >= row)
+        # The upper triangle's CSR entries, in order, are the lower triangle's CSC ones:
+        # spmatrix stores CSC, so later values are assigned in this order (M.V).
+        self._m = spmatrix(0.0, matrix(pattern.indices[self._upper].astype(np.int64)),
+                           matrix(row[self._upper].astype(np.int64)), (n, n))  # fmt: skip
+        del row
+        self._matrix = matrix
+        self._f = None
+
+    def factor(self, data: np.ndarray) -> None:
+        cholmod = _cvxopt_cholmod()
+        self._m.V = self._matrix(np.ascontiguousarray(data[self._upper], dtype=float))
+        try:
+            if self._f is None:
+                self._f = cholmod.symbolic(self._m)
+            cholmod.numeric(self._m, self._f)
+        except ArithmeticError as exc:  # CHOLMOD: the matrix is not positive definite
+            raise SolverError(f"CHOLMOD failed: {exc}; the matrix is not positive definite "
+                              "or is singular") from None  # fmt: skip
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x = self._matrix(np.asarray(b, dtype=float))
+        _cvxopt_cholmod().solve(self._f, x)
+        out = np.array(x)
+        return out.ravel() if np.ndim(b) == 1 else out
+
+
 class _SuperLU:
     exact = True
 
@@ -224,7 +327,7 @@ class Factorization:
         CSR matrix (sorted indices, diagonal present) whose pattern every later
         :meth:`factor` call fills; only its structure is used.
     backend
-        ``auto``, ``direct``, ``pardiso``, ``superlu`` or ``amg``.
+        ``auto``, ``direct``, ``pardiso``, ``cholmod``, ``superlu`` or ``amg``.
     near_null
         Near-null space (rigid-body modes, one column each) for ``amg``.
     """
@@ -240,6 +343,8 @@ class Factorization:
         self.solves = 0
         if self.backend == "pardiso":
             self._impl = _Pardiso(pattern)
+        elif self.backend == "cholmod":
+            self._impl = _Cholmod(pattern)
         elif self.backend == "superlu":
             self._impl = _SuperLU(pattern)
         else:

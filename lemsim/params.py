@@ -242,8 +242,9 @@ class SolveParams:
         Magnitude of the imposed strain, > 0: the top platen moves by ``strain * L``
         (up in tension, down in compression), L the distance between the platen rows.
     solver
-        ``"auto"``, ``"direct"``, ``"amg"``, or a backend by name, ``"pardiso"`` or
-        ``"superlu"`` (see :mod:`lemsim.linear`).
+        ``"auto"`` or ``"direct"`` (the fastest exact backend installed: PARDISO, else
+        CHOLMOD, else SuperLU), ``"amg"`` (by name only), or a backend by name,
+        ``"pardiso"``, ``"cholmod"`` or ``"superlu"`` (see :mod:`lemsim.linear`).
     tolerance
         Equilibrium: out-of-balance force on the free dofs over the norm of the platen
         reactions (the round-off floor is about 1e-11 to 1e-10).
@@ -288,7 +289,7 @@ class SolveParams:
         "loading": ("tension", "compression"),
         "contact_law": ("unilateral", "bilateral"),
         "platens": ("frictionless", "clamped"),
-        "solver": ("auto", "direct", "amg", "pardiso", "superlu"),
+        "solver": ("auto", "direct", "amg", "pardiso", "cholmod", "superlu"),
         "line_search": ("armijo", "none"),
     }
 

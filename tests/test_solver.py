@@ -35,8 +35,8 @@ from lemsim.solver import (
 from lemsim.stress import cell_area
 
 # Every exact backend the machine has; x86-64 CI installs lemsim[fast], so PARDISO is
-# required there rather than silently left out.
-EXACT = ["superlu"] + (["pardiso"] if platform.machine() == "x86_64" else [])
+# required there rather than silently left out. CHOLMOD (cvxopt) is a base dependency.
+EXACT = ["superlu", "cholmod"] + (["pardiso"] if platform.machine() == "x86_64" else [])
 
 
 def homogeneous_lattice(width: float, height: float, spacing: float) -> Lattice:
@@ -222,7 +222,7 @@ def test_backends_agree(lattice_80, backend):
 
 
 def test_auto_prefers_pardiso_when_installed():
-    expected = "pardiso" if linear.pardiso_available() else "superlu"
+    expected = "pardiso" if linear.pardiso_available() else "cholmod"
     assert linear.choose_backend("auto", 10_000) == expected
     assert linear.choose_backend("direct", 10_000_000) == expected
     if platform.machine() == "x86_64":

@@ -108,7 +108,7 @@ properties:
         default: frictionless
       solver:
         description: Linear solver; auto picks MKL PARDISO when installed (lemsim[fast]), else SuperLU or pyamg.
-        enum: [auto, direct, amg, pardiso, superlu]
+        enum: [auto, direct, amg, pardiso, cholmod, superlu]
         default: auto
       tolerance:
         description: Equilibrium, out-of-balance force on the free dofs over the norm of the platen reactions.

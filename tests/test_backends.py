@@ -1,0 +1,145 @@
+"""The linear backends on every platform: the no-MKL path, the choice of ``auto``, AMG's cap.
+
+``LEMSIM_DISABLE_BACKENDS`` makes a backend unavailable as on a machine without it, so that
+the fallbacks (CHOLMOD where MKL does not install, SuperLU where neither does) are run here
+on every CI run instead of rotting.
+"""
+
+import os
+import platform
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from snakerun import unavailable
+
+from lemsim import io, linear
+from lemsim.fracture import fracture
+from lemsim.lattice import LatticeParams, build_lattice
+from lemsim.lattice import to_dataset as lattice_dataset
+from lemsim.packing import make_packing
+from lemsim.params import FractureParams, PackingParams, SolveParams
+from lemsim.solver import solve
+
+
+@pytest.fixture(scope="module")
+def pardiso():
+    """PARDISO, required on x86-64 (CI installs lemsim[fast]) and skipped elsewhere."""
+    if not linear.pardiso_available():
+        if platform.machine() == "x86_64":
+            unavailable("MKL PARDISO (pip install '.[fast]')")
+        pytest.skip("no MKL on this platform")
+    return "pardiso"
+
+
+@pytest.fixture(scope="module")
+def packing_60():
+    return make_packing(PackingParams(n_particles=60, seed=4))
+
+
+@pytest.fixture(scope="module")
+def lattice_60(packing_60):
+    p = packing_60
+    return build_lattice(p.x, p.radius, p.box, LatticeParams(nodes_per_diameter=8, rho_m=0.05))
+
+
+@pytest.fixture(scope="module")
+def lattice_60_12(packing_60):
+    p = packing_60
+    return build_lattice(p.x, p.radius, p.box, LatticeParams(nodes_per_diameter=8, rho_m=0.12))
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+@pytest.mark.parametrize(
+    ("disabled", "expected"),
+    [("", None), ("pardiso", "cholmod"), ("pardiso,cholmod", "superlu"), ("cholmod", None)],
+)
+def test_auto_takes_the_fastest_exact_backend_and_never_amg(monkeypatch, disabled, expected):
+    monkeypatch.setenv("LEMSIM_DISABLE_BACKENDS", disabled)
+    if expected is None:
+        expected = "pardiso" if linear._mkl() is not None else (
+            "cholmod" if "cholmod" not in disabled else "superlu")
+    for n in (10, 300_001, 10**8):
+        assert linear.choose_backend("auto", n) == expected
+        assert linear.choose_backend("direct", n) == expected
+    assert linear.choose_backend("amg", 10) == "amg"
+
+
+def test_a_disabled_or_unknown_backend_is_refused_by_name(monkeypatch):
+    monkeypatch.setenv("LEMSIM_DISABLE_BACKENDS", "pardiso")
+    with pytest.raises(ValueError, match="pardiso is not available here .disabled"):
+        linear.choose_backend("pardiso", 10)
+    monkeypatch.setenv("LEMSIM_DISABLE_BACKENDS", "mumps")
+    with pytest.raises(ValueError, match="LEMSIM_DISABLE_BACKENDS: expected names among"):
+        linear.choose_backend("auto", 10)
+    monkeypatch.setenv("LEMSIM_DISABLE_BACKENDS", ",".join(linear.EXACT_ORDER))
+    with pytest.raises(ValueError, match="no exact backend"):
+        linear.choose_backend("auto", 10)
+
+
+@pytest.mark.parametrize("loading", ["tension", "compression"])
+def test_cholmod_gives_pardisos_bond_forces(lattice_60, pardiso, loading):
+    a = solve(lattice_60, SolveParams(loading=loading, solver="cholmod"))
+    b = solve(lattice_60, SolveParams(loading=loading, solver=pardiso))
+    assert (a.backend, b.backend) == ("cholmod", "pardiso")
+    assert np.array_equal(a.bond_active, b.bond_active)
+    assert relative(a.bond_force, b.bond_force) <= 1e-10
+    assert a.f_top == pytest.approx(b.f_top, rel=1e-10)
+
+
+# Not rho_m 0.05 in tension: its first event is a tie between two bonds of equal load,
+# which round-off breaks either way (the stress curves still agree to 2e-12).
+@pytest.mark.parametrize(("sample", "loading"), [("lattice_60", "compression"),
+                                                 ("lattice_60_12", "tension")])  # fmt: skip
+def test_cholmod_fracture_matches_pardisos_event_by_event(request, sample, loading, pardiso):
+    lattice = request.getfixturevalue(sample)
+    fp = FractureParams(max_events=25, refactor_period=8)
+    a = fracture(lattice, SolveParams(loading=loading, solver="cholmod"), fp)
+    b = fracture(lattice, SolveParams(loading=loading, solver=pardiso), fp)
+    assert (a.intact.backend, b.intact.backend) == ("cholmod", "pardiso")
+    assert a.bond.size == b.bond.size == 25
+    assert np.array_equal(a.bond, b.bond)
+    assert relative(a.stress, b.stress) <= 1e-10
+    assert relative(a.bond_force, b.bond_force) <= 1e-10
+
+
+def test_cholmod_is_deterministic(lattice_60):
+    params = SolveParams(loading="compression", solver="cholmod")
+    a, b = solve(lattice_60, params), solve(lattice_60, params)
+    assert a.bond_force.tobytes() == b.bond_force.tobytes()
+    assert a.u.tobytes() == b.u.tobytes()
+
+
+def test_amg_on_a_floppy_sample_raises_at_its_iteration_cap_with_the_residual(lattice_60):
+    sol = solve(lattice_60, SolveParams(loading="tension", solver="direct"))
+    assert sol.floppy.any()  # the sample has mechanisms: hanging grains in tension
+    with pytest.raises(linear.SolverError, match=r"did not converge \(amg, \d+ CG iterations, "
+                       r"max_cg_iterations 3\): relative residual \d"):  # fmt: skip
+        solve(lattice_60, SolveParams(loading="tension", solver="amg", max_cg_iterations=3))
+
+
+def test_amg_within_its_cap_gives_the_direct_bond_forces(lattice_60):
+    direct = solve(lattice_60, SolveParams(loading="tension", solver="direct"))
+    amg = solve(lattice_60, SolveParams(loading="tension", solver="amg", max_cg_iterations=400))
+    assert amg.cg_iterations <= 400 * amg.linear_solves
+    assert relative(amg.bond_force, direct.bond_force) <= 1e-6
+
+
+def test_the_cli_without_mkl_solves_with_cholmod(tmp_path, lattice_60, pardiso):
+    lat = tmp_path / "lat.nc"
+    io.write_output(lattice_dataset(lattice_60, LatticeParams(nodes_per_diameter=8, rho_m=0.05)),
+                    lat, kind="lattice", title="t", command="discretize")  # fmt: skip
+    out = {}
+    for name, disabled in (("mkl", ""), ("nomkl", "pardiso")):
+        env = {**os.environ, "LEMSIM_DISABLE_BACKENDS": disabled}
+        path = tmp_path / f"{name}.nc"
+        subprocess.run([sys.executable, "-m", "lemsim", "solve", "-q", str(lat), "--loading",
+                        "compression", "--out", str(path)], check=True, env=env)  # fmt: skip
+        out[name] = io.read(path, "run")
+    assert out["mkl"].attrs["solver_backend"] == "pardiso"
+    assert out["nomkl"].attrs["solver_backend"] == "cholmod"
+    assert relative(out["nomkl"]["bond_force"].values, out["mkl"]["bond_force"].values) <= 1e-10
