@@ -99,7 +99,7 @@ def disabled_backends() -> set[str]:
 
 @functools.cache
 def _cvxopt_cholmod():
-    """cvxopt's CHOLMOD module, or None."""
+    """The CHOLMOD module of cvxopt, or None."""
     try:
         from cvxopt import cholmod
 
