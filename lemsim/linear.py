@@ -143,16 +143,20 @@ def choose_backend(name: str, n: int) -> str:
     """
     if name in BACKENDS:
         if not available(name):
-            why = "disabled by LEMSIM_DISABLE_BACKENDS" if name in disabled_backends() else (
-                f"needs {_INSTALL[name]}")
+            why = (
+                "disabled by LEMSIM_DISABLE_BACKENDS"
+                if name in disabled_backends()
+                else (f"needs {_INSTALL[name]}")
+            )
             raise ValueError(f"solver: {name} is not available here ({why})")
         return name
     if name in ("auto", "direct"):
         for candidate in EXACT_ORDER:
             if available(candidate):
                 return candidate
-        raise ValueError("solver: no exact backend is available (LEMSIM_DISABLE_BACKENDS "
-                         "disables every one)")
+        raise ValueError(
+            "solver: no exact backend is available (LEMSIM_DISABLE_BACKENDS disables every one)"
+        )
     raise ValueError(
         f"solver: expected auto, direct, amg, pardiso, cholmod or superlu, got {name!r}"
     )

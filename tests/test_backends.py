@@ -61,8 +61,11 @@ def relative(a: np.ndarray, b: np.ndarray) -> float:
 def test_auto_takes_the_fastest_exact_backend_and_never_amg(monkeypatch, disabled, expected):
     monkeypatch.setenv("LEMSIM_DISABLE_BACKENDS", disabled)
     if expected is None:
-        expected = "pardiso" if linear._mkl() is not None else (
-            "cholmod" if "cholmod" not in disabled else "superlu")
+        expected = (
+            "pardiso"
+            if linear._mkl() is not None
+            else ("cholmod" if "cholmod" not in disabled else "superlu")
+        )
     for n in (10, 300_001, 10**8):
         assert linear.choose_backend("auto", n) == expected
         assert linear.choose_backend("direct", n) == expected
