@@ -56,7 +56,7 @@ def main() -> None:
             for _ in range(args.repeat):
                 f = linear._Pardiso(system.pattern)
                 f._iparm[23], f._iparm[33] = two_level, cnr
-                f._a = np.ascontiguousarray(data[f._upper])
+                f._a = np.ascontiguousarray(data)
                 for phase in (11, 22, 33):
                     t0 = time.perf_counter()
                     x = f._call(phase, b if phase == 33 else None)

@@ -58,8 +58,7 @@ def main() -> None:
     t_sys, system = timed(lambda: LatticeSystem(lat, k, -params.strain, "frictionless", "b"), 1)
     eps = params.regularization * k.min()
     data = system.values(k, eps)
-    a = system.pattern.copy()
-    a.data = data
+    a = system.matrix(data)  # the whole symmetric matrix, for the library routes
     b = system.rhs(k)
     n = a.shape[0]
     print(f"# {platform.node()} {platform.processor() or platform.machine()}, "
@@ -109,12 +108,16 @@ def main() -> None:
 
         rows.append(("pyamg SA + CG, rigid-body modes (1e-10)", *timed(amg, 1)))
 
-    def lemsim_auto():
-        f = linear.Factorization(system.pattern, "auto")
+    def lemsim_backend(name):
+        f = linear.Factorization(system.pattern, name)
         f.factor(data)
         return f.solve(b)
 
-    t_auto, x_auto = timed(lemsim_auto, args.repeat)
+    for name in linear.EXACT_ORDER:
+        if linear.available(name) and not (name == "superlu" and args.skip_slow):
+            rows.append((f"lemsim Factorization {name}",
+                         *timed(lambda name=name: lemsim_backend(name), args.repeat)))  # fmt: skip
+    t_auto, x_auto = timed(lambda: lemsim_backend("auto"), args.repeat)
     rows.append((f"lemsim Factorization auto ({linear.choose_backend('auto', n)})", t_auto,
                  x_auto))  # fmt: skip
     print("\n| route | median time (s) | relative residual |")

@@ -24,8 +24,8 @@ import numpy as np
 from lemsim import __version__, resources
 from lemsim import io as lio
 from lemsim import lattice as llat
+from lemsim.errors import PackingError
 from lemsim.linear import SolverError
-from lemsim.packing import PackingError, make_packing, to_dataset
 from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 
 if TYPE_CHECKING:
@@ -68,6 +68,8 @@ def _dataclass_from_args(cls: type, args: argparse.Namespace):
 
 
 def _cmd_pack(args: argparse.Namespace) -> None:
+    from lemsim.packing import make_packing, to_dataset
+
     params = _dataclass_from_args(PackingParams, args)
     out = lio.check_output_path(args.out)
     resources.require(resources.particles_estimate(params.n_particles),

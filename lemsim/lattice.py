@@ -19,12 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
-from scipy.spatial import cKDTree
 
 from lemsim.params import LatticeParams
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 VOID, PARTICLE, MATRIX = 0, 1, 2
 PHASE_NAMES = ("void", "particle", "matrix")
@@ -230,6 +233,8 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
     particles = sample_particles(x, radius, box, width, height)
     nx, ny, pos = lattice_nodes(width, height, spacing)
     n_nodes = pos.shape[0]
+    from scipy.spatial import cKDTree  # not at import: the CLI's start-up would pay it
+
     tree = cKDTree(particles.x)
     inside, particle, d1, d2, pair = _nearest_surfaces(tree, particles.radius, pos)
     candidates = np.flatnonzero(~inside)

@@ -2,7 +2,11 @@
 
 A :class:`Factorization` holds the sparsity pattern of one matrix for its whole life and
 takes new values as often as needed (the contact iteration and the fracture loop change
-values only, never the pattern), so the ordering and symbolic analysis are done once.
+values only, never the pattern), so the ordering and symbolic analysis are done once. The
+pattern is the upper triangle only, in CSR with the diagonal present: it is what PARDISO
+takes, and, read as CSC, the lower triangle CHOLMOD takes, so the exact fast backends see the
+caller's arrays without a copy; products with the whole matrix use it twice
+(:func:`symmetric_matvec`).
 
 Backends:
 
@@ -14,10 +18,10 @@ Backends:
     CHOLMOD (SuiteSparse's supernodal Cholesky) as bundled in ``cvxopt``, a base
     dependency whose wheels carry their own SuiteSparse and OpenBLAS for Linux x86-64 and
     aarch64, macOS and Windows: the fast exact path wherever MKL is missing. One symbolic
-    analysis (AMD ordering), then a numeric factorization per set of values, of the lower
-    triangle (the CSR upper triangle read as CSC).
+    analysis (AMD ordering), then a numeric factorization per set of values.
 ``superlu``
-    ``scipy.sparse.linalg.splu`` with a symmetric ordering; always available.
+    ``scipy.sparse.linalg.splu`` with a symmetric ordering, on the whole matrix; always
+    available.
 ``amg``
     pyamg smoothed aggregation with the rigid-body modes as near-null space, applied as one
     V-cycle: not exact, so it is only ever used as a conjugate-gradient preconditioner.
@@ -169,11 +173,8 @@ class _Pardiso:
 
     def __init__(self, pattern: sp.csr_matrix) -> None:
         n = pattern.shape[0]
-        row = np.repeat(np.arange(n), np.diff(pattern.indptr))
-        self._upper = np.flatnonzero(pattern.indices >= row)
-        counts = np.bincount(row[self._upper], minlength=n)
-        self._ia = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32) + 1
-        self._ja = pattern.indices[self._upper].astype(np.int32) + 1
+        self._ia = np.ascontiguousarray(pattern.indptr, dtype=np.int32)
+        self._ja = np.ascontiguousarray(pattern.indices, dtype=np.int32)
         self._n = n
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
@@ -187,7 +188,8 @@ class _Pardiso:
         # benchmarks/bench_pardiso.py); with the two-level one (iparm[23] = 1), nothing.
         self._iparm[23] = 1
         self._iparm[33] = 1 if _mkl_threads() > 1 else 0
-        self._a = np.zeros(self._upper.size)
+        self._iparm[34] = 1  # zero-based ia and ja: the pattern's own arrays
+        self._a = np.zeros(self._ja.size)
         self._analysed = False
 
     def _call(self, phase: int, b: np.ndarray | None = None) -> np.ndarray:
@@ -227,7 +229,8 @@ class _Pardiso:
         return x
 
     def factor(self, data: np.ndarray) -> None:
-        self._a = np.ascontiguousarray(data[self._upper], dtype=float)
+        # PARDISO reads the values in phases 11 and 22 only (no iterative refinement).
+        self._a = np.ascontiguousarray(data, dtype=float)
         if not self._analysed:
             self._call(11)
             self._analysed = True
@@ -254,19 +257,17 @@ class _Cholmod:
         from cvxopt import matrix, spmatrix
 
         n = pattern.shape[0]
-        row = np.repeat(np.arange(n), np.diff(pattern.indptr))
-        self._upper = np.flatnonzero(pattern.indices >= row)
         # The upper triangle's CSR entries, in order, are the lower triangle's CSC ones:
         # spmatrix stores CSC, so later values are assigned in this order (M.V).
-        self._m = spmatrix(0.0, matrix(pattern.indices[self._upper].astype(np.int64)),
-                           matrix(row[self._upper].astype(np.int64)), (n, n))  # fmt: skip
-        del row
+        col = np.repeat(np.arange(n, dtype=np.int64), np.diff(pattern.indptr))
+        self._m = spmatrix(0.0, matrix(pattern.indices.astype(np.int64)), matrix(col), (n, n))
+        del col
         self._matrix = matrix
         self._f = None
 
     def factor(self, data: np.ndarray) -> None:
         cholmod = _cvxopt_cholmod()
-        self._m.V = self._matrix(np.ascontiguousarray(data[self._upper], dtype=float))
+        self._m.V = self._matrix(np.ascontiguousarray(data, dtype=float))
         try:
             if self._f is None:
                 self._f = cholmod.symbolic(self._m)
@@ -290,8 +291,7 @@ class _SuperLU:
         self._lu = None
 
     def factor(self, data: np.ndarray) -> None:
-        a = sp.csc_matrix((data, self._pattern.indices, self._pattern.indptr), self._pattern.shape)
-        # The matrix is symmetric, so its CSR arrays read as CSC give the same matrix.
+        a = full_matrix(upper_matrix(self._pattern, data)).tocsc()
         try:
             self._lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
         except RuntimeError as exc:  # "Factor is exactly singular"
@@ -312,7 +312,7 @@ class _AMG:
     def factor(self, data: np.ndarray) -> None:
         import pyamg
 
-        a = sp.csr_matrix((data, self._pattern.indices, self._pattern.indptr), self._pattern.shape)
+        a = full_matrix(upper_matrix(self._pattern, data))
         ml = pyamg.smoothed_aggregation_solver(
             a, B=self._near_null, symmetry="symmetric", strength="symmetric", max_coarse=500
         )
@@ -328,8 +328,8 @@ class Factorization:
     Parameters
     ----------
     pattern
-        CSR matrix (sorted indices, diagonal present) whose pattern every later
-        :meth:`factor` call fills; only its structure is used.
+        Upper triangle, diagonal included, as a CSR matrix with sorted indices: the pattern
+        every later :meth:`factor` call fills; only its structure is used.
     backend
         ``auto``, ``direct``, ``pardiso``, ``cholmod``, ``superlu`` or ``amg``.
     near_null
@@ -340,7 +340,8 @@ class Factorization:
         self, pattern: sp.csr_matrix, backend: str = "auto", near_null: np.ndarray | None = None
     ) -> None:
         pattern = sp.csr_matrix(pattern)
-        pattern.sort_indices()
+        if not pattern.has_sorted_indices:
+            pattern.sort_indices()
         self.pattern = pattern
         self.backend = choose_backend(backend, pattern.shape[0])
         self.factorizations = 0
@@ -365,10 +366,30 @@ class Factorization:
         self.solves += 1
         return self._impl.solve(b)
 
-    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
-        """The CSR matrix with this pattern and values ``data``."""
-        p = self.pattern
-        return sp.csr_matrix((data, p.indices, p.indptr), shape=p.shape)
+    def matvec(self, data: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """The product with the whole symmetric matrix of values ``data``."""
+        return symmetric_matvec(upper_matrix(self.pattern, data))
+
+
+def upper_matrix(pattern: sp.csr_matrix, data: np.ndarray) -> sp.csr_matrix:
+    """The CSR matrix of ``pattern``'s structure and the values ``data`` (no copy)."""
+    return sp.csr_matrix((data, pattern.indices, pattern.indptr), shape=pattern.shape)
+
+
+def full_matrix(upper: sp.csr_matrix) -> sp.csr_matrix:
+    """The symmetric matrix whose upper triangle, diagonal included, is ``upper``."""
+    strict = sp.triu(upper, k=1, format="csr")
+    return (upper + strict.T).tocsr()
+
+
+def symmetric_matvec(upper: sp.csr_matrix) -> Callable[[np.ndarray], np.ndarray]:
+    """``x -> A x`` for the symmetric ``A`` of upper triangle ``upper`` (two passes over it)."""
+    diagonal = upper.diagonal()
+
+    def matvec(x: np.ndarray) -> np.ndarray:
+        return upper @ x + upper.T @ x - diagonal * x
+
+    return matvec
 
 
 def pcg(

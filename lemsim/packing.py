@@ -21,6 +21,7 @@ import xarray as xr
 from scipy.spatial import cKDTree
 
 from lemsim import dem_kernel as dk
+from lemsim.errors import PackingError
 from lemsim.params import PACKING_SKIN as SKIN
 from lemsim.params import PackingParams
 
@@ -34,10 +35,6 @@ DT_MAX = 0.6
 PRESSURE_START = 1e-2
 #: Relative force and pressure tolerances of the intermediate stages.
 STAGE_TOLERANCE = 1e-3
-
-
-class PackingError(RuntimeError):
-    """The compression did not reach static equilibrium at the target pressure."""
 
 
 @dataclass(frozen=True)

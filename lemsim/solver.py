@@ -51,7 +51,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from lemsim.lattice import BOND_PP, VOID, Lattice
-from lemsim.linear import Factorization, SolverError, pcg
+from lemsim.linear import Factorization, SolverError, full_matrix, pcg
 from lemsim.params import SolveParams
 
 log = logging.getLogger(__name__)
@@ -154,10 +154,17 @@ def elongation_operator(
 ) -> sp.csr_matrix:
     """The sparse ``B`` with ``delta = B u`` (``bond_i < bond_j``, so rows are sorted)."""
     nb = bond_i.size
-    cols = np.column_stack([2 * bond_i, 2 * bond_i + 1, 2 * bond_j, 2 * bond_j + 1]).ravel()
-    vals = np.column_stack([-e[:, 0], -e[:, 1], e[:, 0], e[:, 1]]).ravel()
-    indptr = np.arange(0, 4 * nb + 1, 4)
-    return sp.csr_matrix((vals, cols, indptr), shape=(nb, 2 * n_nodes))
+    index = np.int32 if max(4 * nb, 2 * n_nodes) < 2**31 - 1 else np.int64
+    cols = np.empty((nb, 4), dtype=index)
+    cols[:, 0] = 2 * bond_i
+    cols[:, 1] = cols[:, 0] + 1
+    cols[:, 2] = 2 * bond_j
+    cols[:, 3] = cols[:, 2] + 1
+    vals = np.empty((nb, 4))
+    vals[:, :2] = -e
+    vals[:, 2:] = e
+    indptr = np.arange(0, 4 * nb + 1, 4, dtype=index)
+    return sp.csr_matrix((vals.ravel(), cols.ravel(), indptr), shape=(nb, 2 * n_nodes))
 
 
 def platen_rows(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
@@ -345,7 +352,8 @@ class LatticeSystem:
         self.free = np.repeat(loaded, 2) & ~fixed
         self.constrained = np.flatnonzero(np.repeat(loaded, 2) & fixed)
         self.B = elongation_operator(self.bond_i, self.bond_j, self.e, n)
-        self.BT = self.B.T.tocsr()
+        #: ``B^T`` (nodal forces of bond forces), a transposed view: no second copy.
+        self.BT = self.B.T
         #: The initial guess on the free dofs: u_y = strain y, u_x = -0.3 strain x.
         self.anchor = np.zeros(2 * n)
         self.anchor[1::2] = strain * (lattice.node_y - lattice.node_y[self.bottom[0]])
@@ -354,74 +362,112 @@ class LatticeSystem:
         self._pattern()
 
     def _pattern(self) -> None:
-        """The CSR pattern (2 x 2 node blocks) and where each bond's entries go in it."""
+        """The upper-triangle CSR pattern (2 x 2 node blocks) and where each bond goes in it.
+
+        Node ``r`` with ``m`` upper neighbours ``c_0 < c_1 < ...`` (bonds ``(r, c)``, ``r <
+        c``) owns rows ``2r`` (columns ``2r, 2r+1, 2c_0, 2c_0+1, ...``: ``2 + 2m`` entries)
+        and ``2r+1`` (``2r+1, 2c_0, 2c_0+1, ...``: ``1 + 2m``), so the diagonal opens every
+        row and the q-th upper bond of ``r`` sits at ``2 + 2q`` in row ``2r`` and at
+        ``1 + 2q`` in row ``2r+1``. Nothing of size nnz is built but the indices.
+        """
         n, i, j = self.n_nodes, self.bond_i, self.bond_j
         nb = i.size
-        rows = np.concatenate([i, j, np.arange(n)])
-        cols = np.concatenate([j, i, np.arange(n)])
-        nodes = sp.csr_matrix((np.arange(1, rows.size + 1), (rows, cols)), shape=(n, n))
-        slot = np.empty(rows.size, dtype=np.int64)
-        slot[nodes.data - 1] = np.arange(rows.size)
-        # Node slot s (row r, column c, p-th in its row of d) holds the block entry (a, b)
-        # at dof position 4 P[r] + 2 a d + 2 p + b of the dof-level CSR.
-        ptr = nodes.indptr
-        deg = np.diff(ptr)
-        row_of_slot = np.repeat(np.arange(n), deg)
-        p = np.arange(nodes.nnz) - ptr[row_of_slot]
-        base = 4 * ptr[row_of_slot] + 2 * p
-        d2 = 2 * deg[row_of_slot]
-        self._block_pos = np.stack([base, base + 1, base + d2, base + d2 + 1], axis=1)
-        indices = np.empty(4 * nodes.nnz, dtype=np.int64)
-        col = nodes.indices
-        indices[self._block_pos[:, 0]] = 2 * col
-        indices[self._block_pos[:, 1]] = 2 * col + 1
-        indices[self._block_pos[:, 2]] = 2 * col
-        indices[self._block_pos[:, 3]] = 2 * col + 1
-        indptr = np.zeros(2 * n + 1, dtype=np.int64)
-        indptr[1::2] = 4 * ptr[:-1] + 2 * deg
-        indptr[2::2] = 4 * ptr[1:]
-        self.pattern = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(2 * n, 2 * n))
-        self._slot_ij, self._slot_ji, self._slot_ii = slot[:nb], slot[nb : 2 * nb], slot[2 * nb :]
-        dof_row = np.repeat(np.arange(2 * n), np.diff(indptr))
-        self.diagonal = self._block_pos[self._slot_ii][:, [0, 3]].ravel()
-        # Entries in the row or column of a dof that is not free are zero, but the diagonal.
-        held = ~self.free
-        off = ~held[dof_row] & ~held[indices]
-        off[self.diagonal] = True
-        self._zero = np.flatnonzero(~off)
-        self._ee = (self.e[:, :, None] * self.e[:, None, :]).reshape(nb, 4)
+        up = np.bincount(i, minlength=n)
+        first = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(up, out=first[1:])
+        if nb and not np.all((np.diff(i) > 0) | ((np.diff(i) == 0) & (np.diff(j) > 0))):
+            order = np.lexsort((j, i))  # bonds not sorted by (i, j): rank them
+            q = np.empty(nb, dtype=np.int64)
+            q[order] = np.arange(nb) - first[i[order]]
+        else:
+            q = np.arange(nb) - first[i]
+        per_node = 3 + 4 * up
+        nnz = int(per_node.sum())
+        index = np.int32 if max(nnz, 2 * n) < 2**31 - 1 else np.int64
+        start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(per_node, out=start[1:])
+        indptr = np.empty(2 * n + 1, dtype=index)
+        indptr[0:-1:2] = start[:-1]
+        indptr[1::2] = start[:-1] + 2 + 2 * up
+        indptr[-1] = nnz
+        #: Position of each bond's (2i, 2j) entry; (2i, 2j+1) follows, and the row-2i+1
+        #: pair starts ``row2`` later.
+        self._bond_pos = (start[i] + 2 + 2 * q).astype(index)
+        self._row2 = (2 * up[i] + 1).astype(index)
+        del q, first
+        indices = np.empty(nnz, dtype=index)
+        r2 = 2 * np.arange(n, dtype=index)
+        indices[start[:-1]] = r2
+        indices[start[:-1] + 1] = r2 + 1
+        indices[indptr[1::2]] = r2 + 1
+        del r2
+        pos, row2 = self._bond_pos, self._row2
+        indices[pos] = 2 * j
+        indices[pos + 1] = 2 * j + 1
+        indices[pos + row2] = 2 * j
+        indices[pos + row2 + 1] = 2 * j + 1
+        #: Upper triangle, diagonal first in every row (shared by every matrix of the solve).
+        self.pattern = sp.csr_matrix(
+            (np.ones(nnz, dtype=np.int8), indices, indptr), shape=(2 * n, 2 * n)
+        )
+        self.pattern.has_sorted_indices = True
+        #: Positions of the diagonal entries, by dof.
+        self.diagonal = indptr[:-1]
 
-    def values(self, k: np.ndarray, eps: float, bonds: np.ndarray | None = None) -> np.ndarray:
-        """CSR values of ``B^T diag(k) B`` (plus ``eps`` on the free diagonal).
+    def _bond_entries(self, k: np.ndarray, bonds: np.ndarray | slice) -> tuple:
+        """The bonds' stiffness blocks ``k e e^T`` (xx, xy, yy) and the free flags of ends."""
+        e = self.e[bonds]
+        kb = k[bonds]
+        blk = (kb * e[:, 0] * e[:, 0], kb * e[:, 0] * e[:, 1], kb * e[:, 1] * e[:, 1])
+        free = self.free.reshape(-1, 2)
+        return blk, free[self.bond_i[bonds]], free[self.bond_j[bonds]]
 
-        With ``bonds`` (indices), only those bonds' contributions as ``(positions,
-        values)``, two ``(len(bonds), 16)`` arrays, without eps or the identity rows: the
-        part of the matrix that changes when they open or close.
+    def values(self, k: np.ndarray, eps: float, bonds: np.ndarray | None = None):
+        """Values, in :attr:`pattern` order, of ``B^T diag(k) B`` plus ``eps`` on the free diagonal.
+
+        Entries in the row or column of a dof that is not free are zero, and its diagonal
+        is one (identity rows for imposed dofs). With ``bonds`` (indices), only those
+        bonds' contributions, as ``(positions, values)``, two ``(len(bonds), 10)`` arrays,
+        without eps or the identity rows: the part of the matrix that changes when they
+        open or close (zero in the rows and columns of dofs that are not free).
         """
         if bonds is not None:
-            blk = k[bonds, None] * self._ee[bonds]
-            pos = self._block_pos
-            ii, jj = self._slot_ii[self.bond_i[bonds]], self._slot_ii[self.bond_j[bonds]]
-            where = np.stack([pos[self._slot_ij[bonds]], pos[self._slot_ji[bonds]], pos[ii],
-                              pos[jj]], axis=1).reshape(-1, 16)  # fmt: skip
-            what = np.stack([-blk, -blk, blk, blk], axis=1).reshape(-1, 16)
+            (xx, xy, yy), fi, fj = self._bond_entries(k, bonds)
+            pos, row2 = self._bond_pos[bonds], self._row2[bonds]
+            di, dj = self.diagonal[2 * self.bond_i[bonds]], self.diagonal[2 * self.bond_j[bonds]]
+            ri, rj = self.diagonal[2 * self.bond_i[bonds] + 1], self.diagonal[2 * self.bond_j[
+                bonds] + 1]  # fmt: skip
+            where = np.stack([pos, pos + 1, pos + row2, pos + row2 + 1,
+                              di, di + 1, ri, dj, dj + 1, rj], axis=1)  # fmt: skip
+            ax, ay, bx, by = fi[:, 0], fi[:, 1], fj[:, 0], fj[:, 1]
+            what = np.stack([-xx * (ax & bx), -xy * (ax & by), -xy * (ay & bx), -yy * (ay & by),
+                             xx * ax, xy * (ax & ay), yy * ay,
+                             xx * bx, xy * (bx & by), yy * by], axis=1)  # fmt: skip
             return where, what
-        # Each off-diagonal node block holds one bond; the diagonal blocks sum over nodes.
-        blk = k[:, None] * self._ee
-        blocks = np.empty((self._block_pos.shape[0], 4))
-        blocks[self._slot_ij] = -blk
-        blocks[self._slot_ji] = -blk
-        n = self.n_nodes
-        for c in range(4):
-            blocks[self._slot_ii, c] = np.bincount(self.bond_i, blk[:, c], minlength=n) + (
-                np.bincount(self.bond_j, blk[:, c], minlength=n)
-            )
-        data = np.empty(self.pattern.nnz)
-        data[self._block_pos] = blocks
-        data[self._zero] = 0.0
-        diag = self.diagonal
-        data[diag] = np.where(self.free, data[diag] + eps, 1.0)  # identity rows: imposed dofs
+        (xx, xy, yy), fi, fj = self._bond_entries(k, slice(None))
+        data = np.zeros(self.pattern.nnz)
+        pos, row2 = self._bond_pos, self._row2
+        data[pos] = -xx * (fi[:, 0] & fj[:, 0])
+        data[pos + 1] = -xy * (fi[:, 0] & fj[:, 1])
+        data[pos + row2] = -xy * (fi[:, 1] & fj[:, 0])
+        data[pos + row2 + 1] = -yy * (fi[:, 1] & fj[:, 1])
+        n, free = self.n_nodes, self.free.reshape(-1, 2)
+        i, j = self.bond_i, self.bond_j
+        d = self.diagonal
+        for comp, col in ((xx, 0), (xy, 1), (yy, 2)):
+            total = np.bincount(i, comp, minlength=n) + np.bincount(j, comp, minlength=n)
+            if col == 0:
+                data[d[0::2]] = np.where(free[:, 0], total + eps, 1.0)
+            elif col == 1:
+                data[d[0::2] + 1] = total * (free[:, 0] & free[:, 1])
+            else:
+                data[d[1::2]] = np.where(free[:, 1], total + eps, 1.0)
         return data
+
+    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The whole symmetric matrix of the values ``data`` (for checks; solve never builds it)."""
+        return full_matrix(sp.csr_matrix((data, self.pattern.indices, self.pattern.indptr),
+                                         shape=self.pattern.shape))  # fmt: skip
 
     def elongation(self, u: np.ndarray) -> np.ndarray:
         """Bond elongations ``B u`` of a full displacement vector."""
@@ -523,33 +569,32 @@ def solve(
     def state(d: np.ndarray, previous: np.ndarray) -> np.ndarray:
         return np.where(np.abs(d) <= band, previous, d < 0.0) & unilateral
 
-    # The matrix without the unilateral contacts, once; each contact state adds its closed
-    # contacts (a few percent of the bonds).
+    # The matrix without the unilateral contacts, once, in the one buffer of values that
+    # every contact state reuses (the factorizations read or copy it when they factorize):
+    # a state restores the few entries that contacts touch and adds its closed contacts'.
     contacts = np.flatnonzero(unilateral)
-    base = system.values(np.where(unilateral, 0.0, k), eps)
+    data = system.values(np.where(unilateral, 0.0, k), eps)
     where, what = system.values(k, eps, bonds=contacts)
+    touched = where.ravel()
+    base = data[touched]
     cg_total = 0
     held: np.ndarray | None = None  # the closed set whose matrix the factorization holds
-
-    last: list = [None, None]  # the contact state whose values were built last, and them
-    held_diagonal = system.diagonal[~free]
+    last: list = [None]  # the contact state whose values the buffer holds
 
     def matrix_values(closed: np.ndarray) -> np.ndarray:
         if last[0] is not None and np.array_equal(closed, last[0]):
-            return last[1]
+            return data
         on = closed[contacts]
-        data = base.copy()
+        data[touched] = base
         np.add.at(data, where[on].ravel(), what[on].ravel())
-        data[system._zero] = 0.0
-        data[held_diagonal] = 1.0
-        last[:] = [closed.copy(), data]
+        last[0] = closed.copy()
         return data
 
     def newton_solve(closed: np.ndarray, rhs: np.ndarray, tol: float) -> np.ndarray:
         """Solve ``(K_closed + eps I) p = rhs`` to relative residual ``tol``."""
         nonlocal cg_total, held
-        data = matrix_values(closed)
-        a = solver.matrix(data)
+        values = matrix_values(closed)
+        a = solver.matvec(values)
         same = held is not None and np.array_equal(closed, held)
         if held is not None and not same:
             # The held matrix differs by a rank-r change, so CG preconditioned by it takes
@@ -564,7 +609,7 @@ def solve(
                     return x
         if not same:
             try:
-                solver.factor(data)
+                solver.factor(values)
             except SolverError as exc:
                 raise SolverError(
                     f"{what_}: {exc} (eps = {eps:.1e}; Newton step {iteration}, relative "
@@ -574,7 +619,7 @@ def solve(
         x = None
         if exact:
             x = solver.solve(rhs)
-            res = float(np.linalg.norm(rhs - a @ x)) / max(float(np.linalg.norm(rhs)), 1e-300)
+            res = float(np.linalg.norm(rhs - a(x))) / max(float(np.linalg.norm(rhs)), 1e-300)
             if res <= tol:
                 return x
         x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations, x0=x)

@@ -163,8 +163,7 @@ def test_low_rank_solver_matches_a_factorization_of_the_modified_matrix(lattice_
     dk = k[again] - kk[again]
     kk[again] += dk
     pos = lr.add(again, dk)
-    a = sp.csr_matrix((system.values(kk, eps), system.pattern.indices, system.pattern.indptr),
-                      shape=system.pattern.shape)  # fmt: skip
+    a = system.matrix(system.values(kk, eps))
     v = np.where(free, rng.standard_normal(free.size), 0.0)
     x = lr.solve(v)
     ref = spla.spsolve(a.tocsc(), v)

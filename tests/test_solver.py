@@ -173,8 +173,7 @@ def test_unilateral_complementarity_and_no_single_flip_lowers_the_energy(
     # (Sherman-Morrison) update of the final matrix: its unilateral energy is never lower.
     system = LatticeSystem(lat, k, sol.strain, "frictionless", "flip")
     k_act = np.where(opened, 0.0, k)
-    a = system.pattern.copy()
-    a.data = system.values(k_act, 1e-12 * k.min())
+    a = system.matrix(system.values(k_act, 1e-12 * k.min()))
     lu = spla.splu(a.tocsc())
     u_star = sol.u.ravel()
     held = np.where(system.free, 0.0, u_star)
@@ -366,7 +365,8 @@ def test_grain_on_one_platen_only_carries_no_stress(lattice_80):
 def test_singular_matrix_is_a_solver_error(backend):
     import scipy.sparse as sp
 
-    a = sp.csr_matrix(np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 2.0]]))
+    full = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 2.0]])
+    a = sp.csr_matrix(np.triu(full))  # the factorizations take the upper triangle
     f = linear.Factorization(a, backend)
     with pytest.raises(SolverError, match="singular"):
         f.factor(a.data)
@@ -392,8 +392,7 @@ def test_fixed_pattern_assembly_equals_the_sparse_product(lattice_80):
     lat = lattice_80
     k = np.random.default_rng(0).uniform(0.0, 2.0, lat.bond_i.size)
     system = LatticeSystem(lat, k, 1e-3, "frictionless", "assembly")
-    a = system.pattern.copy()
-    a.data = system.values(k, 0.3)
+    a = system.matrix(system.values(k, 0.3))
     full = (system.BT @ sp.diags(k) @ system.B).toarray()
     f = system.free
     expected = np.where(np.outer(f, f), full, 0.0)  # imposed dofs: identity rows
@@ -404,9 +403,11 @@ def test_fixed_pattern_assembly_equals_the_sparse_product(lattice_80):
     where, what = system.values(k, 0.3, bonds=c)
     data = system.values(np.where(lat.bond_class == BOND_PP, 0.0, k), 0.3)
     np.add.at(data, where.ravel(), what.ravel())
-    data[system._zero] = 0.0
-    data[system.diagonal[~f]] = 1.0
-    np.testing.assert_allclose(data, a.data, atol=1e-13)
+    np.testing.assert_allclose(data, system.values(k, 0.3), atol=1e-13)
+    # The pattern is the upper triangle, the diagonal first in every row.
+    upper = system.pattern.tocoo()
+    assert np.all(upper.col >= upper.row)
+    assert np.array_equal(system.pattern.indices[system.diagonal], np.arange(2 * lat.node_x.size))
 
 
 @pytest.mark.parametrize("seed", range(6))
