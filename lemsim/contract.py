@@ -18,6 +18,8 @@ index, never with a traceback or a silently wrong result. The checks, in order:
    and arrays against each other: nodes on the triangular lattice of the spacing, bonds
    joining neighbours and no void node, bond classes agreeing with the node phases and
    particles, bridges on matrix nodes only, the scalars of a run agreeing with each other.
+   A run file holds no geometry (:mod:`lemsim.run`): its bond count must be that of the
+   lattice its phases and rows give, and its bond-class counts those of the rebuilt bonds.
 
 Each rule has a name (``Rule.name``) that the tests list one by one, corrupting a real file
 in the way the rule guards against.
@@ -34,7 +36,14 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from lemsim.lattice import BOND_NAMES, PHASE_NAMES, lattice_shape
+from lemsim.lattice import (
+    BOND_NAMES,
+    PHASE_NAMES,
+    RUN_LATTICE_VARS,
+    bond_classes,
+    lattice_shape,
+    solid_bonds,
+)
 from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 from lemsim.stress import NODE_CLASSES as NODE_CLASS_NAMES
 
@@ -447,11 +456,36 @@ def _lattice_classes(f: _File) -> None:
                cls != expected, cls)  # fmt: skip
 
 
+def _run_bonds(f: _File) -> None:
+    nx, ny = int(f.ds.attrs["nx"]), int(f.ds.attrs["ny"])
+    bi, _ = solid_bonds(nx, ny, f.values("node_phase"))
+    if bi.size != f.size("bond"):
+        f.fail("dimension 'bond'", f"{bi.size} (the lattice's bonds with no void end, from "
+               "node_phase, nx and ny)", f.size("bond"))  # fmt: skip
+
+
+def _run_classes(f: _File) -> None:
+    phase, part = f.values("node_phase"), f.values("node_particle")
+    is_p = phase == 1
+    f.mismatch("variable 'node_particle' (a particle id on particle nodes, -1 elsewhere)",
+               lambda k: "a particle id" if is_p[k] else "-1", is_p != (part >= 0),
+               part)  # fmt: skip
+
+
+def _run_counts(f: _File) -> None:
+    phase, part = f.values("node_phase"), f.values("node_particle")
+    bi, bj = solid_bonds(int(f.ds.attrs["nx"]), int(f.ds.attrs["ny"]), phase)
+    _counts(f, bond_classes(phase, part, bi, bj))
+
+
 def _lattice_counts(f: _File) -> None:
+    _counts(f, f.values("bond_class"))
+
+
+def _counts(f: _File, cls: np.ndarray) -> None:
     if "n_particles" in f.ds.attrs and f.number("n_particles", integer=True) != f.size("particle"):
         f.fail("attribute 'n_particles'", f"the particle count {f.size('particle')}",
                f.ds.attrs["n_particles"])  # fmt: skip
-    cls = f.values("bond_class")
     for code, name in enumerate(("p", "m", "pm", "pp")):
         key = f"n_bonds_{name}"
         if key in f.ds.attrs and f.number(key, integer=True) != int(np.sum(cls == code)):
@@ -616,8 +650,12 @@ KINDS: dict[str, Kind] = {
                     (Rule("packing", _packing_consistency),)),
     "lattice": Kind({**LATTICE_VARS, "node_d2": _f("node", finite=False, optional=True)},
                     LATTICE_ATTRS, (*_LATTICE_RULES, Rule("parameters", _lattice_params))),
-    "run": Kind({**LATTICE_VARS, **RUN_VARS}, (*LATTICE_ATTRS, "loading", "kp_over_km",
-                "contact_law"), (*_LATTICE_RULES, Rule("run", _run_consistency))),
+    # No geometry in run files (lemsim.run): their bonds are the lattice's, rebuilt.
+    "run": Kind({**{k: LATTICE_VARS[k] for k in RUN_LATTICE_VARS}, **RUN_VARS},
+                (*LATTICE_ATTRS, "loading", "kp_over_km", "contact_law"),
+                (Rule("lattice rows", _lattice_rows), Rule("bonds", _run_bonds),
+                 Rule("classes", _run_classes), Rule("counts", _run_counts),
+                 Rule("run", _run_consistency))),
     "fracture": Kind({**LATTICE_VARS, **FRACTURE_VARS}, (*LATTICE_ATTRS, "loading",
                      "kp_over_km", "tension_pm", "status"),
                      (*_LATTICE_RULES, Rule("fracture", _fracture_consistency))),

@@ -237,8 +237,9 @@ def solve_static(net: Network, params: DemParams, name: str = "sample") -> DemRe
     Kff = Kff + STATIC_EPS * params.k_n * sp.identity(fidx.size, format="csr")
     Kff.sort_indices()
     b = -(K[fidx] @ z)
-    solver = Factorization(Kff, "direct")
-    solver.factor(Kff.data)
+    upper = sp.triu(Kff, format="csr")  # the factorizations take the upper triangle
+    solver = Factorization(upper, "direct")
+    solver.factor(upper.data)
     x = solver.solve(b)
     for _ in range(3):  # refinement removes the regularization
         r = b - (K[fidx][:, fidx] @ x)

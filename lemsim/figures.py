@@ -22,6 +22,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from lemsim import io as lio  # noqa: E402
+from lemsim.lattice import node_positions  # noqa: E402
 
 #: Colours of void, particle and matrix cells.
 PHASE_COLOURS = ("#ffffff", "#b0a18a", "#3b7dd8")
@@ -196,8 +197,8 @@ def _sigma_map(run: xr.Dataset) -> tuple[np.ndarray, tuple, np.ndarray]:
     sigma = run["sigma_yy"].values
     ratio = sigma / sigma.mean()
     ratio = np.where(run["node_phase"].values == 0, np.nan, ratio)
-    image, extent = cell_image(run["node_x"].values, run["node_y"].values, ratio,
-                               float(run.attrs["spacing"]))  # fmt: skip
+    pos = node_positions(int(run.attrs["nx"]), int(run.attrs["ny"]), float(run.attrs["spacing"]))
+    image, extent = cell_image(pos[:, 0], pos[:, 1], ratio, float(run.attrs["spacing"]))
     return image, extent, ratio
 
 

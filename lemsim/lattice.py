@@ -33,6 +33,10 @@ VOID, PARTICLE, MATRIX = 0, 1, 2
 PHASE_NAMES = ("void", "particle", "matrix")
 BOND_P, BOND_M, BOND_PM, BOND_PP = 0, 1, 2, 3
 BOND_NAMES = ("p", "m", "pm", "pp")
+#: The lattice variables a run file keeps (lemsim.run): what its readers use (phases for
+#: the stress distributions, particles for pair and grain quantities), no geometry.
+RUN_LATTICE_VARS = ("node_phase", "node_particle", "particle_x", "particle_y", "particle_radius",
+                    "particle_source")  # fmt: skip
 
 #: Nearest centres queried at first per node; refined where that cannot be exact.
 K_FIRST = 8
@@ -138,11 +142,36 @@ def lattice_shape(width: float, height: float, spacing: float) -> tuple[int, int
 def lattice_nodes(width: float, height: float, spacing: float) -> tuple[int, int, np.ndarray]:
     """Row length, row count and positions ``(n, 2)`` of the nodes inside the rectangle."""
     nx, ny = lattice_shape(width, height, spacing)
+    return nx, ny, node_positions(nx, ny, spacing)
+
+
+def node_positions(nx: int, ny: int, spacing: float) -> np.ndarray:
+    """Positions ``(nx ny, 2)`` of the lattice nodes, row by row (odd rows shifted by a/2)."""
     j, i = np.divmod(np.arange(nx * ny), nx)
     pos = np.empty((nx * ny, 2))
     pos[:, 0] = (i + 0.5 * (j % 2)) * spacing
     pos[:, 1] = j * spacing * math.sqrt(3.0) / 2.0
-    return nx, ny, pos
+    return pos
+
+
+def solid_bonds(nx: int, ny: int, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bonds of a lattice: nearest-neighbour pairs with no void end, sorted, ``i < j``."""
+    bi, bj = lattice_bonds(nx, ny)
+    keep = (phase[bi] != VOID) & (phase[bj] != VOID)
+    return bi[keep], bj[keep]
+
+
+def bond_classes(
+    phase: np.ndarray, particle: np.ndarray, bi: np.ndarray, bj: np.ndarray
+) -> np.ndarray:
+    """The class of each bond from its end nodes: p, m, pm or pp (MODEL.md §2)."""
+    pi, pj = phase[bi], phase[bj]
+    cls = np.full(bi.size, BOND_PM, dtype=np.int8)
+    both_p = (pi == PARTICLE) & (pj == PARTICLE)
+    cls[both_p & (particle[bi] == particle[bj])] = BOND_P
+    cls[both_p & (particle[bi] != particle[bj])] = BOND_PP
+    cls[(pi == MATRIX) & (pj == MATRIX)] = BOND_M
+    return cls
 
 
 def lattice_bonds(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
@@ -259,15 +288,8 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
     d1 = np.where(inside, np.nan, d1)
     d2 = np.where(inside, np.nan, d2)
 
-    bi, bj = lattice_bonds(nx, ny)
-    keep = (phase[bi] != VOID) & (phase[bj] != VOID)
-    bi, bj = bi[keep], bj[keep]
-    pi, pj = phase[bi], phase[bj]
-    cls = np.full(bi.size, BOND_PM, dtype=np.int8)
-    both_p = (pi == PARTICLE) & (pj == PARTICLE)
-    cls[both_p & (particle[bi] == particle[bj])] = BOND_P
-    cls[both_p & (particle[bi] != particle[bj])] = BOND_PP
-    cls[(pi == MATRIX) & (pj == MATRIX)] = BOND_M
+    bi, bj = solid_bonds(nx, ny, phase)
+    cls = bond_classes(phase, particle, bi, bj)
     return Lattice(
         nx=nx,
         ny=ny,
@@ -424,8 +446,9 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
         node_bridge=ds["node_bridge"].values.astype(np.int64),
         node_d1=np.full(n, np.nan),
         node_d2=ds["node_d2"].values if "node_d2" in ds else np.full(n, np.nan),
-        bond_i=ds["bond_i"].values.astype(np.int64),
-        bond_j=ds["bond_j"].values.astype(np.int64),
+        # As stored (int32 in lemsim's files): indices only, never in products.
+        bond_i=ds["bond_i"].values,
+        bond_j=ds["bond_j"].values,
         bond_class=ds["bond_class"].values.astype(np.int8),
         particles=particles,
         rho_m=float(ds.attrs["rho_m"]),

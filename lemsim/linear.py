@@ -342,6 +342,17 @@ class Factorization:
         pattern = sp.csr_matrix(pattern)
         if not pattern.has_sorted_indices:
             pattern.sort_indices()
+        # Sorted rows: a row lies in the upper triangle, diagonal included, when its first
+        # column is its own index.
+        n = pattern.shape[0]
+        lead = pattern.indices[pattern.indptr[:-1].clip(max=max(pattern.nnz - 1, 0))]
+        if pattern.shape != (n, n) or np.any(
+            (np.diff(pattern.indptr) == 0) | (lead != np.arange(n))
+        ):
+            raise ValueError(
+                "pattern: expected a square upper triangle with every diagonal entry present "
+                "(scipy.sparse.triu of the symmetric matrix)"
+            )
         self.pattern = pattern
         self.backend = choose_backend(backend, pattern.shape[0])
         self.factorizations = 0

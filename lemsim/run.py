@@ -2,9 +2,17 @@
 
 :func:`run` chains :func:`lemsim.solver.solve`, :func:`lemsim.stress.node_stress` and
 :func:`lemsim.forces.contact_forces`; :func:`to_dataset` lays the result out as the ``run``
-file of the data contract (DESIGN.md): the lattice's variables plus the fields of the
-solution, one ``contact`` per particle pair joined by contact bonds or a bridge, and the
-macroscopic and solver figures.
+file of the data contract (DESIGN.md): the lattice's attributes, node phases and particles
+(:data:`RUN_LATTICE_VARS`), the fields of the solution, one ``contact`` per particle pair
+joined by contact bonds or a bridge, and the macroscopic and solver figures.
+
+A run file does not repeat the lattice's geometry: node positions follow from ``nx``,
+``ny`` and ``spacing`` (:func:`lemsim.lattice.node_positions`), and the bonds, in the
+order of the ``bond`` dimension, are the lattice's nearest-neighbour pairs with no void end
+(:func:`lemsim.lattice.solid_bonds`), their classes given by the end nodes
+(:func:`lemsim.lattice.bond_classes`); :func:`geometry` rebuilds them, and the data contract
+checks that the bond count agrees. The lattice file itself is named, with its SHA-256, in
+the attributes ``input_file`` and ``input_sha256``.
 """
 
 from __future__ import annotations
@@ -16,7 +24,15 @@ import xarray as xr
 
 from lemsim import forces as lforces
 from lemsim import stress as lstress
-from lemsim.lattice import BOND_PP, VOID, Lattice
+from lemsim.lattice import (
+    BOND_PP,
+    RUN_LATTICE_VARS,
+    VOID,
+    Lattice,
+    bond_classes,
+    node_positions,
+    solid_bonds,
+)
 from lemsim.params import SolveParams
 from lemsim.solver import Solution, bond_geometry, solve
 
@@ -109,7 +125,8 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
     node, bond, contact = "node", "bond", "contact"
     c = result.contacts
     flags = lstress.NODE_CLASSES
-    ds = lattice_base(lattice_ds)
+    base = lattice_base(lattice_ds)
+    ds = base[[name for name in RUN_LATTICE_VARS if name in base]]
     disp = {"units": "d_mean"}
     stress = {"units": STRESS_UNITS}
     force = {"units": FORCE_UNITS}
@@ -187,3 +204,15 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
         }
     )  # fmt: skip
     return ds
+
+
+def geometry(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Node positions ``(n, 2)``, bond ends ``i``, ``j`` and bond classes of a run file.
+
+    Rebuilt from the attributes ``nx``, ``ny``, ``spacing`` and the node phases and
+    particles, exactly as :func:`lemsim.lattice.build_lattice` made them (module docstring).
+    """
+    nx, ny, spacing = int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds.attrs["spacing"])
+    phase, particle = ds["node_phase"].values, ds["node_particle"].values
+    bi, bj = solid_bonds(nx, ny, phase)
+    return node_positions(nx, ny, spacing), bi, bj, bond_classes(phase, particle, bi, bj)

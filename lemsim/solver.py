@@ -321,7 +321,7 @@ class LatticeSystem:
         n = lattice.node_x.size
         self.name = name
         self.n_nodes = n
-        self.length, self.e = bond_geometry(lattice)
+        _, self.e = bond_geometry(lattice)
         self.k = np.asarray(k, dtype=float)
         self.bond_i, self.bond_j = lattice.bond_i, lattice.bond_j
         self.bottom, self.top = platen_rows(lattice)
@@ -337,28 +337,23 @@ class LatticeSystem:
         self.platens = platens
         bottom, top = self.bottom[loaded[self.bottom]], self.top[loaded[self.top]]
         fixed = np.zeros(2 * n, dtype=bool)
-        value = np.zeros(2 * n)
         fixed[2 * bottom + 1] = True
         fixed[2 * top + 1] = True
-        value[2 * top + 1] = strain * self.platen_distance
+        #: The dofs imposed to a nonzero value (u_y of the loaded top row), and that value.
+        self._lifted = 2 * top + 1
+        self._lift = strain * self.platen_distance
         if platens == "clamped":
             fixed[2 * bottom] = True
             fixed[2 * top] = True
         else:
             fixed[2 * bottom[0]] = True
-        #: Imposed values (zero off the platens), the initial guess's fixed part.
-        self.fixed_value = value
         #: Free dofs (bool, 2 n_nodes) and the platen-constrained ones (indices).
         self.free = np.repeat(loaded, 2) & ~fixed
         self.constrained = np.flatnonzero(np.repeat(loaded, 2) & fixed)
         self.B = elongation_operator(self.bond_i, self.bond_j, self.e, n)
         #: ``B^T`` (nodal forces of bond forces), a transposed view: no second copy.
         self.BT = self.B.T
-        #: The initial guess on the free dofs: u_y = strain y, u_x = -0.3 strain x.
-        self.anchor = np.zeros(2 * n)
-        self.anchor[1::2] = strain * (lattice.node_y - lattice.node_y[self.bottom[0]])
-        x0 = lattice.node_x[self.bottom[0]]
-        self.anchor[0::2] = -POISSON_GUESS * strain * (lattice.node_x - x0)
+        self._x, self._y = lattice.node_x, lattice.node_y  # for the initial guess
         self._pattern()
 
     def _pattern(self) -> None:
@@ -475,12 +470,24 @@ class LatticeSystem:
 
     def rhs(self, k: np.ndarray) -> np.ndarray:
         """Right-hand side of the linear problem ``values(k) u = rhs`` (bilateral bonds)."""
-        fixed = np.where(self.free, 0.0, self.fixed_value)
+        fixed = self.fixed_value()
         return np.where(self.free, -(self.BT @ (k * (self.B @ fixed))), fixed)
 
     def initial(self) -> np.ndarray:
         """Imposed values on the constrained dofs, the homogeneous field on the free ones."""
-        return np.where(self.free, self.anchor, self.fixed_value)
+        u = np.empty(2 * self.n_nodes)
+        i0 = self.bottom[0]
+        u[0::2] = -POISSON_GUESS * self.strain * (self._x - self._x[i0])
+        u[1::2] = self.strain * (self._y - self._y[i0])
+        u[~self.free] = 0.0
+        u[self._lifted] = self._lift
+        return u
+
+    def fixed_value(self) -> np.ndarray:
+        """Imposed values on the constrained dofs (u_y of the top row), zero elsewhere."""
+        value = np.zeros(2 * self.n_nodes)
+        value[self._lifted] = self._lift
+        return value
 
 
 def _stiffness(lattice: Lattice, params: SolveParams, bond_stiffness: np.ndarray | None):

@@ -146,3 +146,15 @@ def test_the_cli_without_mkl_solves_with_cholmod(tmp_path, lattice_60, pardiso):
     assert out["mkl"].attrs["solver_backend"] == "pardiso"
     assert out["nomkl"].attrs["solver_backend"] == "cholmod"
     assert relative(out["nomkl"]["bond_force"].values, out["mkl"]["bond_force"].values) <= 1e-10
+
+
+def test_a_whole_symmetric_matrix_is_refused_as_a_pattern():
+    import scipy.sparse as sp
+
+    full = sp.csr_matrix(np.array([[2.0, 1.0], [1.0, 2.0]]))
+    with pytest.raises(ValueError, match="upper triangle with every diagonal entry"):
+        linear.Factorization(full, "direct")
+    no_diagonal = sp.csr_matrix(np.array([[2.0, 1.0], [0.0, 0.0]]))
+    with pytest.raises(ValueError, match="upper triangle"):
+        linear.Factorization(no_diagonal, "direct")
+    linear.Factorization(sp.triu(full, format="csr"), "direct").factor(np.array([2.0, 1.0, 2.0]))

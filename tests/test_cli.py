@@ -235,6 +235,25 @@ def test_solve_writes_a_byte_identical_run_file_of_the_data_contract(tmp_path, l
         assert ds.sizes["contact"] > 0 and ds.attrs["virial_mismatch"] <= 1e-8
 
 
+def test_a_run_file_holds_no_geometry_and_rebuilds_the_lattices_exactly(tmp_path, lattice_file):
+    from lemsim.run import geometry
+
+    out = tmp_path / "run.nc"
+    assert main(["solve", "-q", str(lattice_file), "--loading", "compression", "--out",
+                 str(out)]) == 0  # fmt: skip
+    with xr.open_dataset(out) as run, xr.open_dataset(lattice_file) as lat:
+        for name in ("node_x", "node_y", "node_bridge", "node_d2", "bond_i", "bond_j",
+                     "bond_class"):  # fmt: skip
+            assert name not in run, name
+        pos, bi, bj, cls = geometry(run)
+        assert np.array_equal(pos[:, 0], lat["node_x"].values)
+        assert np.array_equal(pos[:, 1], lat["node_y"].values)
+        assert np.array_equal(bi, lat["bond_i"].values)
+        assert np.array_equal(bj, lat["bond_j"].values)
+        assert np.array_equal(cls, lat["bond_class"].values)
+        assert run.sizes["bond"] == lat.sizes["bond"]
+
+
 def test_solve_compression_gives_the_opposite_sign(tmp_path, lattice_file):
     out = tmp_path / "c.nc"
     assert main(["solve", "-q", str(lattice_file), "--loading", "compression",
