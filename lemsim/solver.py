@@ -657,10 +657,10 @@ def solve(
         new = state(d, closed)
         changed.append(int(np.sum(new != closed)))
         closed = new
-        n = forces(d, closed)
-        full = BT @ n
+        full = BT @ forces(d, closed)
         g = np.where(free, full, 0.0)
         scale = float(np.linalg.norm(full[cons])) or 1.0
+        del full  # n-length vectors that outlive their use sit beside the factor
         residual = float(np.linalg.norm(g)) / scale
         settled = changed[-1] == 0 and iteration > 1
         if residual <= params.tolerance and settled:

@@ -227,7 +227,7 @@ def test_lint_is_clean(tmp_path):
         ({"solve": {"stress": {"kp_over_km": ["stiff"]}}}, "kp_over_km"),
         ({"solve": {"strain": -1e-3}}, "strain"),
         ({"solve": {"contact_law": "sticky"}}, "contact_law"),
-        ({"solve": {"solver": "cholmod"}}, "solver"),
+        ({"solve": {"solver": "mumps"}}, "solver"),
         ({"solve": {"k_pp": 0}}, "k_pp"),
         ({"dem": {"k_n": 0}}, "k_n"),
         ({"dem": {"friction": -1}}, "friction"),

@@ -1,0 +1,92 @@
+"""Peak memory and wall time of ``lemsim solve`` against the number of dofs, up to 1e7.
+
+Each solve runs in a fresh process (the CLI, as a user runs it) whose peak resident set is
+read from VmHWM at exit; the lattices are the 500-disk packing (seed 1) at 10 and 30 nodes
+per diameter and the 5000-disk DEM-comparison packing (seed 1) at 20 and 30 nodes per
+diameter, rho_m = 0.05, unilateral compression. ``--backends`` adds rows with PARDISO
+disabled (CHOLMOD) up to ``--cholmod-max`` dofs.
+
+    python benchmarks/bench_scale.py [--sizes 500:10 500:30 5000:20 5000:30]
+                                     [--backends auto cholmod] [--cholmod-max 5e6]
+
+Results in docs/benchmarks.md ("Memory and time at scale").
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PROBE = (
+    "import sys\n"
+    "from lemsim.cli import main\n"
+    "rc = main(sys.argv[1:])\n"
+    "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM:')][0]\n"
+    "print('PEAK', int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
+    "sys.exit(rc)\n"
+)
+
+
+def run(argv: list[str], env: dict[str, str]) -> tuple[float, int, str]:
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", PROBE, *argv], capture_output=True,
+                          text=True, env=env)  # fmt: skip
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"lemsim {' '.join(argv)} failed: {proc.stderr[-2000:]}")
+    peak = int([ln for ln in proc.stderr.splitlines() if ln.startswith("PEAK")][-1].split()[1])
+    return wall, peak, proc.stderr
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--sizes", nargs="+", default=["500:10", "500:30", "5000:20", "5000:30"])
+    ap.add_argument("--backends", nargs="+", default=["auto", "cholmod"])
+    ap.add_argument("--cholmod-max", type=float, default=5e6)
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        packings = {}
+        for size in args.sizes:
+            n, nd = size.split(":")
+            if n not in packings:
+                packings[n] = tmp / f"p{n}.nc"
+                subprocess.run(["lemsim", "pack", "-q", "--n-particles", n, "--seed", "1",
+                                "--out", str(packings[n])], check=True)  # fmt: skip
+            lat = tmp / f"lat{n}_{nd}.nc"
+            subprocess.run(["lemsim", "discretize", "-q", str(packings[n]),
+                            "--nodes-per-diameter", nd, "--rho-m", "0.05", "--out", str(lat)],
+                           check=True)  # fmt: skip
+            import xarray as xr
+
+            with xr.open_dataset(lat) as ds:
+                dofs = 2 * int((ds["node_phase"].values != 0).sum())
+            for backend in args.backends:
+                if backend == "cholmod" and dofs > args.cholmod_max:
+                    continue
+                env = {**os.environ,
+                       "LEMSIM_DISABLE_BACKENDS": "pardiso" if backend == "cholmod" else ""}
+                out = tmp / "run.nc"
+                wall, peak, _ = run(["solve", "-q", str(lat), "--loading", "compression",
+                                     "--out", str(out)], env)  # fmt: skip
+                rows.append((n, nd, dofs, backend, wall, peak, out.stat().st_size))
+                out.unlink()
+            lat.unlink()
+    print(f"{platform.node()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}; "
+          "unilateral compression, rho_m 0.05\n")
+    print("| disks | nodes/d | dofs (non-void) | backend | wall (s) | peak RSS (GiB) "
+          "| bytes/dof | run file (MB) |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
+    for n, nd, dofs, backend, wall, peak, size in rows:
+        print(f"| {n} | {nd} | {dofs:.3g} | {backend} | {wall:.1f} | {peak / 2**30:.2f} "
+              f"| {peak / dofs:.0f} | {size / 1e6:.1f} |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
