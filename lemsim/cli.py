@@ -160,6 +160,7 @@ def _read_lattice(
                 else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
                       "coarsen the lattice (lemsim discretize --nodes-per-diameter)")  # fmt: skip
+    ds = ds.drop_vars("node_d2", errors="ignore")  # the matrix placement: no output keeps it
     return ds, llat.from_dataset(ds), Path(path).name
 
 

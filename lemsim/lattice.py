@@ -444,8 +444,11 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
         node_phase=ds["node_phase"].values.astype(np.int8),
         node_particle=ds["node_particle"].values.astype(np.int64),
         node_bridge=ds["node_bridge"].values.astype(np.int64),
-        node_d1=np.full(n, np.nan),
-        node_d2=ds["node_d2"].values if "node_d2" in ds else np.full(n, np.nan),
+        # Read-only NaN views take no memory (nothing downstream of a file writes them).
+        node_d1=np.broadcast_to(np.float64(np.nan), (n,)),
+        node_d2=ds["node_d2"].values
+        if "node_d2" in ds
+        else np.broadcast_to(np.float64(np.nan), (n,)),
         # As stored (int32 in lemsim's files): indices only, never in products.
         bond_i=ds["bond_i"].values,
         bond_j=ds["bond_j"].values,

@@ -395,10 +395,12 @@ def full_matrix(upper: sp.csr_matrix) -> sp.csr_matrix:
 
 def symmetric_matvec(upper: sp.csr_matrix) -> Callable[[np.ndarray], np.ndarray]:
     """``x -> A x`` for the symmetric ``A`` of upper triangle ``upper`` (two passes over it)."""
-    diagonal = upper.diagonal()
+    diagonal: list[np.ndarray] = []  # made at the first product, not beside a factorization
 
     def matvec(x: np.ndarray) -> np.ndarray:
-        return upper @ x + upper.T @ x - diagonal * x
+        if not diagonal:
+            diagonal.append(upper.diagonal())
+        return upper @ x + upper.T @ x - diagonal[0] * x
 
     return matvec
 

@@ -321,7 +321,7 @@ class LatticeSystem:
         n = lattice.node_x.size
         self.name = name
         self.n_nodes = n
-        _, self.e = bond_geometry(lattice)
+        _, e = bond_geometry(lattice)
         self.k = np.asarray(k, dtype=float)
         self.bond_i, self.bond_j = lattice.bond_i, lattice.bond_j
         self.bottom, self.top = platen_rows(lattice)
@@ -350,7 +350,10 @@ class LatticeSystem:
         #: Free dofs (bool, 2 n_nodes) and the platen-constrained ones (indices).
         self.free = np.repeat(loaded, 2) & ~fixed
         self.constrained = np.flatnonzero(np.repeat(loaded, 2) & fixed)
-        self.B = elongation_operator(self.bond_i, self.bond_j, self.e, n)
+        self.B = elongation_operator(self.bond_i, self.bond_j, e, n)
+        del e
+        #: Unit vectors e_ij, a view of B's entries (its row b is -e_b, e_b): no copy.
+        self.e = self.B.data.reshape(-1, 4)[:, 2:]
         #: ``B^T`` (nodal forces of bond forces), a transposed view: no second copy.
         self.BT = self.B.T
         self._x, self._y = lattice.node_x, lattice.node_y  # for the initial guess
