@@ -129,7 +129,8 @@ def main() -> None:
             rows.append((name, *median_of(fn, args.repeat)))
     ref = rows[0][1]
     print(f"{platform.node()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}: "
-          f"{args.n} disks, {args.nd} nodes/d, rho_m {args.rho}, {n} dofs, compression\n")  # fmt: skip
+          f"{args.n} disks, {args.nd} nodes/d, rho_m {args.rho}, {n} dofs, "
+          "compression\n")  # fmt: skip
     print("| what | median (s) | runs (s) | / bare PARDISO |\n|---|---|---|---|")
     for name, med, times in rows:
         runs = ", ".join(f"{t:.2f}" for t in times)

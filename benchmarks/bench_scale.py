@@ -71,16 +71,20 @@ def main() -> None:
             for backend in args.backends:
                 if backend == "cholmod" and dofs > args.cholmod_max:
                     continue
-                env = {**os.environ,
-                       "LEMSIM_DISABLE_BACKENDS": "pardiso" if backend == "cholmod" else ""}
+                env = {
+                    **os.environ,
+                    "LEMSIM_DISABLE_BACKENDS": "pardiso" if backend == "cholmod" else "",
+                }
                 out = tmp / "run.nc"
                 wall, peak, _ = run(["solve", "-q", str(lat), "--loading", "compression",
                                      "--out", str(out)], env)  # fmt: skip
                 rows.append((n, nd, dofs, backend, wall, peak, out.stat().st_size))
                 out.unlink()
             lat.unlink()
-    print(f"{platform.node()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}; "
-          "unilateral compression, rho_m 0.05\n")
+    print(
+        f"{platform.node()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}; "
+        "unilateral compression, rho_m 0.05\n"
+    )
     print("| disks | nodes/d | dofs (non-void) | backend | wall (s) | peak RSS (GiB) "
           "| bytes/dof | run file (MB) |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
     for n, nd, dofs, backend, wall, peak, size in rows:

@@ -117,7 +117,11 @@ def main() -> None:
         if linear.available(name) and not (name == "superlu" and args.skip_slow):
             rows.append((f"lemsim Factorization {name}",
                          *timed(lambda name=name: lemsim_backend(name), args.repeat)))  # fmt: skip
-    t_auto, x_auto = timed(lambda: lemsim_backend("auto"), args.repeat)
+
+    def lemsim_auto():
+        return lemsim_backend("auto")
+
+    t_auto, x_auto = timed(lemsim_auto, args.repeat)
     rows.append((f"lemsim Factorization auto ({linear.choose_backend('auto', n)})", t_auto,
                  x_auto))  # fmt: skip
     print("\n| route | median time (s) | relative residual |")

@@ -25,7 +25,7 @@ from lemsim import __version__, resources
 from lemsim import io as lio
 from lemsim import lattice as llat
 from lemsim.errors import PackingError
-from lemsim.linear import SolverError
+from lemsim.linear import SolverError, choose_backend
 from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 
 if TYPE_CHECKING:
@@ -147,7 +147,7 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
 
 
 def _read_lattice(
-    path: str, refactor_period: int | None = None
+    path: str, refactor_period: int | None = None, solver: str = "auto"
 ) -> tuple[xr.Dataset, llat.Lattice, str]:
     """A lattice file, the lattice in it, and the file's name (naming the sample).
 
@@ -156,7 +156,8 @@ def _read_lattice(
     """
     ds = lio.read(path, "lattice")
     dofs = 2 * int(np.count_nonzero(ds["node_phase"].values))
-    estimate = (resources.solve_estimate(dofs) if refactor_period is None
+    backend = choose_backend(solver, dofs)
+    estimate = (resources.solve_estimate(dofs, backend) if refactor_period is None
                 else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
                       "coarsen the lattice (lemsim discretize --nodes-per-diameter)")  # fmt: skip
@@ -170,7 +171,7 @@ def _cmd_solve(args: argparse.Namespace) -> None:
     params = _dataclass_from_args(SolveParams, args)
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
-    ds, lattice, name = _read_lattice(args.lattice)
+    ds, lattice, name = _read_lattice(args.lattice, solver=params.solver)
     result = lrun.run(lattice, params, name=name)
     run_ds = lrun.to_dataset(ds, result, params)
     run_ds.attrs.update(lio.input_attrs(args.lattice))

@@ -24,9 +24,11 @@ from pathlib import Path
 
 #: Peak bytes per lattice node of ``lemsim discretize`` (measured: 380-450).
 LATTICE_BYTES_PER_NODE = 500
-#: Peak bytes per dof of ``lemsim solve`` with a direct factorization (measured: 2300-2400,
-#: PARDISO, both loadings, 4e5 to 6.3e6 dofs).
-SOLVE_BYTES_PER_DOF = 2600
+#: Peak bytes per dof of ``lemsim solve`` by backend, above the imports (measured with
+#: benchmarks/bench_scale.py: PARDISO 980-1450 from 1e5 to 8.9e6 dofs, CHOLMOD 1300-1900
+#: from 1e5 to 4e6; SuperLU, whose ordering fills more, not re-measured since the lean
+#: system: its old figure, a third above PARDISO's then, is kept).
+SOLVE_BYTES_PER_DOF = {"pardiso": 1600, "cholmod": 2100, "superlu": 3200, "amg": 2100}
 #: Peak bytes per dof of ``lemsim fracture`` besides its low-rank columns (measured: 3040
 #: in all at refactor_period 64, 4e5 dofs).
 FRACTURE_BYTES_PER_DOF = 2900
@@ -154,9 +156,12 @@ def lattice_estimate(n_nodes: int) -> float:
     return LATTICE_BYTES_PER_NODE * float(n_nodes)
 
 
-def solve_estimate(n_dofs: int) -> float:
-    """Peak bytes of one solve of ``n_dofs`` dofs (factorization, stresses, run file)."""
-    return SOLVE_BYTES_PER_DOF * float(n_dofs)
+def solve_estimate(n_dofs: int, backend: str = "pardiso") -> float:
+    """Peak bytes of one solve of ``n_dofs`` dofs with ``backend``.
+
+    All of it: the factorization, the stresses, the run file.
+    """
+    return SOLVE_BYTES_PER_DOF[backend] * float(n_dofs)
 
 
 def fracture_estimate(n_dofs: int, refactor_period: int) -> float:
