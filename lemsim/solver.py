@@ -33,8 +33,9 @@ The method (exact, to the tolerance on the out-of-balance force):
    and are set to zero.
 
 All matrices share one sparsity pattern (2 x 2 node blocks; open contacts and broken bonds
-are explicit zeros, imposed dofs identity rows), so the factorization's ordering and
-symbolic analysis are done once. A Newton step whose contact state differs from the
+are explicit zeros, imposed dofs identity rows), held as its upper triangle only, which the
+factorizations take without a copy, so the factorization's ordering and symbolic analysis
+are done once. A Newton step whose contact state differs from the
 factorized one by fewer than ``reuse_iterations`` contacts is done by conjugate gradients
 preconditioned with the held factorization (a rank-r change converges in at most r + 1
 iterations); otherwise the matrix is refactorized (numeric phase only).
