@@ -16,9 +16,12 @@ ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.envi
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_interrupted_pack_leaves_no_file(tmp_path, sig):
     out = tmp_path / "big.nc"
+    # A job started in the background (``cmd &``) inherits SIGINT ignored; Ctrl-C in a
+    # terminal reaches a foreground one, whose default disposition the child gets here.
     proc = subprocess.Popen(
         [sys.executable, "-m", "lemsim", "pack", "--n-particles", "4000", "--out", str(out)],
         stderr=subprocess.PIPE, text=True, env=ENV,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     # Wait for the first progress line: the compression is running.
     line = proc.stderr.readline()
