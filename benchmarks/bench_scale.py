@@ -23,14 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-PROBE = (
-    "import sys\n"
-    "from lemsim.cli import main\n"
-    "rc = main(sys.argv[1:])\n"
-    "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM:')][0]\n"
-    "print('PEAK', int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
-    "sys.exit(rc)\n"
-)
+from bench_memory import PROBE  # the CLI in a fresh process that prints its VmHWM
 
 
 def run(argv: list[str], env: dict[str, str]) -> tuple[float, int, str]:

@@ -433,11 +433,8 @@ def _lattice_bonds(f: _File) -> None:
 
 
 def _lattice_classes(f: _File) -> None:
+    _particle_ids(f)
     phase, part = f.values("node_phase"), f.values("node_particle")
-    is_p = phase == 1
-    f.mismatch("variable 'node_particle' (a particle id on particle nodes, -1 elsewhere)",
-               lambda k: "a particle id" if is_p[k] else "-1", is_p != (part >= 0),
-               part)  # fmt: skip
     bridge = f.values("node_bridge")
     is_m = phase == 2
     ok_m = (bridge[:, 0] >= 0) & (bridge[:, 0] < bridge[:, 1])
@@ -446,12 +443,7 @@ def _lattice_classes(f: _File) -> None:
                lambda k: "p < q" if is_m[k] else "[-1, -1]", np.where(is_m, ~ok_m, ~ok_other),
                bridge)  # fmt: skip
     bi, bj, cls = f.values("bond_i"), f.values("bond_j"), f.values("bond_class")
-    pi, pj = phase[bi], phase[bj]
-    both_p = (pi == 1) & (pj == 1)
-    expected = np.full(bi.size, 2)
-    expected[both_p & (part[bi] == part[bj])] = 0
-    expected[both_p & (part[bi] != part[bj])] = 3
-    expected[(pi == 2) & (pj == 2)] = 1
+    expected = bond_classes(phase, part, bi, bj)
     f.mismatch("variable 'bond_class' (the class its end nodes give)", expected,
                cls != expected, cls)  # fmt: skip
 
@@ -464,7 +456,7 @@ def _run_bonds(f: _File) -> None:
                "node_phase, nx and ny)", f.size("bond"))  # fmt: skip
 
 
-def _run_classes(f: _File) -> None:
+def _particle_ids(f: _File) -> None:
     phase, part = f.values("node_phase"), f.values("node_particle")
     is_p = phase == 1
     f.mismatch("variable 'node_particle' (a particle id on particle nodes, -1 elsewhere)",
@@ -654,7 +646,7 @@ KINDS: dict[str, Kind] = {
     "run": Kind({**{k: LATTICE_VARS[k] for k in RUN_LATTICE_VARS}, **RUN_VARS},
                 (*LATTICE_ATTRS, "loading", "kp_over_km", "contact_law"),
                 (Rule("lattice rows", _lattice_rows), Rule("bonds", _run_bonds),
-                 Rule("classes", _run_classes), Rule("counts", _run_counts),
+                 Rule("classes", _particle_ids), Rule("counts", _run_counts),
                  Rule("run", _run_consistency))),
     "fracture": Kind({**LATTICE_VARS, **FRACTURE_VARS}, (*LATTICE_ATTRS, "loading",
                      "kp_over_km", "tension_pm", "status"),

@@ -112,23 +112,19 @@ def _cvxopt_cholmod():
         return None
 
 
-def pardiso_available() -> bool:
-    """Whether MKL PARDISO can be loaded (``pip install 'lemsim[fast]'``)."""
-    return "pardiso" not in disabled_backends() and _mkl() is not None
-
-
-def cholmod_available() -> bool:
-    """Whether CHOLMOD can be loaded (cvxopt, a base dependency)."""
-    return "cholmod" not in disabled_backends() and _cvxopt_cholmod() is not None
+#: The loaders of the backends that may be missing (the others come with scipy and pyamg).
+_LOADERS = {"pardiso": _mkl, "cholmod": _cvxopt_cholmod}
 
 
 def available(name: str) -> bool:
-    """Whether backend ``name`` can be used here."""
-    if name == "pardiso":
-        return pardiso_available()
-    if name == "cholmod":
-        return cholmod_available()
-    return name not in disabled_backends()
+    """Whether backend ``name`` can be used here (installed and not disabled)."""
+    loader = _LOADERS.get(name)
+    return name not in disabled_backends() and (loader is None or loader() is not None)
+
+
+def pardiso_available() -> bool:
+    """Whether MKL PARDISO can be loaded (``pip install 'lemsim[fast]'``)."""
+    return available("pardiso")
 
 
 _INSTALL = {
@@ -394,13 +390,14 @@ def full_matrix(upper: sp.csr_matrix) -> sp.csr_matrix:
 
 
 def symmetric_matvec(upper: sp.csr_matrix) -> Callable[[np.ndarray], np.ndarray]:
-    """``x -> A x`` for the symmetric ``A`` of upper triangle ``upper`` (two passes over it)."""
-    diagonal: list[np.ndarray] = []  # made at the first product, not beside a factorization
+    """``x -> A x`` for the symmetric ``A`` of upper triangle ``upper`` (two passes over it).
+
+    ``upper`` has its diagonal first in every row (the pattern :class:`Factorization`
+    checks), so the diagonal is read where it is, with no n-length copy held.
+    """
 
     def matvec(x: np.ndarray) -> np.ndarray:
-        if not diagonal:
-            diagonal.append(upper.diagonal())
-        return upper @ x + upper.T @ x - diagonal[0] * x
+        return upper @ x + upper.T @ x - upper.data[upper.indptr[:-1]] * x
 
     return matvec
 

@@ -52,7 +52,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from lemsim.lattice import BOND_PP, VOID, Lattice
-from lemsim.linear import Factorization, SolverError, full_matrix, pcg
+from lemsim.linear import Factorization, SolverError, full_matrix, pcg, upper_matrix
 from lemsim.params import SolveParams
 
 log = logging.getLogger(__name__)
@@ -451,22 +451,19 @@ class LatticeSystem:
         data[pos + row2] = -xy * (fi[:, 1] & fj[:, 0])
         data[pos + row2 + 1] = -yy * (fi[:, 1] & fj[:, 1])
         n, free = self.n_nodes, self.free.reshape(-1, 2)
-        i, j = self.bond_i, self.bond_j
-        d = self.diagonal
-        for comp, col in ((xx, 0), (xy, 1), (yy, 2)):
-            total = np.bincount(i, comp, minlength=n) + np.bincount(j, comp, minlength=n)
-            if col == 0:
-                data[d[0::2]] = np.where(free[:, 0], total + eps, 1.0)
-            elif col == 1:
-                data[d[0::2] + 1] = total * (free[:, 0] & free[:, 1])
-            else:
-                data[d[1::2]] = np.where(free[:, 1], total + eps, 1.0)
+        i, j, d = self.bond_i, self.bond_j, self.diagonal
+
+        def node_sum(comp: np.ndarray) -> np.ndarray:
+            return np.bincount(i, comp, minlength=n) + np.bincount(j, comp, minlength=n)
+
+        data[d[0::2]] = np.where(free[:, 0], node_sum(xx) + eps, 1.0)
+        data[d[0::2] + 1] = node_sum(xy) * (free[:, 0] & free[:, 1])
+        data[d[1::2]] = np.where(free[:, 1], node_sum(yy) + eps, 1.0)
         return data
 
     def matrix(self, data: np.ndarray) -> sp.csr_matrix:
         """The whole symmetric matrix of the values ``data`` (for checks; solve never builds it)."""
-        return full_matrix(sp.csr_matrix((data, self.pattern.indices, self.pattern.indptr),
-                                         shape=self.pattern.shape))  # fmt: skip
+        return full_matrix(upper_matrix(self.pattern, data))
 
     def elongation(self, u: np.ndarray) -> np.ndarray:
         """Bond elongations ``B u`` of a full displacement vector."""
