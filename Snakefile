@@ -21,20 +21,24 @@ include: "workflow/rules/solve.smk"
 include: "workflow/rules/dem.smk"
 include: "workflow/rules/study.smk"
 include: "workflow/rules/fracture.smk"
+include: "workflow/rules/convergence.smk"
 
 
 rule all:
     default_target: True
     input:
-        packing_files(),
-        lattice_files(),
-        lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
-        run_files(),
-        dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
-        dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
-        "results/study.nc",
-        figure_files(),
-        fracture_outputs(),
+        paper_outputs(),
+        convergence_outputs(),
+
+
+rule paper:
+    input:
+        paper_outputs(),
+
+
+rule convergence:
+    input:
+        convergence_outputs(),
 
 
 rule packings:

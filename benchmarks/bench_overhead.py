@@ -8,6 +8,9 @@ Side by side in one run, ``--repeat`` times each (medians), on one lattice (by d
   times only ``pypardiso.PyPardisoSolver(mtype=2)`` factorize + solve (MKL PARDISO with
   pypardiso's defaults, upper triangle) or CHOLMOD (``cvxopt.cholmod`` symbolic + numeric
   + solve, lower triangle);
+- **floor**: a process that does only what every solve process must besides the linear
+  algebra: start, import the CLI's modules, read and validate the lattice, write the
+  compressed run file (its contents loaded first, outside the time counted);
 - **process**: the wall time of ``lemsim solve LATTICE --out RUN`` as a subprocess, from
   start to exit: imports, reading and validating the lattice, the system build, every
   factorization and solve, node stresses, pair forces, the written run file. Bilateral and
@@ -59,6 +62,24 @@ else:
 t = time.perf_counter() - t0
 a = (u + sp.triu(u, k=1).T).tocsr()
 print(t, np.linalg.norm(a @ x - b) / np.linalg.norm(b))
+"""
+
+# The floor of any solve process: start-up, the CLI's imports, reading and validating the
+# lattice, writing the run file (its contents loaded first, outside the time counted).
+FLOOR = r"""
+import sys, time
+import xarray as xr
+t_run = time.perf_counter()
+run = xr.load_dataset(sys.argv[2])
+t_run = time.perf_counter() - t_run
+t0 = time.perf_counter()
+from lemsim import cli, io
+ds, lattice, name = cli._read_lattice(sys.argv[1])
+attrs = {k: v for k, v in run.attrs.items() if k not in ("Conventions", "source", "history",
+         "lemsim_kind", "title")}
+run.attrs = attrs
+io.write_output(run, sys.argv[3], kind="run", title="floor", command="solve")
+print(t_run, time.perf_counter() - t0)
 """
 
 
@@ -114,6 +135,17 @@ def main() -> None:
                            env=env)  # fmt: skip
             return time.perf_counter() - t0
 
+        def floor() -> float:
+            subprocess.run(["lemsim", "solve", "-q", str(lat_path), "--loading", "compression",
+                            "--contact-law", "bilateral", "--out", str(tmp / "run.nc")],
+                           check=True)  # fmt: skip
+            t0 = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", FLOOR, str(lat_path), str(tmp / "run.nc"),
+                                  str(tmp / "floor.nc")], check=True, capture_output=True,
+                                 text=True)  # fmt: skip
+            t_run, _ = map(float, out.stdout.split())
+            return time.perf_counter() - t0 - t_run
+
         rows = []
         for name, fn in [
             ("bare PARDISO factorize + solve (pypardiso)", lambda: bare("pardiso")),
@@ -125,6 +157,8 @@ def main() -> None:
              lambda: process("bilateral", "pardiso")),
             ("`lemsim solve` process, unilateral, no MKL (CHOLMOD)",
              lambda: process("unilateral", "pardiso")),
+            ("floor: a process that only imports, reads the lattice and writes the run file",
+             floor),
         ]:  # fmt: skip
             rows.append((name, *median_of(fn, args.repeat)))
     ref = rows[0][1]

@@ -47,3 +47,27 @@ fracture:
   stop_fraction: 0.5
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
+convergence:
+  contact_gap: [0.0, 0.05]
+  loadings: [tension, compression]
+  stress:
+    n_particles: 100
+    seeds: [1]
+    nodes_per_diameter: [8, 12, 16]
+    rho_m: [0.05]
+    kp_over_km: [25]
+  fracture:
+    n_particles: 100
+    seeds: [1]
+    nodes_per_diameter: [8, 12]
+    rho_m: [0.12]
+    kp_over_km: 25
+    tension_pm: [1.0e-3]
+    loadings: [tension]
+  dem:
+    n_particles: 500
+    seeds: [1]
+    nodes_per_diameter: [8, 10]
+    rho_m: [0.05]
+    kp_over_km: [25]
+    loadings: [compression]

@@ -47,3 +47,30 @@ fracture:
   stop_fraction: 0.3
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
+# The resolution-convergence study (snakemake convergence; docs/reproduction.md,
+# "Resolution convergence"): contact_gap 0 is the paper's model; 0.05 makes grains closer
+# than 1/20 of a mean diameter meet in contact zones (docs/model.md, "Contact zones").
+convergence:
+  contact_gap: [0.0, 0.05]
+  loadings: [tension, compression]
+  stress:
+    n_particles: 200
+    seeds: [1, 2, 3]
+    nodes_per_diameter: [10, 14, 20, 28, 40]
+    rho_m: [0.05, 0.12, max]
+    kp_over_km: [1, 25]
+  fracture:
+    n_particles: 100
+    seeds: [1, 2, 3]
+    nodes_per_diameter: [10, 14, 20]
+    rho_m: [0.12]
+    kp_over_km: 25
+    tension_pm: [5.0e-4]
+    loadings: [tension]
+  dem:
+    n_particles: 5000
+    seeds: [1]
+    nodes_per_diameter: [10, 14, 20]
+    rho_m: [0.05]
+    kp_over_km: [25]
+    loadings: [compression]

@@ -112,6 +112,7 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
         rho_m=args.rho_m,
         width=args.width,
         height=args.height,
+        contact_gap=args.contact_gap,
     )
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
@@ -308,6 +309,8 @@ def _cmd_compare(args: argparse.Namespace) -> None:
         loading=run.attrs["loading"],
         kp_over_km=run.attrs["kp_over_km"],
         rho_m=run.attrs["rho_m"],
+        nodes_per_diameter=int(run.attrs.get("nodes_per_diameter", -1)),
+        contact_gap=float(run.attrs.get("contact_gap", 0.0)),
         run_file=Path(args.run).name,
         run_sha256=lio.sha256(args.run),
         **lio.input_attrs(args.dem),
@@ -330,7 +333,13 @@ def _cmd_summarize(args: argparse.Namespace) -> None:
             raise lio.InputFileError(f"{args.run}: run file lacks the attribute {key!r}")
     ds = study.summarize(run, int(run.attrs["packing_seed"]), str(run.attrs["rho_m_requested"]),
                          edges)  # fmt: skip
-    ds.attrs.update(lio.input_attrs(args.run))
+    ds.attrs.update(
+        nodes_per_diameter=int(run.attrs.get("nodes_per_diameter", -1)),
+        contact_gap=float(
+            run.attrs.get("contact_gap", 0.0)
+        ),  # files before contact_gap: the paper's model
+        **lio.input_attrs(args.run),
+    )
     lio.write_output(ds, out, kind="summary", title="Summary of one lattice run",
                      command="summarize")  # fmt: skip
 
@@ -352,6 +361,23 @@ def _cmd_aggregate(args: argparse.Namespace) -> None:
                      title="Study: stress and force distributions over the parameter grid",
                      command="aggregate")  # fmt: skip
     log.info("aggregate: wrote %s: %s", out, dict(ds.sizes))
+
+
+def _cmd_convergence(args: argparse.Namespace) -> None:
+    from lemsim import convergence
+
+    out = lio.check_output_path(args.out)
+    stress = [convergence.stress_entry(lio.read(f, "summary"), f) for f in args.summaries]
+    fracture = [convergence.fracture_entry(lio.read(f, "fracture"), f) for f in args.fracture]
+    dem = [convergence.dem_entry(lio.read(f, "comparison"), f) for f in args.comparison]
+    ds = convergence.assemble(stress, fracture, dem)
+    files, digest = lio.combined_sha256([*args.summaries, *args.fracture, *args.comparison])
+    ds.attrs.update(n_runs=len(stress), n_fracture_runs=len(fracture),
+                    n_comparisons=len(dem), input_files=files, input_sha256=digest)  # fmt: skip
+    lio.write_output(ds, out, kind="convergence",
+                     title="Resolution convergence: observables against nodes per diameter",
+                     command="convergence")  # fmt: skip
+    log.info("convergence: wrote %s: %s", out, dict(ds.sizes))
 
 
 def _cmd_figure(args: argparse.Namespace) -> None:
@@ -376,6 +402,10 @@ def _cmd_figure(args: argparse.Namespace) -> None:
         fig = figures.strength_figure(lio.read(args.file, "fracture_study"))
     elif args.kind == "forces":
         fig = figures.force_comparison_figure(lio.read(args.file, "comparison"))
+    elif args.kind == "convergence":
+        if args.observable is None:
+            raise ValueError("figure convergence: --observable NAME is required")
+        fig = figures.convergence_figure(lio.read(args.file, "convergence"), args.observable)
     else:
         study = lio.read(args.file, "study")
         if args.kind in figures.NEEDS_RUN and args.run is None:
@@ -443,6 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     disc.add_argument("--width", type=float, default=None, help=helps["width"])
     disc.add_argument("--height", type=float, default=None, help=helps["height"])
+    disc.add_argument("--contact-gap", type=float, default=LatticeParams.contact_gap,
+                      help=helps["contact_gap"])  # fmt: skip
     disc.add_argument("--out", required=True, help="output lattice netCDF file")
     disc.set_defaults(func=_cmd_discretize)
 
@@ -526,24 +558,45 @@ def build_parser() -> argparse.ArgumentParser:
     agg.add_argument("--out", required=True, help="output study netCDF file")
     agg.set_defaults(func=_cmd_aggregate)
 
+    conv = sub.add_parser(
+        "convergence", parents=[common],
+        help="collect runs at several resolutions into convergence.nc",
+        description="Observables against the nodes per diameter, with the last relative "
+        "change and an extrapolated limit per series (lemsim.convergence).",
+    )  # fmt: skip
+    conv.add_argument("--summaries", nargs="*", default=[],
+                      help="run summary files (lemsim summarize)")  # fmt: skip
+    conv.add_argument("--fracture", nargs="*", default=[],
+                      help="fracture run files (lemsim fracture)")  # fmt: skip
+    conv.add_argument("--comparison", nargs="*", default=[],
+                      help="force comparison files (lemsim compare)")  # fmt: skip
+    conv.add_argument("--out", required=True, help="output convergence netCDF file")
+    conv.set_defaults(func=_cmd_convergence)
+
     fig = sub.add_parser("figure", parents=[common], help="draw a figure")
     fig.add_argument(
         "kind",
         choices=["phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
-                 "response", "strength"],
+                 "response", "strength", "convergence"],
         help="phases: quick look at a lattice; forces: lattice against DEM; fig1-fig6: the "
         "paper's figures from study.nc; cracks: crack map of a fracture run; response: "
         "response curves of fracture runs; strength: strength against rho_m and the "
-        "interface threshold from fracture_study.nc",
+        "interface threshold from fracture_study.nc; convergence: one observable of "
+        "convergence.nc against the nodes per diameter",
     )  # fmt: skip
     fig.add_argument(
         "file",
         nargs="+",
         help="input netCDF file (a lattice for phases, a comparison for forces, study.nc for "
         "fig1-fig6, a fracture run for cracks, fracture runs for response, "
-        "fracture_study.nc for strength)",
+        "fracture_study.nc for strength, convergence.nc for convergence)",
     )
     fig.add_argument("--run", help="run file drawn by the maps (fig1, fig2, fig3)")
+    fig.add_argument(
+        "--observable",
+        help="the convergence.nc variable drawn by convergence (for example "
+        "effective_modulus, sigma_yy_tail, fracture_peak_stress, dem_ks_f_n)",
+    )
     fig.add_argument(
         "--out", required=True, nargs="+", help="output images (.png, .pdf: one per format)"
     )

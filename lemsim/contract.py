@@ -218,6 +218,16 @@ FRACTURE_STUDY_VARS: dict[str, Var] = {
     "effective_modulus": _f(*_FRACTURE_GRID, finite=False),
 }
 
+_LADDER = ("contact_gap", "nodes_per_diameter")
+CONVERGENCE_VARS: dict[str, Var] = {
+    "effective_modulus": _f(*_LADDER, *_STUDY_GRID, finite=False, optional=True),
+    "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True),
+    "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True),
+    "fracture_peak_stress": _f(*_LADDER, *_FRACTURE_GRID, finite=False, optional=True),
+    **{f"dem_ks_{n}": _f(*_LADDER, "comparison_loading", finite=False, lo=0.0, hi=1.0,
+                         optional=True) for n in ("f_n", "f_t", "f_t_over_f_n")},
+}  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Rule:
@@ -499,8 +509,10 @@ def _lattice_params(f: _File) -> None:
             rho = float(rho)
         except ValueError:
             f.fail("attribute 'rho_m_requested'", "a number or 'max'", _r(rho))
-    _construct(f, LatticeParams, {"nodes_per_diameter": f.ds.attrs["nodes_per_diameter"],
-                                  "rho_m": rho})  # fmt: skip
+    given = {"nodes_per_diameter": f.ds.attrs["nodes_per_diameter"], "rho_m": rho}
+    if "contact_gap" in f.ds.attrs:
+        given["contact_gap"] = f.number("contact_gap")
+    _construct(f, LatticeParams, given)
 
 
 def _packing_consistency(f: _File) -> None:
@@ -608,6 +620,19 @@ def _fracture_study_consistency(f: _File) -> None:
     _grid_labels(f, _FRACTURE_GRID)
 
 
+def _convergence_consistency(f: _File) -> None:
+    for dim in _LADDER:
+        if dim not in f.ds.coords:
+            f.missing(f"coordinate {dim!r} (the resolution ladder)")
+    nd = f.values("nodes_per_diameter")
+    steps = np.diff(nd)
+    if nd.size < 2 or not (steps > 0).all() or not (nd >= 2).all():
+        f.fail("coordinate 'nodes_per_diameter'", "at least 2 increasing values >= 2",
+               _show(nd))  # fmt: skip
+    gap = f.values("contact_gap")
+    f.mismatch("coordinate 'contact_gap' (>= 0)", ">= 0", ~(gap >= 0), gap)
+
+
 def _comparison_consistency(f: _File) -> None:
     method = [str(m) for m in f.values("method")]
     if method != ["lattice", "dem"]:
@@ -658,6 +683,7 @@ KINDS: dict[str, Kind] = {
                        (Rule("comparison", _comparison_consistency),)),
     "fracture_study": Kind(FRACTURE_STUDY_VARS, (),
                            (Rule("fracture study", _fracture_study_consistency),)),
+    "convergence": Kind(CONVERGENCE_VARS, (), (Rule("ladder", _convergence_consistency),)),
 }  # fmt: skip
 
 

@@ -22,7 +22,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from lemsim import io as lio  # noqa: E402
-from lemsim.lattice import node_positions  # noqa: E402
+from lemsim.lattice import BOND_NAMES, node_positions  # noqa: E402
 
 #: Colours of void, particle and matrix cells.
 PHASE_COLOURS = ("#ffffff", "#b0a18a", "#3b7dd8")
@@ -347,8 +347,6 @@ CLASS_COLOURS = ("#8e44ad", "#c0392b", "#e67e22", "#111111")
 
 def crack_figure(ds: xr.Dataset) -> plt.Figure:
     """Final crack map of a fracture run: broken bonds coloured by class over the phases."""
-    from lemsim.lattice import BOND_NAMES
-
     phase = ds["node_phase"].values.astype(int)
     x, y = ds["node_x"].values, ds["node_y"].values
     image, extent = cell_image(x, y, phase, float(ds.attrs["spacing"]))
@@ -450,4 +448,95 @@ def strength_figure(study: xr.Dataset) -> plt.Figure:
         ax.set_yscale("log")
         ax.legend(fontsize=7)
         ax.set_title(f"({tag})", loc="left")
+    return fig
+
+
+def _series_label(coords: dict) -> str:
+    names = {"rho_m": r"$\rho^m$", "kp_over_km": r"$k_p/k_m$", "tension_pm": "interface",
+             "bond_class": "class", "method": ""}  # fmt: skip
+    parts = []
+    for k, v in coords.items():
+        if k == "bond_class" and not isinstance(v, str):
+            v = BOND_NAMES[int(v)]
+        text = f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
+        parts.append(f"{names.get(k, k)} {text}".strip())
+    return ", ".join(parts)
+
+
+def _series(da: xr.DataArray | None, sel: dict, dims: list[str]) -> xr.DataArray | None:
+    """``da`` at ``sel``, its remaining ``dims`` stacked into one ``series`` dim."""
+    if da is None:
+        return None
+    da = da.sel(sel)
+    return da.stack(series=dims) if dims else da.expand_dims(series=[0])
+
+
+def _convergence_panel(ax: plt.Axes, conv: xr.Dataset, observable: str, sel: dict,
+                       dims: list[str]) -> None:  # fmt: skip
+    ladder = "nodes_per_diameter"
+    nd = conv[ladder].values
+    mean = _series(conv[f"{observable}_seed_mean"], sel, dims)
+    std = _series(conv.get(f"{observable}_seed_std"), sel, dims)
+    change = _series(conv[f"{observable}_last_change"], sel, dims)
+    limit = _series(conv[f"{observable}_limit"], sel, dims)
+    shown: set = set()
+    for k in range(mean.sizes["series"]):
+        y = mean.isel(series=k).transpose(ladder).values
+        ok = np.isfinite(y)
+        if not ok.any():
+            continue
+        coords = (
+            dict(zip(dims, np.atleast_1d(mean["series"].values[k]), strict=True)) if dims else {}
+        )
+        dc = float(change.isel(series=k))
+        label = _series_label(coords) + (f"  ({100 * dc:+.1f} %)" if np.isfinite(dc) else "")
+        yerr = std.isel(series=k).transpose(ladder).values[ok] if std is not None else None
+        line = ax.errorbar(nd[ok], y[ok], yerr=yerr, fmt="o-", ms=3, capsize=2, label=label)
+        shown.update(nd[ok].tolist())
+        lk = float(limit.isel(series=k))
+        if np.isfinite(lk):
+            last = nd[ok][-1]
+            ax.plot([last * 1.08, last * 1.25], [lk, lk], "--", color=line[0].get_color(), lw=1.2)
+    ax.set_xscale("log")
+    ticks = sorted(shown)
+    ax.set_xticks(ticks, [f"{v:g}" for v in ticks])
+    ax.minorticks_off()
+    ax.set_xlabel("nodes per diameter")
+    units = conv[f"{observable}_seed_mean"].attrs.get("units", "1")
+    ax.set_ylabel(f"{observable} ({units})")
+    if shown:
+        ax.legend(fontsize=6)
+
+
+def convergence_figure(conv: xr.Dataset, observable: str) -> plt.Figure:
+    """One observable of ``convergence.nc`` against the nodes per diameter (log axis).
+
+    Panels: one per loading (rows) and contact-zone gap ``contact_gap`` (columns). One
+    curve per value of the other grid coordinates: the seed mean with the seeds' standard
+    deviation as error bars, its relative change at the last refinement in the legend, and
+    its extrapolated limit (``<observable>_limit``, where the trend is monotone with
+    shrinking steps) as a dashed tick right of the last point.
+    """
+    if observable not in conv.data_vars or f"{observable}_seed_mean" not in conv:
+        names = sorted(v.removesuffix("_seed_mean") for v in conv.data_vars
+                       if v.endswith("_seed_mean"))  # fmt: skip
+        raise ValueError(f"--observable: expected one of {', '.join(names)}, got {observable!r}")
+    mean = conv[f"{observable}_seed_mean"]
+    loading_dim = next((d for d in ("loading", "comparison_loading") if d in mean.dims), None)
+    loadings = [None]
+    if loading_dim:
+        values = mean[loading_dim].values.tolist()
+        loadings = [v for v in values if np.isfinite(mean.sel({loading_dim: v})).any()]
+    gaps = mean["contact_gap"].values.tolist()
+    dims = [d for d in mean.dims if d not in ("nodes_per_diameter", "contact_gap", loading_dim)]
+    fig, axes = plt.subplots(len(loadings), len(gaps), figsize=(4.6 * len(gaps),
+                             3.6 * len(loadings)), layout="constrained", squeeze=False)  # fmt: skip
+    for ri, loading in enumerate(loadings):
+        for ci, gap in enumerate(gaps):
+            sel = {"contact_gap": gap, **({loading_dim: loading} if loading_dim else {})}
+            _convergence_panel(axes[ri, ci], conv, observable, sel, dims)
+            title = (f"{loading}, " if loading else "") + f"contact_gap {gap:g}"
+            axes[ri, ci].set_title(title, fontsize=9)
+    fig.suptitle(f"{observable} against resolution: seed mean ± std; (relative change at the "
+                 "last refinement); dashes: extrapolated limit", fontsize=9)  # fmt: skip
     return fig

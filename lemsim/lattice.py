@@ -10,9 +10,13 @@ A node inside a disk is a particle node (in an overlap, of the containing disk w
 nearest centre). The other nodes are void candidates, ranked by ``d2`` (their distance to
 the second-nearest particle surface), then ``d1``, then node index; the first
 ``round(rho_m * n_nodes)`` become matrix, each labelled with its bridge, the pair of its two
-nearest particles. Bonds join each node to its six neighbours (each bond once) unless an
-end is void; their class is ``p`` (both ends in one particle), ``m`` (both matrix), ``pm``
-(particle-matrix) or ``pp`` (two different particles: a contact).
+nearest particles. With ``contact_gap`` g > 0, a pore node whose gap between its two
+nearest surfaces, ``d1 + d2``, is below g first joins its nearest particle: two grains closer
+than g meet in a contact zone of resolution-independent width (``pp`` bonds there), and the
+matrix fills only gaps of at least g (docs/model.md, "Contact zones"). Bonds join each
+node to its six neighbours (each bond once) unless an end is void; their class is ``p``
+(both ends in one particle), ``m`` (both matrix), ``pm`` (particle-matrix) or ``pp`` (two
+different particles: a contact).
 """
 
 from __future__ import annotations
@@ -78,7 +82,7 @@ class Lattice:
     node_phase
         0 void, 1 particle, 2 matrix.
     node_particle
-        Particle id of particle nodes, -1 otherwise.
+        Particle id of particle nodes (contact-zone nodes included), -1 otherwise.
     node_bridge
         ``(n_nodes, 2)``, the bridge ``(p, q)``, ``p < q``, of matrix nodes; -1 otherwise.
     node_d1, node_d2
@@ -94,6 +98,8 @@ class Lattice:
         Matrix fraction obtained, ``n_matrix / n_nodes``.
     pore_fraction
         Void-candidate fraction, the largest possible ``rho_m``.
+    n_contact_zone_nodes
+        Pore nodes that joined their nearest particle in a contact zone (``contact_gap``).
     """
 
     nx: int
@@ -114,6 +120,7 @@ class Lattice:
     particles: SampleParticles
     rho_m: float
     pore_fraction: float
+    n_contact_zone_nodes: int = 0
 
 
 def sample_particles(
@@ -196,10 +203,11 @@ def _nearest_surfaces(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Containing particle, and the two nearest surfaces, of every node.
 
-    Returns ``(inside, particle, d1, d2, pair)``: ``particle`` is the containing disk with
-    the nearest centre (-1 if none); ``d1 <= d2`` are the two smallest ``|x - c| - r`` and
-    ``pair`` their particles. Queries ``K_FIRST`` centres, then doubles ``k`` for the nodes
-    where a particle outside the queried set could still be nearer (exactness).
+    Returns ``(inside, particle, d1, d2, pair, nearest)``: ``particle`` is the containing
+    disk with the nearest centre (-1 if none); ``d1 <= d2`` are the two smallest
+    ``|x - c| - r``, ``pair`` their particles (sorted) and ``nearest`` the first. Queries
+    ``K_FIRST`` centres, then doubles ``k`` for the nodes where a particle outside the
+    queried set could still be nearer (exactness).
     """
     n = pos.shape[0]
     n_part = radius.shape[0]
@@ -210,6 +218,7 @@ def _nearest_surfaces(
     d1 = np.empty(n)
     d2 = np.empty(n)
     pair = np.empty((n, 2), dtype=np.int64)
+    nearest = np.empty(n, dtype=np.int64)
     todo = np.arange(n)
     k = min(K_FIRST, n_part)
     while todo.size:
@@ -230,11 +239,12 @@ def _nearest_surfaces(
         d2[sel] = s2[exact]
         p = idx[rows, two[exact, 0]]
         q = idx[rows, two[exact, 1]]
+        nearest[sel] = p
         pair[sel, 0] = np.minimum(p, q)
         pair[sel, 1] = np.maximum(p, q)
         todo = todo[~exact]
         k = min(2 * k, n_part)
-    return particle >= 0, particle, d1, d2, pair
+    return particle >= 0, particle, d1, d2, pair, nearest
 
 
 def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: LatticeParams) -> Lattice:
@@ -265,7 +275,11 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
     from scipy.spatial import cKDTree  # not at import: the CLI's start-up would pay it
 
     tree = cKDTree(particles.x)
-    inside, particle, d1, d2, pair = _nearest_surfaces(tree, particles.radius, pos)
+    inside, particle, d1, d2, pair, nearest = _nearest_surfaces(tree, particles.radius, pos)
+    # Contact zones: a pore node in a gap thinner than contact_gap joins its nearest grain.
+    zone = ~inside & (d1 + d2 < params.contact_gap)
+    inside |= zone
+    particle = np.where(zone, nearest, particle)
     candidates = np.flatnonzero(~inside)
     pore_fraction = candidates.size / n_nodes
     if params.rho_m == "max":
@@ -273,10 +287,12 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
     else:
         n_matrix = int(round(params.rho_m * n_nodes))
         if n_matrix > candidates.size:
+            zones = (f" outside the contact zones of contact_gap={params.contact_gap:g}"
+                     if params.contact_gap else "")  # fmt: skip
             raise ValueError(
-                f"rho_m: expected at most {pore_fraction:.6f} (the pore fraction of this "
-                f"sample at nodes_per_diameter={params.nodes_per_diameter}; use 'max' to "
-                f"fill every pore), got {params.rho_m}"
+                f"rho_m: expected at most {pore_fraction:.6f} (the pore fraction{zones} of "
+                f"this sample at nodes_per_diameter={params.nodes_per_diameter}; use 'max' "
+                f"to fill every pore), got {params.rho_m}"
             )
     order = np.lexsort((candidates, d1[candidates], d2[candidates]))
     matrix = candidates[order[:n_matrix]]
@@ -309,6 +325,7 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
         particles=particles,
         rho_m=n_matrix / n_nodes,
         pore_fraction=pore_fraction,
+        n_contact_zone_nodes=int(zone.sum()),
     )
 
 
@@ -404,6 +421,8 @@ def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
             "nodes_per_diameter": params.nodes_per_diameter,
             "rho_m": lattice.rho_m,
             "rho_m_requested": str(params.rho_m),
+            "contact_gap": float(params.contact_gap),
+            "n_contact_zone_nodes": int(lattice.n_contact_zone_nodes),
             "pore_fraction": lattice.pore_fraction,
             "width": lattice.width,
             "height": lattice.height,
@@ -456,4 +475,5 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
         particles=particles,
         rho_m=float(ds.attrs["rho_m"]),
         pore_fraction=float(ds.attrs.get("pore_fraction", np.nan)),
+        n_contact_zone_nodes=int(ds.attrs.get("n_contact_zone_nodes", 0)),
     )

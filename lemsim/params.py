@@ -182,12 +182,21 @@ class LatticeParams:
         in mean diameters, at most the box; None for the whole box.
     height
         Height H of the sample rectangle; None for the whole box.
+    contact_gap
+        Contact zones, in mean diameters, >= 0: a pore node whose gap between its two
+        nearest particle surfaces (``d1 + d2``) is below this joins its nearest particle,
+        so that two grains closer than it meet in a contact zone of a width set by the gap
+        (``pp`` bonds there: compression only under the unilateral contact law), and the
+        matrix fills only the gaps from it up (``rho_m`` stays exact). 0 is the paper's
+        model, whose tension modulus grows without limit as the lattice is refined
+        (docs/model.md, "Contact zones").
     """
 
     nodes_per_diameter: int = 20
     rho_m: float | str = 0.01
     width: float | None = None
     height: float | None = None
+    contact_gap: float = 0.0
 
     def __post_init__(self) -> None:
         _require(
@@ -212,6 +221,12 @@ class LatticeParams:
                 "a positive number or None (the whole box)",
                 value,
             )
+        _require(
+            _is_real(self.contact_gap) and 0.0 <= self.contact_gap < 1.0,
+            "contact_gap",
+            "a number >= 0 and < 1 (mean diameters)",
+            self.contact_gap,
+        )
 
 
 @dataclass(frozen=True)

@@ -116,6 +116,10 @@ def compare_forces(
         attrs={"units": "1", "long_name": "beta of P(f) ~ exp(-beta f/<f>) on [1, 3] <f>, "
                "pairs in compression normalized by their mean"},
     )  # fmt: skip
+    data["tension_fraction"] = xr.DataArray(
+        [float(np.mean(lattice_fn[il] < 0)), float(np.mean(dem_fn[idm] < 0))], dims="method",
+        attrs={"units": "1", "long_name": "fraction of the shared pairs in tension (f_n < 0)"},
+    )  # fmt: skip
     data["tail_r2"] = xr.DataArray(
         [b[1] for b in betas], dims="method",
         attrs={"units": "1", "long_name": "r^2 of the exponential tail fit"},

@@ -23,18 +23,29 @@ def snakemake(workdir, *args, timeout=None, env=None):
     )
 
 
-def result_files(workdir):
+#: What the resolution-convergence study writes under results/ (target ``convergence``).
+CONVERGENCE_PARTS = ("convergence", "convergence.nc")
+
+
+def result_files(workdir, convergence=True):
     """The pipeline's outputs under ``workdir/results``, relative paths, sorted.
 
     ``results/benchmarks`` (each job's wall time and memory) is left out: it is a
-    measurement, not a result.
+    measurement, not a result. ``convergence=False`` leaves out the convergence study's
+    outputs too (what the target ``paper`` makes).
     """
     base = Path(workdir) / "results"
-    return sorted(
-        p.relative_to(workdir)
-        for p in base.rglob("*")
-        if p.is_file() and "benchmarks" not in p.relative_to(base).parts[:1]
-    )
+    files = []
+    for p in base.rglob("*"):
+        parts = p.relative_to(base).parts
+        if not p.is_file() or parts[0] == "benchmarks":
+            continue
+        if not convergence and (
+            parts[0] in CONVERGENCE_PARTS or parts[:2] == ("figures", "convergence")
+        ):
+            continue
+        files.append(p.relative_to(workdir))
+    return sorted(files)
 
 
 def unavailable(reason):

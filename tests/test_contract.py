@@ -27,6 +27,7 @@ SOURCES = {
     "study": "study.nc",
     "comparison": "dem/n500_s1/nd8_rho_m0.05/tension_kp25_comparison.nc",
     "fracture_study": "fracture_study.nc",
+    "convergence": "convergence.nc",
 }
 DEM_RUN = "runs/n500_s1/nd8_rho_m0.05/tension_kp25.nc"
 
@@ -44,6 +45,15 @@ def command(kind, path, results, out):
         "study": ["figure", "fig4", path, "--out", out + ".png"],
         "comparison": ["figure", "forces", path, "--out", out + ".png"],
         "fracture_study": ["figure", "strength", path, "--out", out + ".png"],
+        "convergence": [
+            "figure",
+            "convergence",
+            path,
+            "--observable",
+            "effective_modulus",
+            "--out",
+            out + ".png",
+        ],
     }[kind]
 
 
@@ -330,6 +340,14 @@ def _others():
     def comparison_method(ds):
         return ds.assign_coords(method=["dem", "lattice"]), "'method'"
 
+    def ladder_order(ds):
+        return ds.assign_coords(nodes_per_diameter=ds["nodes_per_diameter"].values[::-1]), (
+            "'nodes_per_diameter'"
+        )
+
+    def ladder_gap(ds):
+        return ds.assign_coords(contact_gap=-1.0 - ds["contact_gap"].values), "'contact_gap'"
+
     def comparison_pairs(ds):
         ds.attrs["n_shared_pairs"] = 0
         return "'n_shared_pairs'"
@@ -352,6 +370,7 @@ def _others():
         ("fracture_study", "fracture study", study_loading),
         ("comparison", "comparison", comparison_method),
         ("comparison", "comparison", comparison_pairs),
+        ("convergence", "ladder", ladder_order), ("convergence", "ladder", ladder_gap),
     ]  # fmt: skip
 
 

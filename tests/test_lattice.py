@@ -71,6 +71,45 @@ def test_matrix_takes_the_smallest_d2(packing):
     assert lat.node_d2[m].max() <= lat.node_d2[v].min()
 
 
+@pytest.mark.parametrize("rho_m", [0.05, "max"])
+def test_contact_zones_join_the_nearest_grain_and_keep_rho_m_exact(packing, rho_m):
+    g = 0.05
+    lat = lattice_of(packing, nodes_per_diameter=24, rho_m=rho_m, contact_gap=g)
+    surf, dist = brute_surfaces(lat, np.arange(lat.node_x.size))
+    two = np.sort(surf, axis=1)[:, :2]
+    inside = (surf < 0).any(axis=1)
+    zone = ~inside & (two.sum(axis=1) < g)
+    assert zone.sum() > 50 and lat.n_contact_zone_nodes == zone.sum()
+    # Contact-zone nodes are particle nodes of their nearest surface's particle.
+    np.testing.assert_array_equal(lat.node_phase == PARTICLE, inside | zone)
+    np.testing.assert_array_equal(lat.node_particle[zone], np.argmin(surf[zone], axis=1))
+    masked = np.where(surf < 0, dist, np.inf)
+    np.testing.assert_array_equal(lat.node_particle[inside], np.argmin(masked[inside], axis=1))
+    n = lat.node_x.size
+    m, v = lat.node_phase == MATRIX, lat.node_phase == VOID
+    assert lat.pore_fraction == pytest.approx(np.mean(~inside & ~zone), abs=1e-15)
+    if rho_m == "max":
+        np.testing.assert_array_equal(m, ~inside & ~zone)
+    else:
+        assert int(m.sum()) == round(rho_m * n)
+        assert lat.node_d2[m].max() <= lat.node_d2[v].min()  # still the smallest d2 first
+    # Grains closer than g touch: more contact bonds than the disks' overlaps make.
+    plain = lattice_of(packing, nodes_per_diameter=24, rho_m=rho_m)
+    assert (lat.bond_class == BOND_PP).sum() > (plain.bond_class == BOND_PP).sum()
+    # With contact_gap 0 the lattice is the paper's, node for node.
+    zero = lattice_of(packing, nodes_per_diameter=24, rho_m=rho_m, contact_gap=0.0)
+    np.testing.assert_array_equal(zero.node_phase, plain.node_phase)
+    assert zero.n_contact_zone_nodes == 0
+
+
+def test_contact_gap_too_large_for_rho_m_is_refused_by_name(packing):
+    with pytest.raises(ValueError, match=r"rho_m: expected at most .* contact_gap=0.3"):
+        lattice_of(packing, nodes_per_diameter=12, rho_m=0.1, contact_gap=0.3)
+    for bad in (-0.01, 1.0, float("nan"), "thin"):
+        with pytest.raises(ValueError, match="contact_gap"):
+            LatticeParams(contact_gap=bad)
+
+
 def test_bonds_are_unique_neighbour_pairs_with_consistent_classes(packing):
     lat = lattice_of(packing, nodes_per_diameter=12, rho_m=0.08)
     bi, bj = lat.bond_i, lat.bond_j

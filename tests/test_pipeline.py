@@ -9,7 +9,7 @@ import xarray as xr
 import yaml
 from snakerun import ENV, ROOT, SNAKEMAKE, snakemake
 
-from lemsim.params import DemParams, FractureParams, PackingParams, SolveParams
+from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 
 
 def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(ci_grid):
@@ -159,7 +159,9 @@ def test_full_grid_plans(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
     samples = cfg["packing"]["samples"]
-    n_pack = len({(s["n_particles"], seed) for s in samples.values() for seed in s["seeds"]})
+    conv_samples = [cfg["convergence"][part] for part in ("stress", "fracture", "dem")]
+    n_pack = len({(s["n_particles"], seed) for s in [*samples.values(), *conv_samples]
+                  for seed in s["seeds"]})  # fmt: skip
     n_lat = sum(
         len(s["seeds"]) * len(cfg["lattice"][study]["rho_m"]) for study, s in samples.items()
     )
@@ -190,6 +192,49 @@ def test_full_grid_plans(tmp_path):
     assert f"summarize {n_stress}" in out and "aggregate 1" in out and "figure 6" in out
     assert f"fracture {n_frac}" in out and f"crack_figure {n_frac}" in out
     assert "fracture_summary 1" in out and "strength_figure 1" in out
+    conv = cfg["convergence"]
+    gaps = len(conv["contact_gap"])
+    counts = {}
+    for part in ("stress", "fracture", "dem"):
+        g = conv[part]
+        kps = g["kp_over_km"] if isinstance(g["kp_over_km"], list) else [g["kp_over_km"]]
+        counts[part] = (gaps * len(g["seeds"]) * len(g["nodes_per_diameter"]) * len(g["rho_m"])
+                        * len(g.get("loadings", conv["loadings"])))  # fmt: skip
+        counts[part + "_runs"] = counts[part] * len(kps) * len(g.get("tension_pm", [0]))
+    assert f"convergence_summarize {counts['stress_runs']}" in out
+    assert f"convergence_solve {counts['stress_runs'] + counts['dem_runs']}" in out
+    assert f"convergence_fracture {counts['fracture_runs']}" in out
+    assert f"convergence_dem {counts['dem']}" in out
+    assert f"convergence_compare_forces {counts['dem_runs']}" in out
+    assert "convergence_table 1" in out and "convergence_figure 12" in out
+
+
+def test_ci_grid_runs_the_convergence_ladder(ci_grid):
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())["convergence"]
+    with xr.open_dataset(ci_grid / "results/convergence.nc") as ds:
+        assert ds.attrs["lemsim_kind"] == "convergence"
+        ladder = sorted({nd for part in ("stress", "fracture", "dem")
+                         for nd in cfg[part]["nodes_per_diameter"]})  # fmt: skip
+        assert ds["nodes_per_diameter"].values.tolist() == ladder
+        assert ds["contact_gap"].values.tolist() == cfg["contact_gap"]
+        e = ds["effective_modulus"].sel(nodes_per_diameter=cfg["stress"]["nodes_per_diameter"])
+        assert np.isfinite(e).all()
+        # Tension positive and compression negative moduli are both F_top / (W eps) > 0.
+        assert (e > 0).all()
+        assert np.isfinite(ds["fracture_peak_stress"]).any()
+        assert np.isfinite(ds["dem_ks_f_n"]).any()
+        change = ds["effective_modulus_last_change"]
+        assert np.isfinite(change.sel(loading="tension")).all()
+    stress = cfg["stress"]
+    for gap in cfg["contact_gap"]:
+        for nd in stress["nodes_per_diameter"]:
+            name = (f"results/convergence/g{gap:g}/lattices/n{stress['n_particles']}_"
+                    f"s{stress['seeds'][0]}/nd{nd}_rho_m{stress['rho_m'][0]:g}.nc")  # fmt: skip
+            with xr.open_dataset(ci_grid / name) as lat:
+                assert lat.attrs["contact_gap"] == gap
+                assert abs(lat.attrs["rho_m"] - stress["rho_m"][0]) <= 1.0 / lat.sizes["node"]
+    for obs in ("effective_modulus", "sigma_yy_tail", "fracture_peak_stress", "dem_ks_f_n"):
+        assert (ci_grid / f"results/figures/convergence/{obs}.png").stat().st_size > 0
 
 
 def test_lint_is_clean(tmp_path):
@@ -240,6 +285,58 @@ def test_lint_is_clean(tmp_path):
         ({"fracture": {"loadings": ["shear"]}}, "loadings"),
         ({"fracture": {"tension_mm": 1e-3}}, "tension_mm"),
         ({"fracture": {"refactor_period": 0}}, "refactor_period"),
+        ({"lattice": {"contact_gap": -0.1}}, "contact_gap"),
+        (
+            {
+                "convergence": {
+                    "contact_gap": [0.0],
+                    "loadings": ["tension"],
+                    "stress": {
+                        "n_particles": 50,
+                        "seeds": [1],
+                        "nodes_per_diameter": [10],
+                        "rho_m": [0.05],
+                        "kp_over_km": [25],
+                    },
+                }
+            },
+            "nodes_per_diameter",
+        ),
+        (
+            {
+                "convergence": {
+                    "contact_gap": [0.0],
+                    "loadings": ["tension"],
+                    "stress": {
+                        "n_particles": 50,
+                        "seeds": [1],
+                        "nodes_per_diameter": [10, 20],
+                        "rho_m": [0.05],
+                        "kp_over_km": ["stiff"],
+                    },
+                }
+            },
+            "kp_over_km",
+        ),
+        ({"convergence": {"contact_gap": [1.5], "loadings": ["tension"]}}, "contact_gap"),
+        (
+            {
+                "convergence": {
+                    "contact_gap": [0.0],
+                    "loadings": ["tension"],
+                    "fracture": {
+                        "n_particles": 50,
+                        "seeds": [1],
+                        "nodes_per_diameter": [10, 20],
+                        "rho_m": [0.05],
+                        "kp_over_km": 25,
+                        "tension_pm": [1e-3],
+                        "loadings": ["shear"],
+                    },
+                }
+            },
+            "loadings",
+        ),
     ],
 )
 def test_bad_config_stops_before_any_job(tmp_path, config, key):
@@ -255,6 +352,7 @@ def test_bad_config_stops_before_any_job(tmp_path, config, key):
     ("section", "cls", "grid_keys"),
     [
         ("packing", PackingParams, {"samples"}),
+        ("lattice", LatticeParams, {"stress", "dem", "fracture"}),
         ("solve", SolveParams, {"loadings", "stress", "dem"}),
         ("dem", DemParams, set()),
         ("fracture", FractureParams, {"loadings", "kp_over_km", "tension_pm"}),

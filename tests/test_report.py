@@ -14,6 +14,10 @@ FLAGS = [
 #: (category, subcategory) -> {file listed: the caption's first words}.
 EXPECTED = {
     ("Figures", None): {f"results/figures/fig{k}.png": f"Fig. {k}." for k in range(1, 7)},
+    ("Convergence", None): {
+        "results/figures/convergence/effective_modulus.png": "Resolution convergence of",
+        "results/figures/convergence/dem_ks_f_n.png": "Resolution convergence of",
+    },
     ("Fracture", "Strength"): {"results/figures/strength.png": "Strength."},
     ("Fracture", "Response curves"): {"results/figures/response.png": "Response curves."},
     ("Fracture", "Crack maps"): {

@@ -1,6 +1,7 @@
 """Grid, paths and config checks shared by the rules."""
 
 import dataclasses
+import itertools
 
 from snakemake.exceptions import WorkflowError
 
@@ -254,6 +255,96 @@ def sigma_bins_option(wildcards):
     return "{lo} {hi} {count}".format(**config["study"]["sigma_yy_bins"])
 
 
+def convergence_files(kind):
+    """The convergence study's inputs of results/convergence.nc: run summaries ("stress"),
+    fracture runs ("fracture") or force comparisons ("dem"), every contact_gap x resolution."""
+    conv = config.get("convergence")
+    if not conv or kind not in conv:
+        return []
+    part = conv[kind]
+    grid = dict(
+        gap=[fmt(g) for g in conv["contact_gap"]],
+        n=part["n_particles"],
+        seed=part["seeds"],
+        nd=part["nodes_per_diameter"],
+        rho=[fmt(r) for r in part["rho_m"]],
+        loading=part.get("loadings", conv["loadings"]),
+    )
+    if kind == "fracture":
+        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc",
+                             kp=fmt(part["kp_over_km"]), pm=[fmt(p) for p in part["tension_pm"]],
+                             **grid))  # fmt: skip
+    kps = [fmt(k) for k in part["kp_over_km"]]
+    if kind == "dem":
+        return sorted(expand("results/convergence/g{gap}/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc",
+                             kp=kps, **grid))  # fmt: skip
+    return sorted(expand("results/convergence/g{gap}/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc",
+                         kp=kps, **grid))  # fmt: skip
+
+
+#: The observables of results/convergence.nc drawn as figures, per part of the study.
+CONVERGENCE_OBSERVABLES = {
+    "stress": ("effective_modulus", "sigma_yy_width", "sigma_yy_tail"),
+    "fracture": ("fracture_peak_stress", "fracture_peak_strain", "fracture_n_events",
+                 "fracture_broken_fraction"),
+    "dem": ("dem_ks_f_n", "dem_ks_f_t", "dem_ks_f_t_over_f_n", "dem_tail_beta",
+            "dem_tension_fraction"),
+}
+
+
+def convergence_outputs():
+    """results/convergence.nc and its figures (nothing without a convergence section)."""
+    conv = config.get("convergence")
+    if not conv:
+        return []
+    names = [o for part, obs in CONVERGENCE_OBSERVABLES.items() if part in conv for o in obs]
+    return ["results/convergence.nc", *[f"results/figures/convergence/{o}.{e}" for o in names
+                                        for e in ("png", "pdf")]]  # fmt: skip
+
+
+def check_convergence():
+    """Stop before any job if the convergence section makes no valid parameter set."""
+    conv = config.get("convergence")
+    if not conv:
+        return
+    for part in ("stress", "fracture", "dem"):
+        if part not in conv:
+            continue
+        grid = conv[part]
+        for seed in grid["seeds"]:
+            try:
+                packing_params(grid["n_particles"], seed)
+            except ValueError as exc:
+                raise WorkflowError(f"config convergence.{part}: {exc}") from None
+        for nd, rho, gap in itertools.product(grid["nodes_per_diameter"], grid["rho_m"],
+                                              conv["contact_gap"]):  # fmt: skip
+            try:
+                LatticeParams(nodes_per_diameter=nd, rho_m=rho, contact_gap=float(gap))
+            except ValueError as exc:
+                raise WorkflowError(f"config convergence.{part}: {exc}") from None
+        if part == "fracture":
+            for pm in grid["tension_pm"]:
+                try:
+                    fracture_params(pm)
+                except ValueError as exc:
+                    raise WorkflowError(f"config convergence.fracture: {exc}") from None
+
+
+def paper_outputs():
+    """Every output of the paper's grid and the fracture study (all but the convergence)."""
+    return [
+        *packing_files(),
+        *lattice_files(),
+        *lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
+        *run_files(),
+        *dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
+        *dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
+        "results/study.nc",
+        *figure_files(),
+        *fracture_outputs(),
+    ]
+
+
 FIGS = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6")
 
 
@@ -263,3 +354,4 @@ def figure_files():
 
 
 check_config()
+check_convergence()

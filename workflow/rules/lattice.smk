@@ -12,6 +12,8 @@ rule discretize:
         seed=r"\d+",
         nd=r"\d+",
         rho=r"max|[0-9.e+-]+",
+    params:
+        contact_gap=config["lattice"].get("contact_gap", 0.0),
     threads: 2
     resources:
         mem_mb=4000,
@@ -22,7 +24,7 @@ rule discretize:
         "../envs/lemsim.yaml"
     shell:
         "lemsim discretize {input} --nodes-per-diameter {wildcards.nd}"
-        " --rho-m {wildcards.rho} --out {output} 2> {log}"
+        " --rho-m {wildcards.rho} --contact-gap {params.contact_gap} --out {output} 2> {log}"
 
 
 rule phases_figure:

@@ -79,6 +79,18 @@ properties:
         description: Lattices of the fracture packings.
         $ref: "#/$defs/lattice_set"
         default: {nodes_per_diameter: 10, rho_m: [0.05, 0.12, max]}
+      contact_gap:
+        description: >
+          Contact zones g in mean diameters: a pore node whose gap between the two nearest
+          grain surfaces is below g joins its nearest grain, so that grains closer than g
+          meet in a contact zone (pp bonds) of a resolution-independent width, and the
+          matrix fills only gaps from g up (rho_m stays exact). 0 is the paper's model,
+          whose tension modulus grows without limit under refinement (docs/model.md,
+          "Contact zones").
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.0
   solve:
     description: Elastic equilibrium of every lattice under uniaxial loading (MODEL.md §3-§6).
     type: object
@@ -287,7 +299,97 @@ properties:
           count: {type: integer, minimum: 2, description: number of bins}
         required: [lo, hi, count]
         default: {lo: -2.0, hi: 8.0, count: 100}
+  convergence:
+    description: >
+      The resolution-convergence study (snakemake convergence): the same samples at a ladder
+      of nodes per diameter, for each contact-zone gap of contact_gap, collected into
+      results/convergence.nc with figures of every observable against the resolution. Its
+      solves take the solve section's settings, its fracture runs the fracture section's
+      thresholds; it writes under results/convergence/g<contact_gap>/.
+    type: object
+    additionalProperties: false
+    required: [contact_gap, loadings]
+    properties:
+      contact_gap:
+        description: Contact-zone gaps to compare (lattice.contact_gap), one tree each.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: number, minimum: 0, exclusiveMaximum: 1}
+      loadings:
+        description: Loadings of the stress and DEM parts.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [tension, compression]}
+      stress:
+        description: Stress observables (modulus, sigma_yy width and tail) of run summaries.
+        allOf:
+          - $ref: "#/$defs/ladder_set"
+          - required: [kp_over_km]
+      dem:
+        description: Lattice-versus-DEM force comparison (KS distances, beta, pairs in tension).
+        allOf:
+          - $ref: "#/$defs/ladder_set"
+          - required: [kp_over_km]
+      fracture:
+        description: Fracture observables (peak stress and strain, events, broken fractions).
+        allOf:
+          - $ref: "#/$defs/ladder_set"
+          - required: [kp_over_km, tension_pm]
 $defs:
+  ladder_set:
+    type: object
+    additionalProperties: false
+    required: [n_particles, seeds, nodes_per_diameter, rho_m]
+    properties:
+      n_particles:
+        description: Number of disks in each packing.
+        type: integer
+        minimum: 2
+      seeds:
+        description: Random seeds, one packing each (error bars over them).
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
+      nodes_per_diameter:
+        description: The resolution ladder, at least 2 increasing values.
+        type: array
+        minItems: 2
+        uniqueItems: true
+        items: {type: integer, minimum: 2}
+      rho_m:
+        description: Matrix fractions (the same at every resolution); 'max' fills every pore.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          oneOf:
+            - type: number
+              minimum: 0
+            - const: max
+      kp_over_km:
+        description: k_p / k_m, a list for stress and dem, one number for fracture.
+        oneOf:
+          - type: number
+            exclusiveMinimum: 0
+          - type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: number, exclusiveMinimum: 0}
+      tension_pm:
+        description: Interface tensile thresholds of the fracture part (k_m a).
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: number, exclusiveMinimum: 0}
+      loadings:
+        description: Loadings of this part; the section's loadings when absent.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [tension, compression]}
   stiffness_set:
     type: object
     additionalProperties: false

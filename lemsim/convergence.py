@@ -1,0 +1,204 @@
+"""Resolution convergence: observables against the nodes per diameter (``convergence.nc``).
+
+The convergence study (config section ``convergence``) runs the same samples at a ladder of
+lattice resolutions n_d (spacing a = 1 / n_d) and, for each contact-zone variant
+``contact_gap``, collects three tables on a shared ``nodes_per_diameter`` dim:
+
+- **stress** (from run summaries): the effective modulus ``E_eff = F_top / (W eps)``, the
+  width (standard deviation) of ``sigma_yy / sigma_bar`` over the non-void nodes and its
+  tail (the fraction of non-void nodes above 3 ``sigma_bar``), on dims
+  ``(contact_gap, nodes_per_diameter, rho_m, kp_over_km, loading, seed)``;
+- **fracture** (from fracture runs): peak stress, strain at the peak, number of events and
+  broken fraction per bond class, on ``(contact_gap, nodes_per_diameter, rho_m, tension_pm,
+  loading, seed)`` with ``fracture_`` names;
+- **dem** (from lattice-versus-DEM comparisons): the Kolmogorov-Smirnov distances of f_n,
+  f_t and f_t/f_n, the exponential tail rate beta (``tail_beta``) of each method's f_n
+  pdf and its fraction of pairs in tension, on ``(contact_gap, nodes_per_diameter,
+  comparison_loading)`` with ``dem_`` names.
+
+For every series (every observable at fixed other coordinates, averaged over the seeds) it
+adds the relative change at the last refinement, ``(v_N - v_{N-1}) / |v_{N-1}|``, and,
+where the last three points are monotone with shrinking steps, the limit of the fit
+``v(a) = v_inf + C a^p`` through them (Richardson extrapolation; NaN otherwise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from lemsim import fracture as lfracture
+
+#: The stress observables: name -> (summary variable, node class, moment) or the scalar.
+STRESS = {
+    "effective_modulus": ("effective_modulus", None, None),
+    "sigma_yy_width": ("moment_sigma_yy", "all", "std"),
+    "sigma_yy_tail": ("moment_sigma_yy", "all", "fraction_above_3"),
+}
+FRACTURE = ("peak_stress", "peak_strain", "n_events", "broken_fraction")
+DEM = ("ks_f_n", "ks_f_t", "ks_f_t_over_f_n", "tail_beta", "tension_fraction")
+LADDER = "nodes_per_diameter"
+#: Units and long names of the observables (combining drops the entries' own).
+ATTRS = {
+    "effective_modulus": ("k_m d_mean-1", "effective modulus F_top / (W eps)"),
+    "sigma_yy_width": ("1", "standard deviation of sigma_yy / sigma_bar, non-void nodes"),
+    "sigma_yy_tail": ("1", "fraction of non-void nodes with sigma_yy above 3 sigma_bar"),
+    "fracture_peak_stress": ("k_m d_mean-1", "peak macroscopic stress"),
+    "fracture_peak_strain": ("1", "macroscopic strain at the peak stress"),
+    "fracture_n_events": ("1", "broken bonds"),
+    "fracture_broken_fraction": ("1", "broken fraction of each bond class"),
+    "dem_ks_f_n": ("1", "KS distance lattice-DEM, f_n / <f_n>"),
+    "dem_ks_f_t": ("1", "KS distance lattice-DEM, f_t / <f_n>"),
+    "dem_ks_f_t_over_f_n": ("1", "KS distance lattice-DEM, |f_t| / f_n"),
+    "dem_tail_beta": ("1", "beta of P(f_n) ~ exp(-beta f_n / <f_n>) on [1, 3]"),
+    "dem_tension_fraction": ("1", "fraction of the shared pairs in tension"),
+}
+#: The smallest convergence order whose extrapolation is reported: on three points a slower
+#: apparent order cannot be told from a divergence, and its limit lies far off.
+MIN_ORDER = 0.5
+
+
+def _resolution_dims(ds: xr.Dataset, attrs: dict, path: str) -> xr.Dataset:
+    for key in (LADDER, "contact_gap"):
+        if key not in attrs:
+            raise ValueError(f"{path}: lacks the attribute {key!r} (made by an older lemsim?)")
+    return ds.expand_dims(
+        {"contact_gap": [float(attrs["contact_gap"])], LADDER: [int(attrs[LADDER])]}
+    )
+
+
+def stress_entry(summary: xr.Dataset, path: str = "summary") -> xr.Dataset:
+    """The stress observables of one run summary, with ``contact_gap`` and ladder dims."""
+    out = {}
+    for name, (var, cls, moment) in STRESS.items():
+        v = summary[var]
+        if cls is not None:
+            v = v.sel(node_class=cls, moment=moment, drop=True)
+        out[name] = v
+    ds = xr.Dataset(out)
+    ds["effective_modulus"].attrs = {"units": "k_m d_mean-1", "long_name": "F_top / (W eps)"}
+    ds["sigma_yy_width"].attrs = {"units": "1", "long_name": "standard deviation of "
+                                  "sigma_yy / sigma_bar over the non-void nodes"}  # fmt: skip
+    ds["sigma_yy_tail"].attrs = {"units": "1", "long_name": "fraction of non-void nodes "
+                                 "with sigma_yy above 3 sigma_bar"}  # fmt: skip
+    return _resolution_dims(ds, summary.attrs, path)
+
+
+def fracture_entry(run: xr.Dataset, path: str = "fracture run") -> xr.Dataset:
+    """The fracture observables of one fracture run, ``fracture_`` names."""
+    s = lfracture.summarize(run, int(run.attrs["packing_seed"]), str(run.attrs["rho_m_requested"]))
+    s = s[list(FRACTURE)].rename({v: f"fracture_{v}" for v in FRACTURE})
+    return _resolution_dims(s, run.attrs, path)
+
+
+def dem_entry(comparison: xr.Dataset, path: str = "comparison") -> xr.Dataset:
+    """The force-comparison observables of one comparison, ``dem_`` names."""
+    ds = comparison[list(DEM)].rename({v: f"dem_{v}" for v in DEM})
+    ds = ds.expand_dims(comparison_loading=[str(comparison.attrs["loading"])])
+    return _resolution_dims(ds, comparison.attrs, path)
+
+
+def last_change(values: np.ndarray) -> float:
+    """Relative change at the last refinement, ``(v[-1] - v[-2]) / |v[-2]|`` (NaN if short)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 2 or v[-2] == 0.0:
+        return float("nan")
+    return float((v[-1] - v[-2]) / abs(v[-2]))
+
+
+def extrapolate(nodes_per_diameter: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    """Limit ``v_inf`` and order ``p`` of ``v = v_inf + C a^p`` through the last three points.
+
+    ``a = 1 / nodes_per_diameter``. Only where the three are monotone with a shrinking step
+    (``|v3 - v2| < |v2 - v1|`` on a ladder refined by a constant or growing ratio) and an
+    order ``p >= MIN_ORDER``; otherwise ``(nan, nan)``. ``p`` solves
+    ``(v1 - v2) / (v2 - v3) = (a1^p - a2^p) / (a2^p - a3^p)`` by bisection on (0, 20].
+    """
+    nd = np.asarray(nodes_per_diameter, dtype=float)
+    v = np.asarray(values, dtype=float)
+    ok = np.isfinite(v)
+    nd, v = nd[ok], v[ok]
+    if v.size < 3:
+        return float("nan"), float("nan")
+    a = 1.0 / nd[-3:]
+    v1, v2, v3 = v[-3:]
+    d12, d23 = v1 - v2, v2 - v3
+    if d12 == 0.0 or d23 == 0.0 or np.sign(d12) != np.sign(d23) or abs(d23) >= abs(d12):
+        return float("nan"), float("nan")
+    target = d12 / d23
+
+    def ratio(p: float) -> float:
+        return (a[0] ** p - a[1] ** p) / (a[1] ** p - a[2] ** p)
+
+    lo, hi = 1e-6, 20.0
+    if not ratio(lo) <= target <= ratio(hi):
+        return float("nan"), float("nan")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ratio(mid) < target else (lo, mid)
+    p = 0.5 * (lo + hi)
+    if p < MIN_ORDER:
+        return float("nan"), float("nan")
+    c = d23 / (a[1] ** p - a[2] ** p)
+    return float(v3 - c * a[2] ** p), float(p)
+
+
+def _series_stats(mean: xr.DataArray) -> tuple[xr.DataArray, xr.DataArray, xr.DataArray]:
+    nd = mean[LADDER].values
+    change = xr.apply_ufunc(last_change, mean, input_core_dims=[[LADDER]], vectorize=True)
+    limit, order = xr.apply_ufunc(
+        lambda v: extrapolate(nd, v), mean, input_core_dims=[[LADDER]], output_core_dims=[[], []],
+        vectorize=True,
+    )  # fmt: skip
+    return change, limit, order
+
+
+def assemble(
+    stress: list[xr.Dataset], fracture: list[xr.Dataset], dem: list[xr.Dataset]
+) -> xr.Dataset:
+    """``convergence.nc`` from the entries of the three ``*_entry`` functions.
+
+    The entries are combined by coordinates; each observable gets its seed mean and
+    standard deviation, last relative change and extrapolated limit (module docstring).
+    """
+    parts = []
+    for entries in (stress, fracture, dem):
+        if entries:
+            parts.append(xr.combine_by_coords(entries, combine_attrs="drop"))
+    if not parts:
+        raise ValueError("convergence: no run summaries, fracture runs or comparisons given")
+    ds = xr.merge(parts, combine_attrs="drop", join="outer")
+    for name, (units, long_name) in ATTRS.items():
+        if name in ds:
+            ds[name].attrs = {"units": units, "long_name": long_name}
+    ds = ds.sortby(LADDER)
+    if ds.sizes[LADDER] < 2:
+        raise ValueError(
+            f"convergence: expected at least 2 resolutions, got nodes_per_diameter "
+            f"{ds[LADDER].values.tolist()}"
+        )
+    for name in list(ds.data_vars):
+        v = ds[name]
+        mean = v.mean("seed") if "seed" in v.dims else v
+        change, limit, order = _series_stats(mean)
+        units = v.attrs.get("units", "1")
+        ds[f"{name}_seed_mean"] = mean.assign_attrs(units=units, long_name=f"{name}, seed mean")
+        if "seed" in v.dims:
+            std = v.std("seed", ddof=1 if v.sizes["seed"] > 1 else 0)
+            ds[f"{name}_seed_std"] = std.assign_attrs(
+                units=units, long_name=f"{name}, standard deviation over the seeds")  # fmt: skip
+        ds[f"{name}_last_change"] = change.assign_attrs(
+            units="1", long_name=f"relative change of the seed mean of {name} at the last "
+            "refinement")  # fmt: skip
+        ds[f"{name}_limit"] = limit.assign_attrs(
+            units=units, long_name=f"extrapolated a -> 0 limit of the seed mean of {name} "
+            "(NaN: not monotone with shrinking steps)")  # fmt: skip
+        ds[f"{name}_order"] = order.assign_attrs(
+            units="1", long_name=f"convergence order p of {name} (v_inf + C a^p)"
+        )
+    ds[LADDER].attrs.update(units="1", long_name="lattice nodes per mean diameter")
+    ds["contact_gap"].attrs.update(
+        units="d_mean", long_name="contact-zone gap (lattice.contact_gap)"
+    )
+    return ds
