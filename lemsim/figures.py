@@ -485,9 +485,8 @@ def _convergence_panel(ax: plt.Axes, conv: xr.Dataset, observable: str, sel: dic
         ok = np.isfinite(y)
         if not ok.any():
             continue
-        coords = (
-            dict(zip(dims, np.atleast_1d(mean["series"].values[k]), strict=True)) if dims else {}
-        )
+        key = mean["series"].values[k] if dims else ()
+        coords = dict(zip(dims, key if isinstance(key, tuple) else (key,), strict=True))
         dc = float(change.isel(series=k))
         label = _series_label(coords) + (f"  ({100 * dc:+.1f} %)" if np.isfinite(dc) else "")
         yerr = std.isel(series=k).transpose(ladder).values[ok] if std is not None else None
