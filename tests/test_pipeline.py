@@ -217,15 +217,22 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
                          for nd in cfg[part]["nodes_per_diameter"]})  # fmt: skip
         assert ds["nodes_per_diameter"].values.tolist() == ladder
         assert ds["contact_gap"].values.tolist() == cfg["contact_gap"]
-        e = ds["effective_modulus"].sel(nodes_per_diameter=cfg["stress"]["nodes_per_diameter"])
+        stress = cfg["stress"]
+        grid = {
+            "nodes_per_diameter": stress["nodes_per_diameter"],
+            "rho_m": [f"{r:g}" for r in stress["rho_m"]],
+            "kp_over_km": stress["kp_over_km"],
+        }
+        e = ds["effective_modulus"].sel(grid)
         assert np.isfinite(e).all()
         # Tension positive and compression negative moduli are both F_top / (W eps) > 0.
         assert (e > 0).all()
         assert np.isfinite(ds["fracture_peak_stress"]).any()
         assert np.isfinite(ds["dem_ks_f_n"]).any()
-        change = ds["effective_modulus_last_change"]
-        assert np.isfinite(change.sel(loading="tension")).all()
-    stress = cfg["stress"]
+        change = ds["effective_modulus_last_change"].sel(
+            {k: grid[k] for k in ("rho_m", "kp_over_km")}
+        )
+        assert np.isfinite(change).all()
     for gap in cfg["contact_gap"]:
         for nd in stress["nodes_per_diameter"]:
             name = (f"results/convergence/g{gap:g}/lattices/n{stress['n_particles']}_"

@@ -50,12 +50,13 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     first, second = tmp_path / "a", tmp_path / "b"
     first.mkdir()
     second.mkdir()
-    run = _snakemake(first, "-c2")
+    # The paper's grid (target paper): the convergence ladder runs the same commands again.
+    run = _snakemake(first, "-c2", "paper")
     log = run.communicate(timeout=600)[0]
     assert run.returncode == 0, log[-3000:]
 
     # In another directory, one core: kill the run once the first packing is written.
-    run = _snakemake(second, "-c1")
+    run = _snakemake(second, "-c1", "paper")
     deadline = time.monotonic() + 300
     packings = second / "results/packings"
     while not (packings.exists() and any(packings.glob("*.nc"))):
@@ -67,7 +68,7 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     assert 0 < len(partial) < len(_outputs(first))
     assert not [p for p in (second / "results").rglob("*") if p.name.startswith(".")]
 
-    resume = _snakemake(second, "-c1", "--rerun-incomplete")
+    resume = _snakemake(second, "-c1", "--rerun-incomplete", "paper")
     log = resume.communicate(timeout=600)[0]
     assert resume.returncode == 0, log[-3000:]
     a, b = _outputs(first), _outputs(second)
