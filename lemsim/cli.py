@@ -288,6 +288,15 @@ def _cmd_dem(args: argparse.Namespace) -> None:
              result.ratio, time.perf_counter() - start)  # fmt: skip
 
 
+def _resolution(run: xr.Dataset) -> dict:
+    """The run's resolution and contact-zone gap, which lemsim convergence reads back.
+
+    Files made before contact_gap existed are of the paper's model: 0.
+    """
+    return {"nodes_per_diameter": int(run.attrs.get("nodes_per_diameter", -1)),
+            "contact_gap": float(run.attrs.get("contact_gap", 0.0))}  # fmt: skip
+
+
 def _cmd_compare(args: argparse.Namespace) -> None:
     from lemsim import stats
 
@@ -309,8 +318,7 @@ def _cmd_compare(args: argparse.Namespace) -> None:
         loading=run.attrs["loading"],
         kp_over_km=run.attrs["kp_over_km"],
         rho_m=run.attrs["rho_m"],
-        nodes_per_diameter=int(run.attrs.get("nodes_per_diameter", -1)),
-        contact_gap=float(run.attrs.get("contact_gap", 0.0)),
+        **_resolution(run),
         run_file=Path(args.run).name,
         run_sha256=lio.sha256(args.run),
         **lio.input_attrs(args.dem),
@@ -333,13 +341,7 @@ def _cmd_summarize(args: argparse.Namespace) -> None:
             raise lio.InputFileError(f"{args.run}: run file lacks the attribute {key!r}")
     ds = study.summarize(run, int(run.attrs["packing_seed"]), str(run.attrs["rho_m_requested"]),
                          edges)  # fmt: skip
-    ds.attrs.update(
-        nodes_per_diameter=int(run.attrs.get("nodes_per_diameter", -1)),
-        contact_gap=float(
-            run.attrs.get("contact_gap", 0.0)
-        ),  # files before contact_gap: the paper's model
-        **lio.input_attrs(args.run),
-    )
+    ds.attrs.update(**_resolution(run), **lio.input_attrs(args.run))
     lio.write_output(ds, out, kind="summary", title="Summary of one lattice run",
                      command="summarize")  # fmt: skip
 

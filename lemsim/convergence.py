@@ -37,8 +37,14 @@ STRESS = {
 }
 FRACTURE = ("peak_stress", "peak_strain", "n_events", "broken_fraction")
 DEM = ("ks_f_n", "ks_f_t", "ks_f_t_over_f_n", "tail_beta", "tension_fraction")
+#: The observables of ``convergence.nc`` per part of the study, as named there.
+OBSERVABLES = {
+    "stress": tuple(STRESS),
+    "fracture": tuple(f"fracture_{v}" for v in FRACTURE),
+    "dem": tuple(f"dem_{v}" for v in DEM),
+}
 LADDER = "nodes_per_diameter"
-#: Units and long names of the observables (combining drops the entries' own).
+#: Units and long names of the observables, set once they are combined.
 ATTRS = {
     "effective_modulus": ("k_m d_mean-1", "effective modulus F_top / (W eps)"),
     "sigma_yy_width": ("1", "standard deviation of sigma_yy / sigma_bar, non-void nodes"),
@@ -75,13 +81,7 @@ def stress_entry(summary: xr.Dataset, path: str = "summary") -> xr.Dataset:
         if cls is not None:
             v = v.sel(node_class=cls, moment=moment, drop=True)
         out[name] = v
-    ds = xr.Dataset(out)
-    ds["effective_modulus"].attrs = {"units": "k_m d_mean-1", "long_name": "F_top / (W eps)"}
-    ds["sigma_yy_width"].attrs = {"units": "1", "long_name": "standard deviation of "
-                                  "sigma_yy / sigma_bar over the non-void nodes"}  # fmt: skip
-    ds["sigma_yy_tail"].attrs = {"units": "1", "long_name": "fraction of non-void nodes "
-                                 "with sigma_yy above 3 sigma_bar"}  # fmt: skip
-    return _resolution_dims(ds, summary.attrs, path)
+    return _resolution_dims(xr.Dataset(out), summary.attrs, path)
 
 
 def fracture_entry(run: xr.Dataset, path: str = "fracture run") -> xr.Dataset:

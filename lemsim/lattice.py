@@ -200,7 +200,7 @@ def lattice_bonds(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _nearest_surfaces(
     tree: cKDTree, radius: np.ndarray, pos: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Containing particle, and the two nearest surfaces, of every node.
 
     Returns ``(inside, particle, d1, d2, pair, nearest)``: ``particle`` is the containing

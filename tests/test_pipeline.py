@@ -1,5 +1,7 @@
 """The Snakemake workflow on the reduced grid, run from a clean directory."""
 
+import ast
+import re
 import shutil
 import subprocess
 
@@ -9,6 +11,7 @@ import xarray as xr
 import yaml
 from snakerun import ENV, ROOT, SNAKEMAKE, snakemake
 
+from lemsim.convergence import OBSERVABLES
 from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
 
 
@@ -207,6 +210,12 @@ def test_full_grid_plans(tmp_path):
     assert f"convergence_dem {counts['dem']}" in out
     assert f"convergence_compare_forces {counts['dem_runs']}" in out
     assert "convergence_table 1" in out and "convergence_figure 12" in out
+    listed = re.search(
+        r"CONVERGENCE_OBSERVABLES = (\{.*?\n\})",
+        (ROOT / "workflow/rules/common.smk").read_text(),
+        flags=re.S,
+    ).group(1)
+    assert ast.literal_eval(listed) == OBSERVABLES  # the workflow's copy of the names
 
 
 def test_ci_grid_runs_the_convergence_ladder(ci_grid):

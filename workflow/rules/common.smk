@@ -270,11 +270,11 @@ def convergence_files(kind):
         rho=[fmt(r) for r in part["rho_m"]],
         loading=part.get("loadings", conv["loadings"]),
     )
+    kps = part["kp_over_km"] if isinstance(part["kp_over_km"], list) else [part["kp_over_km"]]
+    kps = [fmt(k) for k in kps]
     if kind == "fracture":
         return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc",
-                             kp=fmt(part["kp_over_km"]), pm=[fmt(p) for p in part["tension_pm"]],
-                             **grid))  # fmt: skip
-    kps = [fmt(k) for k in part["kp_over_km"]]
+                             kp=kps, pm=[fmt(p) for p in part["tension_pm"]], **grid))  # fmt: skip
     if kind == "dem":
         return sorted(expand("results/convergence/g{gap}/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc",
                              kp=kps, **grid))  # fmt: skip
@@ -282,7 +282,8 @@ def convergence_files(kind):
                          kp=kps, **grid))  # fmt: skip
 
 
-#: The observables of results/convergence.nc drawn as figures, per part of the study.
+#: lemsim.convergence.OBSERVABLES, the figures drawn per part of the study; a copy, checked
+#: by tests/test_pipeline.py, since importing it (xarray) adds 0.5 s to every plan.
 CONVERGENCE_OBSERVABLES = {
     "stress": ("effective_modulus", "sigma_yy_width", "sigma_yy_tail"),
     "fracture": ("fracture_peak_stress", "fracture_peak_strain", "fracture_n_events",
