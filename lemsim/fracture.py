@@ -7,7 +7,10 @@ strain ``params.strain``. Each event therefore:
 
 1. takes the equilibrium at unit strain with the current bonds (contacts unilateral),
 2. finds the smallest ``lambda`` at which one bond reaches its threshold (tension or
-   compression, per class), records ``(lambda strain, lambda sigma)`` on the response curve,
+   compression, per class) with its own force or, with a ``critical_distance``, the force
+   averaged over that distance (:mod:`lemsim.averaging`: linear in the forces, so still
+   ``lambda`` times the unit strain's), records ``(lambda strain, lambda sigma)`` on the
+   response curve,
 3. breaks that bond for good and restores the equilibrium (contacts may open or close).
 
 The run stops when the stress at the next event falls below ``stop_fraction`` of the peak
@@ -26,6 +29,10 @@ pattern never changes). The regularization ``eps`` of :mod:`lemsim.solver` is pr
 too: each Newton step is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the
 breaks stay put and the converged forces carry no bias; the out-of-balance force is checked
 after every event against ``params.tolerance`` and one more step is taken where it is above.
+
+Phases: :func:`_set_up` (intact solve, factorization, the fixed :class:`_Setup`),
+:func:`_next_break` (the criterion), :func:`_break` and :func:`_settle` (the equilibrium
+after a change), :func:`_result`; :func:`fracture` runs the loop and its stopping rules.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import xarray as xr
 
+from lemsim.averaging import averaged, averaging_weights
 from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
 from lemsim.linear import EXACT_ORDER, Factorization, SolverError
 from lemsim.params import FractureParams, SolveParams
@@ -86,7 +94,8 @@ class FractureResult:
     bond, bond_class, compressive
         The broken bond, its class, and whether it broke in compression.
     force
-        Its force at the break (the threshold, signed).
+        Its force at the break as the criterion sees it (signed): its own force, or with a
+        ``critical_distance`` the average of :mod:`lemsim.averaging`; the threshold.
     contacts_changed, newton_iterations, residual
         Contacts opened or closed, Newton steps and the relative out-of-balance force of
         the equilibrium after the break.
@@ -241,6 +250,259 @@ class LowRankSolver:
         return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
 
 
+@dataclass(frozen=True)
+class _Setup:
+    """What a fracture run holds fixed.
+
+    Attributes
+    ----------
+    system
+        The intact lattice's linear system (elongation operator ``B``, free dofs, platens).
+    params, what
+        The solve parameters (exact backend) and the run's name in messages.
+    k, unilateral, contacts
+        Bond stiffnesses; which bonds are unilateral contacts, and their indices.
+    eps, band, damped
+        Proximal regularization, contact hysteresis band (length), Armijo line search.
+    f_t, f_c
+        Tensile and compressive thresholds per bond (forces, magnitudes).
+    weights
+        :func:`lemsim.averaging.averaging_weights`, or None for the local criterion.
+    floor
+        Lower bound of the residual's scale (a fraction of the intact reactions).
+    """
+
+    system: LatticeSystem
+    params: SolveParams
+    what: str
+    k: np.ndarray
+    unilateral: np.ndarray
+    contacts: np.ndarray
+    eps: float
+    band: float
+    damped: bool
+    f_t: np.ndarray
+    f_c: np.ndarray
+    weights: sp.csr_matrix | None
+    floor: float
+
+
+@dataclass(frozen=True)
+class _State:
+    """An equilibrium between events (forces at the unit strain).
+
+    ``u`` displacements (flat), ``d = B u`` elongations, ``full = B^T (keff d)`` nodal
+    forces and ``res`` their relative out-of-balance on the free dofs; ``closed`` the closed
+    contacts, ``keff`` the bond stiffnesses in use (0 for broken bonds and open contacts),
+    ``broken`` the broken bonds.
+    """
+
+    u: np.ndarray
+    d: np.ndarray
+    full: np.ndarray
+    res: float
+    closed: np.ndarray
+    keff: np.ndarray
+    broken: np.ndarray
+
+
+def _set_up(
+    lattice: Lattice, params: SolveParams, fparams: FractureParams, name: str
+) -> tuple[_Setup, Solution, LowRankSolver, _State]:
+    """Solve the intact sample and factorize its matrix: the run's fixed part and start."""
+    if params.solver == "amg":
+        raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
+                         "pardiso, cholmod or superlu), got 'amg'")  # fmt: skip
+    backend = params.solver if params.solver in EXACT_ORDER else "direct"
+    params = replace(params, solver=backend)
+    sign = 1.0 if params.loading == "tension" else -1.0
+    cls = lattice.bond_class
+    k = params.class_stiffness()[cls]
+    system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
+    intact = solve(lattice, params, name=name, system=system)
+    unilateral = (cls == BOND_PP) & (params.contact_law == "unilateral")
+    t_cls, c_cls = fparams.thresholds()
+    unit = params.k_m * lattice.spacing
+    weights = (averaging_weights(lattice, fparams.critical_distance)
+               if fparams.critical_distance > lattice.spacing else None)  # fmt: skip
+    # Residuals are relative to the platen reactions, floored at a fraction of the intact
+    # sample's: a sample that has (nearly) come apart has next to nothing left to balance,
+    # and its fragments' round-off would otherwise never meet a relative tolerance.
+    floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[system.constrained]))
+    setup = _Setup(
+        system=system,
+        params=params,
+        what=f"{name} ({params.loading}, fracture)",
+        k=k,
+        unilateral=unilateral,
+        contacts=np.flatnonzero(unilateral),
+        eps=params.regularization * float(k.min()),
+        band=HYSTERESIS * params.strain * lattice.spacing,
+        damped=params.line_search == "armijo",
+        f_t=t_cls[cls] * unit,
+        f_c=c_cls[cls] * unit,
+        weights=weights,
+        floor=floor,
+    )
+    closed = unilateral & intact.bond_active
+    keff = np.where(unilateral & ~closed, 0.0, k)
+    free = system.free
+    lowrank = LowRankSolver(Factorization(system.pattern, backend),
+                            (system.B @ sp.diags(free.astype(float))).tocsr(),
+                            fparams.refactor_period)  # fmt: skip
+    lowrank.reset(system.values(keff, setup.eps))
+    u = intact.u.ravel().copy()
+    d = system.B @ u
+    full = system.BT @ (keff * d)
+    state = _State(u=u, d=d, full=full, res=_out_of_balance(setup, full)[1], closed=closed,
+                   keff=keff, broken=np.zeros(k.size, dtype=bool))  # fmt: skip
+    state, _, _ = _settle(setup, lowrank, state, np.zeros(0, dtype=np.int64), np.zeros(0), 0)
+    return setup, intact, lowrank, state
+
+
+def _out_of_balance(setup: _Setup, full: np.ndarray) -> tuple[np.ndarray, float]:
+    """The force on the free dofs of the nodal forces ``full``, and its relative norm."""
+    free, cons = setup.system.free, setup.system.constrained
+    g = np.where(free, full, 0.0)
+    scale = max(float(np.linalg.norm(full[cons])), setup.floor, 1e-300)
+    return g, float(np.linalg.norm(g)) / scale
+
+
+def _settle(
+    setup: _Setup,
+    lowrank: LowRankSolver,
+    state: _State,
+    bonds: np.ndarray,
+    dk: np.ndarray,
+    event: int,
+) -> tuple[_State, int, int]:
+    """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``.
+
+    ``state`` holds the elongations, nodal forces and residual from before the changes (its
+    ``keff`` already has them). Contacts open and close as Newton's method goes; each change
+    joins the low-rank update. Returns the new state, the Newton steps and the contacts
+    changed; ``event`` names the equilibrium in error messages.
+    """
+    params, B, BT = setup.params, setup.system.B, setup.system.BT
+    k, keff, broken = setup.k, state.keff, state.broken
+    u, d, full, res = state.u, state.d, state.full, state.res
+    changed = 0
+    alive = np.where(broken, 0.0, k)
+    uni = setup.unilateral & ~broken
+    live = setup.contacts[~broken[setup.contacts]]  # closed is False off these (invariant)
+    closed = state.closed.copy()
+    g = np.where(setup.system.free, full, 0.0)
+    previous, stalled, t = np.inf, 0, 1.0
+    states: list[bytes] = []
+    residuals: list[float] = []
+    for iteration in range(1, params.max_active_set_iterations + 1):
+        dc, cc = d[live], closed[live]
+        flip = live[np.where(np.abs(dc) <= setup.band, cc, dc < 0.0) != cc]
+        changed += flip.size
+        closed[flip] = ~closed[flip]
+        if flip.size:
+            step_dk = np.where(closed[flip], k[flip], -keff[flip])
+            keff[flip] += step_dk
+            bonds = np.concatenate([bonds, flip])
+            dk = np.concatenate([dk, step_dk])
+        if bonds.size:
+            # The previous state's out-of-balance force g, plus the changed bonds' forces.
+            c = dk * d[bonds]
+            full = full + B[bonds].T @ c
+            res_before = res
+            g, res = _out_of_balance(setup, full)
+            if lowrank.fits(bonds):
+                pos = lowrank.add(bonds, dk)
+                cheap = res_before <= params.tolerance
+            else:
+                lowrank.reset(setup.system.values(keff, setup.eps))
+                cheap = False
+        elif res <= params.tolerance:
+            new = replace(state, u=u, d=d, full=full, res=res, closed=closed)
+            return new, iteration, changed
+        else:
+            cheap = False
+            stuck = t == 1.0 and res > STALL_FACTOR * previous  # round-off, see solve
+            stalled = stalled + 1 if stuck else 0
+            if stalled >= STALL_STEPS:
+                raise SolverError(
+                    f"{setup.what}: after event {event} the contact set has settled but "
+                    f"the residual stagnates at {res:.3e} > tolerance "
+                    f"{params.tolerance:.1e} (round-off floor; raise the tolerance)"
+                )
+        states.append(np.packbits(closed[setup.contacts]).tobytes())
+        residuals.append(res)
+        period = active_set_cycle(states, residuals)
+        if period:
+            raise cycling_error(
+                f"{setup.what}: after event {event}", period, states, res, setup.damped
+            )
+        previous = res
+        step = -lowrank.solve_columns(pos, c) if cheap else -lowrank.solve(g)
+        bonds, dk = np.zeros(0, dtype=np.int64), np.zeros(0)
+        # Armijo on the true energy; the elongations are linear in the step.
+        dstep = B @ step
+        if setup.damped:
+            t = step_length(d, dstep, alive, uni, float(g @ step))
+        u = u + t * step
+        d = d + t * dstep
+        log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g, rank %d",
+                  setup.what, iteration, flip.size, res, t, lowrank.rank)  # fmt: skip
+        full = BT @ (keff * d)
+        g, res = _out_of_balance(setup, full)
+    raise SolverError(
+        f"{setup.what}: the equilibrium after event {event} did not settle in "
+        f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations): "
+        f"relative residual {res:.3e}"
+    )
+
+
+def _next_break(setup: _Setup, state: _State) -> tuple[int, float, float]:
+    """The next bond to break: its index, the load factor, and its criterion force.
+
+    The load factor is the smallest multiple of the unit strain at which an intact bond's
+    force, as the criterion sees it (its own, or averaged over the critical distance),
+    reaches its threshold; ``inf`` where no intact bond is loaded.
+    """
+    n = state.keff * state.d
+    seen = n if setup.weights is None else averaged(setup.weights, n, ~state.broken)
+    ratio = np.maximum(seen / setup.f_t, -seen / setup.f_c)
+    ratio[state.broken] = 0.0
+    b = int(np.argmax(ratio))
+    lam = 1.0 / ratio[b] if ratio[b] > 0.0 else np.inf
+    return b, lam, float(seen[b])
+
+
+def _disconnected(setup: _Setup, state: _State, n0: float) -> bool:
+    """Whether no path of load-carrying bonds joins the platens any more.
+
+    Load-carrying: forces above round-off (fragments that came apart keep touching contacts
+    closed at zero force, which join them in the graph but carry nothing).
+    """
+    system = setup.system
+    n = state.keff * state.d
+    carrying = (state.keff > 0) & (np.abs(n) > NOISE * n0)
+    both = connected_to_both(system.n_nodes, system.bond_i, system.bond_j, carrying,
+                             system.bottom, system.top)  # fmt: skip
+    return not (both[system.bond_i] & both[system.bond_j] & carrying).any()
+
+
+def _break(
+    setup: _Setup, lowrank: LowRankSolver, state: _State, b: int, event: int
+) -> tuple[_State, int, int]:
+    """Break bond ``b`` for good and restore the equilibrium (see :func:`_settle`).
+
+    ``event`` counts the events so far, this one included (for error messages).
+    """
+    keff, closed, broken = state.keff, state.closed.copy(), state.broken.copy()
+    dk_b = -keff[b]
+    keff[b] = 0.0
+    closed[b] = False
+    broken[b] = True
+    state = replace(state, closed=closed, broken=broken)
+    return _settle(setup, lowrank, state, np.array([b]), np.array([dk_b]), event)
+
+
 def fracture(
     lattice: Lattice,
     params: SolveParams,
@@ -258,7 +520,7 @@ def fracture(
         Loading (its sign), unit strain, stiffnesses, contact law, platens, solver and
         tolerances, as for :func:`lemsim.solver.solve`; the solver must be exact.
     fparams
-        Thresholds and stopping rules.
+        Thresholds, the critical distance of the criterion and the stopping rules.
     name
         Names the sample in error messages.
     callback
@@ -277,204 +539,81 @@ def fracture(
         If an equilibrium is not restored within ``max_active_set_iterations`` Newton
         steps, with the residual.
     """
-    if params.solver == "amg":
-        raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
-                         "pardiso, cholmod or superlu), got 'amg'")  # fmt: skip
-    backend = params.solver if params.solver in EXACT_ORDER else "direct"
-    params = replace(params, solver=backend)
-    what = f"{name} ({params.loading}, fracture)"
+    setup, intact, lowrank, state = _set_up(lattice, params, fparams, name)
     sign = 1.0 if params.loading == "tension" else -1.0
-    cls = lattice.bond_class
-    k = params.class_stiffness()[cls]
-    system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
-    intact = solve(lattice, params, name=name, system=system)
-    free = system.free
-    B, BT = system.B, system.BT
-    cons, top = system.constrained, system.top
-    unilateral = (cls == BOND_PP) & (params.contact_law == "unilateral")
-    contacts = np.flatnonzero(unilateral)
-    damped = params.line_search == "armijo"
-    eps = params.regularization * float(k.min())
-    band = HYSTERESIS * params.strain * lattice.spacing
-    t_cls, c_cls = fparams.thresholds()
-    unit = params.k_m * lattice.spacing
-    f_t, f_c = t_cls[cls] * unit, c_cls[cls] * unit
-
-    broken = np.zeros(k.size, dtype=bool)
-    u = intact.u.ravel().copy()
-    closed = unilateral & intact.bond_active
-    keff = np.where(unilateral & ~closed, 0.0, k)
-    factorization = Factorization(system.pattern, backend)
-    lowrank = LowRankSolver(factorization, (B @ sp.diags(free.astype(float))).tocsr(),
-                            fparams.refactor_period)  # fmt: skip
-    lowrank.reset(system.values(keff, eps))
-
-    # Residuals are relative to the platen reactions, floored at a fraction of the intact
-    # sample's: a sample that has (nearly) come apart has next to nothing left to balance,
-    # and its fragments' round-off would otherwise never meet a relative tolerance.
-    floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[cons]))
-
-    def out_of_balance(full: np.ndarray) -> tuple[np.ndarray, float]:
-        """The force on the free dofs of the nodal forces ``full``, and its relative norm."""
-        g = np.where(free, full, 0.0)
-        scale = max(float(np.linalg.norm(full[cons])), floor, 1e-300)
-        return g, float(np.linalg.norm(g)) / scale
-
-    def settle(u, d, full, res, closed, keff, bonds, dk):
-        """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``.
-
-        ``d``, ``full`` and ``res`` are the elongations, nodal forces and residual of ``u``
-        before the changes.
-        """
-        changed = 0
-        alive = np.where(broken, 0.0, k)
-        uni = unilateral & ~broken
-        live = contacts[~broken[contacts]]  # closed is False off these (invariant)
-        closed = closed.copy()
-        g = np.where(free, full, 0.0)
-        previous, stalled, t = np.inf, 0, 1.0
-        states: list[bytes] = []
-        residuals: list[float] = []
-        for iteration in range(1, params.max_active_set_iterations + 1):
-            dc, cc = d[live], closed[live]
-            flip = live[np.where(np.abs(dc) <= band, cc, dc < 0.0) != cc]
-            changed += flip.size
-            closed[flip] = ~closed[flip]
-            if flip.size:
-                step_dk = np.where(closed[flip], k[flip], -keff[flip])
-                keff[flip] += step_dk
-                bonds = np.concatenate([bonds, flip])
-                dk = np.concatenate([dk, step_dk])
-            if bonds.size:
-                # The previous state's out-of-balance force g, plus the changed bonds' forces.
-                c = dk * d[bonds]
-                full = full + B[bonds].T @ c
-                res_before = res
-                g, res = out_of_balance(full)
-                if lowrank.fits(bonds):
-                    pos = lowrank.add(bonds, dk)
-                    cheap = res_before <= params.tolerance
-                else:
-                    lowrank.reset(system.values(keff, eps))
-                    cheap = False
-            elif res <= params.tolerance:
-                return u, closed, d, full, res, iteration, changed
-            else:
-                cheap = False
-                stuck = t == 1.0 and res > STALL_FACTOR * previous  # round-off, see solve
-                stalled = stalled + 1 if stuck else 0
-                if stalled >= STALL_STEPS:
-                    raise SolverError(
-                        f"{what}: after event {len(log_bond)} the contact set has settled but "
-                        f"the residual stagnates at {res:.3e} > tolerance "
-                        f"{params.tolerance:.1e} (round-off floor; raise the tolerance)"
-                    )
-            states.append(np.packbits(closed[contacts]).tobytes())
-            residuals.append(res)
-            period = active_set_cycle(states, residuals)
-            if period:
-                raise cycling_error(
-                    f"{what}: after event {len(log_bond)}", period, states, res, damped
-                )
-            previous = res
-            step = -lowrank.solve_columns(pos, c) if cheap else -lowrank.solve(g)
-            bonds, dk = np.zeros(0, dtype=np.int64), np.zeros(0)
-            # Armijo on the true energy; the elongations are linear in the step.
-            dstep = B @ step
-            if damped:
-                t = step_length(d, dstep, alive, uni, float(g @ step))
-            u = u + t * step
-            d = d + t * dstep
-            log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g, rank %d",
-                      what, iteration, flip.size, res, t, lowrank.rank)  # fmt: skip
-            full = BT @ (keff * d)
-            g, res = out_of_balance(full)
-        raise SolverError(
-            f"{what}: the equilibrium after event {len(log_bond)} did not settle in "
-            f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations): "
-            f"relative residual {res:.3e}"
-        )
-
-    log_bond: list[int] = []
+    top = setup.system.top
+    f0 = float(state.full[2 * top + 1].sum())
+    n0 = float(np.abs(state.keff * state.d).max())
     rows: list[tuple] = []
-    break_event = np.full(k.size, -1, dtype=np.int64)
-    d = B @ u
-    full = BT @ (keff * d)
-    _, res = out_of_balance(full)
-    u, closed, d, full, res, _, _ = settle(u, d, full, res, closed, keff,
-                                           np.zeros(0, dtype=np.int64), np.zeros(0))  # fmt: skip
-    f0 = float(full[2 * top + 1].sum())
-    n0 = float(np.abs(keff * d).max())
-    modulus = f0 / lattice.width / (sign * params.strain)
-    peak = 0.0
-    status = "max_events"
-    previous_after = None
+    break_event = np.full(setup.k.size, -1, dtype=np.int64)
+    peak, status = 0.0, "max_events"
     while True:
-        n = keff * d
-        f_top = float(full[2 * top + 1].sum())
+        f_top = float(state.full[2 * top + 1].sum())
         sigma = f_top / lattice.width
-        if previous_after is not None:
-            rows[-1] = (*rows[-1][:3], previous_after * sigma, *rows[-1][4:])
-        if abs(f_top) <= DISCONNECTED * abs(f0):
-            # Load-carrying: forces above round-off (fragments that came apart keep touching
-            # contacts closed at zero force, which join them in the graph but carry nothing).
-            carrying = (keff > 0) & (np.abs(n) > NOISE * n0)
-            both = connected_to_both(system.n_nodes, system.bond_i, system.bond_j, carrying,
-                                     system.bottom, system.top)  # fmt: skip
-            if not (both[system.bond_i] & both[system.bond_j] & carrying).any():
-                status = "disconnected"
-                break
-        ratio = np.maximum(n / f_t, -n / f_c)
-        ratio[broken] = 0.0
-        b = int(np.argmax(ratio))
-        if ratio[b] <= 0.0:
+        if rows:
+            rows[-1] = (*rows[-1][:3], rows[-1][0] * sigma, *rows[-1][4:])
+        if abs(f_top) <= DISCONNECTED * abs(f0) and _disconnected(setup, state, n0):
             status = "disconnected"
             break
-        lam = 1.0 / ratio[b]
+        b, lam, seen = _next_break(setup, state)
+        if not np.isfinite(lam):
+            status = "disconnected"
+            break
         stress = lam * sigma
         peak = max(peak, abs(stress))
         if abs(stress) < fparams.stop_fraction * peak:
             status = "softened"
             break
-        if len(log_bond) >= fparams.max_events:
+        if len(rows) >= fparams.max_events:
             status = "max_events"
             break
-        event = len(log_bond)
-        broken[b] = True
+        event = len(rows)
         break_event[b] = event
-        log_bond.append(b)
-        dk_b = -keff[b]
-        keff[b] = 0.0
-        closed[b] = False
-        u, closed, d, full, res, its, changed = settle(u, d, full, res, closed, keff,
-                                                       np.array([b]), np.array([dk_b]))  # fmt: skip
-        rows.append((lam, lam * sign * params.strain, stress, np.nan, float(n[b]), changed,
-                     its, res))  # fmt: skip
-        previous_after = lam
+        state, its, changed = _break(setup, lowrank, state, b, event + 1)
+        rows.append((lam, lam * sign * params.strain, stress, np.nan, seen, changed, its,
+                     state.res))  # fmt: skip
         if callback is not None:
-            callback(event, keff * d, broken.copy())
+            callback(event, state.keff * state.d, state.broken.copy())
         if event % 100 == 0:
-            log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d", what,
-                     event, lam * sign * params.strain, stress, peak, lowrank.rank)  # fmt: skip
+            log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d",
+                     setup.what, event, lam * sign * params.strain, stress, peak,
+                     lowrank.rank)  # fmt: skip
+    return _result(setup, lowrank, intact, state, rows, break_event, f0, status, lattice)
+
+
+def _result(
+    setup: _Setup,
+    lowrank: LowRankSolver,
+    intact: Solution,
+    state: _State,
+    rows: list[tuple],
+    break_event: np.ndarray,
+    f0: float,
+    status: str,
+    lattice: Lattice,
+) -> FractureResult:
+    """The run's log as a :class:`FractureResult`."""
     table = np.array(rows, dtype=float).reshape(-1, 8)
-    bonds = np.array(log_bond, dtype=np.int64)
+    bonds = np.flatnonzero(break_event >= 0)
+    bonds = bonds[np.argsort(break_event[bonds])]
+    sign = 1.0 if setup.params.loading == "tension" else -1.0
     return FractureResult(
         load_factor=table[:, 0],
         strain=table[:, 1],
         stress=table[:, 2],
         stress_after=table[:, 3],
-        bond=bonds,
-        bond_class=cls[bonds],
+        bond=bonds.astype(np.int64),
+        bond_class=lattice.bond_class[bonds],
         compressive=table[:, 4] < 0,
         force=table[:, 4] * table[:, 0],
         contacts_changed=table[:, 5].astype(np.int64),
         newton_iterations=table[:, 6].astype(np.int64),
         residual=table[:, 7],
-        broken=broken,
+        broken=state.broken,
         break_event=break_event,
-        bond_force=keff * d,
+        bond_force=state.keff * state.d,
         intact=intact,
-        effective_modulus=modulus,
+        effective_modulus=f0 / lattice.width / (sign * setup.params.strain),
         status=status,
         factorizations=lowrank.factorizations,
         triangular_solves=lowrank.pairs,

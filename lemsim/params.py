@@ -481,6 +481,11 @@ class FractureParams:
     refactor_period
         Number of low-rank modifications (broken bonds and contact changes) held against
         one factorization before the matrix is refactorized, >= 1.
+    critical_distance
+        Radius ``l`` of the disk over which a bond's force is averaged before it is
+        compared with its threshold, in mean diameters, >= 0 (:mod:`lemsim.averaging`;
+        the theory of critical distances). 0, or any ``l`` up to the lattice spacing, is
+        the local criterion: each bond's own force.
     """
 
     tension_p: float = 5e-3
@@ -494,6 +499,7 @@ class FractureParams:
     stop_fraction: float = 0.1
     max_events: int = 100_000
     refactor_period: int = 64
+    critical_distance: float = 0.0
 
     def __post_init__(self) -> None:
         for mode in ("tension", "compression"):
@@ -507,6 +513,9 @@ class FractureParams:
             value = getattr(self, name)
             _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
                      name, "an integer >= 1", value)  # fmt: skip
+        _require(_is_real(self.critical_distance) and self.critical_distance >= 0.0,
+                 "critical_distance", "a length >= 0 in mean diameters",
+                 self.critical_distance)  # fmt: skip
 
     def thresholds(self) -> tuple[np.ndarray, np.ndarray]:
         """Tensile and compressive thresholds per class (p, m, pm, pp), in k_m a."""
