@@ -63,6 +63,7 @@ convergence:
     rho_m: [0.12]
     kp_over_km: 25
     tension_pm: [1.0e-3]
+    critical_distance: [0.0, 0.2]
     loadings: [tension]
   dem:
     n_particles: 500

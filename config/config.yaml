@@ -9,20 +9,24 @@ packing:
       n_particles: 500
       seeds: [1, 2, 3, 4, 5]
     fracture:
-      n_particles: 500
+      n_particles: 100
       seeds: [1, 2]
     dem:
       n_particles: 5000
       seeds: [1]
+# Resolutions and model from the convergence study (docs/reproduction.md, "Resolution
+# convergence"): contact zones of 1/20 diameter; 28 nodes per diameter for the stress grid,
+# 20 for the DEM comparison and for the fracture grid (with a critical distance of 0.2).
 lattice:
+  contact_gap: 0.05
   fracture:
-    nodes_per_diameter: 10
+    nodes_per_diameter: 20
     rho_m: [0.05, 0.12, max]
   stress:
-    nodes_per_diameter: 20
+    nodes_per_diameter: 28
     rho_m: [0.02, 0.06, 0.12, max]
   dem:
-    nodes_per_diameter: 10
+    nodes_per_diameter: 20
     rho_m: [0.05]
 solve:
   loadings: [tension, compression]
@@ -45,6 +49,7 @@ fracture:
   kp_over_km: 25
   tension_pm: [2.5e-4, 5.0e-4, 1.0e-3]
   stop_fraction: 0.3
+  critical_distance: 0.2
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
 # The resolution-convergence study (snakemake convergence; docs/reproduction.md,
@@ -62,15 +67,16 @@ convergence:
   fracture:
     n_particles: 100
     seeds: [1, 2, 3]
-    nodes_per_diameter: [10, 14, 20]
+    nodes_per_diameter: [10, 14, 20, 28]
     rho_m: [0.12]
     kp_over_km: 25
     tension_pm: [5.0e-4]
-    loadings: [tension]
+    critical_distance: [0.0, 0.2]
+    loadings: [tension, compression]
   dem:
     n_particles: 5000
     seeds: [1]
-    nodes_per_diameter: [10, 14, 20]
+    nodes_per_diameter: [10, 14, 20, 28]
     rho_m: [0.05]
     kp_over_km: [25]
     loadings: [compression]

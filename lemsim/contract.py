@@ -223,7 +223,8 @@ CONVERGENCE_VARS: dict[str, Var] = {
     "effective_modulus": _f(*_LADDER, *_STUDY_GRID, finite=False, optional=True),
     "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True),
     "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True),
-    "fracture_peak_stress": _f(*_LADDER, *_FRACTURE_GRID, finite=False, optional=True),
+    "fracture_peak_stress": _f(*_LADDER, "critical_distance", *_FRACTURE_GRID, finite=False,
+                               optional=True),
     **{f"dem_ks_{n}": _f(*_LADDER, "comparison_loading", finite=False, lo=0.0, hi=1.0,
                          optional=True) for n in ("f_n", "f_t", "f_t_over_f_n")},
 }  # fmt: skip

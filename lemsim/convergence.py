@@ -8,9 +8,10 @@ lattice resolutions n_d (spacing a = 1 / n_d) and, for each contact-zone variant
   width (standard deviation) of ``sigma_yy / sigma_bar`` over the non-void nodes and its
   tail (the fraction of non-void nodes above 3 ``sigma_bar``), on dims
   ``(contact_gap, nodes_per_diameter, rho_m, kp_over_km, loading, seed)``;
-- **fracture** (from fracture runs): peak stress, strain at the peak, number of events and
-  broken fraction per bond class, on ``(contact_gap, nodes_per_diameter, rho_m, tension_pm,
-  loading, seed)`` with ``fracture_`` names;
+- **fracture** (from fracture runs): strength and strain at the peak (magnitudes), events,
+  broken fraction per bond class and the fraction of grains the cracks debonded, on
+  ``(contact_gap, nodes_per_diameter, critical_distance, rho_m, tension_pm, loading,
+  seed)`` with ``fracture_`` names;
 - **dem** (from lattice-versus-DEM comparisons): the Kolmogorov-Smirnov distances of f_n,
   f_t and f_t/f_n, the exponential tail rate beta (``tail_beta``) of each method's f_n
   pdf and its fraction of pairs in tension, on ``(contact_gap, nodes_per_diameter,
@@ -28,6 +29,7 @@ import numpy as np
 import xarray as xr
 
 from lemsim import fracture as lfracture
+from lemsim.lattice import BOND_PM
 
 #: The stress observables: name -> (summary variable, node class, moment) or the scalar.
 STRESS = {
@@ -35,7 +37,7 @@ STRESS = {
     "sigma_yy_width": ("moment_sigma_yy", "all", "std"),
     "sigma_yy_tail": ("moment_sigma_yy", "all", "fraction_above_3"),
 }
-FRACTURE = ("peak_stress", "peak_strain", "n_events", "broken_fraction")
+FRACTURE = ("peak_stress", "peak_strain", "n_events", "broken_fraction", "debonded_grains")
 DEM = ("ks_f_n", "ks_f_t", "ks_f_t_over_f_n", "tail_beta", "tension_fraction")
 #: The observables of ``convergence.nc`` per part of the study, as named there.
 OBSERVABLES = {
@@ -49,10 +51,11 @@ ATTRS = {
     "effective_modulus": ("k_m d_mean-1", "effective modulus F_top / (W eps)"),
     "sigma_yy_width": ("1", "standard deviation of sigma_yy / sigma_bar, non-void nodes"),
     "sigma_yy_tail": ("1", "fraction of non-void nodes with sigma_yy above 3 sigma_bar"),
-    "fracture_peak_stress": ("k_m d_mean-1", "peak macroscopic stress"),
-    "fracture_peak_strain": ("1", "macroscopic strain at the peak stress"),
+    "fracture_peak_stress": ("k_m d_mean-1", "strength: |macroscopic stress| at the peak"),
+    "fracture_peak_strain": ("1", "|macroscopic strain| at the peak stress"),
     "fracture_n_events": ("1", "broken bonds"),
     "fracture_broken_fraction": ("1", "broken fraction of each bond class"),
+    "fracture_debonded_grains": ("1", "fraction of the grains with a broken interface bond"),
     "dem_ks_f_n": ("1", "KS distance lattice-DEM, f_n / <f_n>"),
     "dem_ks_f_t": ("1", "KS distance lattice-DEM, f_t / <f_n>"),
     "dem_ks_f_t_over_f_n": ("1", "KS distance lattice-DEM, |f_t| / f_n"),
@@ -84,10 +87,34 @@ def stress_entry(summary: xr.Dataset, path: str = "summary") -> xr.Dataset:
     return _resolution_dims(xr.Dataset(out), summary.attrs, path)
 
 
+def debonded_grains(run: xr.Dataset) -> float:
+    """Fraction of the grains of a fracture run with at least one broken interface bond.
+
+    A crack pattern's resolution-independent trace: grains are the packing's disks
+    (``particle_source``: the periodic images of one disk are one grain), counted where
+    they have lattice nodes.
+    """
+    bi, bj = run["bond_i"].values, run["bond_j"].values
+    part = run["node_particle"].values
+    source = run["particle_source"].values
+    broken = (run["bond_broken"].values == 1) & (run["bond_class"].values == BOND_PM)
+    ends = np.concatenate([part[bi[broken]], part[bj[broken]]])
+    hit = np.unique(source[ends[ends >= 0]])
+    present = np.unique(source[part[part >= 0]])
+    return float(hit.size / present.size) if present.size else float("nan")
+
+
 def fracture_entry(run: xr.Dataset, path: str = "fracture run") -> xr.Dataset:
     """The fracture observables of one fracture run, ``fracture_`` names."""
     s = lfracture.summarize(run, int(run.attrs["packing_seed"]), str(run.attrs["rho_m_requested"]))
+    s["debonded_grains"] = xr.full_like(s["peak_stress"], debonded_grains(run))
+    # Magnitudes: a relative change then reads the same way in both loadings.
+    s["peak_stress"], s["peak_strain"] = abs(s["peak_stress"]), abs(s["peak_strain"])
     s = s[list(FRACTURE)].rename({v: f"fracture_{v}" for v in FRACTURE})
+    if "critical_distance" not in run.attrs:
+        raise ValueError(f"{path}: lacks the attribute 'critical_distance' (made by an older "
+                         "lemsim?)")  # fmt: skip
+    s = s.expand_dims(critical_distance=[float(run.attrs["critical_distance"])])
     return _resolution_dims(s, run.attrs, path)
 
 
@@ -201,4 +228,8 @@ def assemble(
     ds["contact_gap"].attrs.update(
         units="d_mean", long_name="contact-zone gap (lattice.contact_gap)"
     )
+    if "critical_distance" in ds.coords:
+        ds["critical_distance"].attrs.update(
+            units="d_mean", long_name="critical distance of the fracture criterion"
+        )
     return ds

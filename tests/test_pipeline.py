@@ -203,13 +203,15 @@ def test_full_grid_plans(tmp_path):
         kps = g["kp_over_km"] if isinstance(g["kp_over_km"], list) else [g["kp_over_km"]]
         counts[part] = (gaps * len(g["seeds"]) * len(g["nodes_per_diameter"]) * len(g["rho_m"])
                         * len(g.get("loadings", conv["loadings"])))  # fmt: skip
-        counts[part + "_runs"] = counts[part] * len(kps) * len(g.get("tension_pm", [0]))
+        counts[part + "_runs"] = (counts[part] * len(kps) * len(g.get("tension_pm", [0]))
+                                  * len(g.get("critical_distance", [0])))  # fmt: skip
     assert f"convergence_summarize {counts['stress_runs']}" in out
     assert f"convergence_solve {counts['stress_runs'] + counts['dem_runs']}" in out
     assert f"convergence_fracture {counts['fracture_runs']}" in out
     assert f"convergence_dem {counts['dem']}" in out
     assert f"convergence_compare_forces {counts['dem_runs']}" in out
-    assert "convergence_table 1" in out and "convergence_figure 12" in out
+    n_obs = sum(len(v) for v in OBSERVABLES.values())
+    assert "convergence_table 1" in out and f"convergence_figure {n_obs}" in out
     listed = re.search(
         r"CONVERGENCE_OBSERVABLES = (\{.*?\n\})",
         (ROOT / "workflow/rules/common.smk").read_text(),
@@ -236,7 +238,14 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
         assert np.isfinite(e).all()
         # Tension positive and compression negative moduli are both F_top / (W eps) > 0.
         assert (e > 0).all()
-        assert np.isfinite(ds["fracture_peak_stress"]).any()
+        fr = cfg["fracture"]
+        assert ds["critical_distance"].values.tolist() == fr["critical_distance"]
+        peak = ds["fracture_peak_stress"].sel(
+            nodes_per_diameter=fr["nodes_per_diameter"], rho_m=[f"{r:g}" for r in fr["rho_m"]],
+            tension_pm=fr["tension_pm"], loading=fr["loadings"],
+        )  # fmt: skip
+        assert np.isfinite(peak).all()
+        assert (peak > 0).all()  # magnitudes
         assert np.isfinite(ds["dem_ks_f_n"]).any()
         change = ds["effective_modulus_last_change"].sel(
             {k: grid[k] for k in ("rho_m", "kp_over_km")}
@@ -301,6 +310,7 @@ def test_lint_is_clean(tmp_path):
         ({"fracture": {"loadings": ["shear"]}}, "loadings"),
         ({"fracture": {"tension_mm": 1e-3}}, "tension_mm"),
         ({"fracture": {"refactor_period": 0}}, "refactor_period"),
+        ({"fracture": {"critical_distance": -0.1}}, "critical_distance"),
         ({"lattice": {"contact_gap": -0.1}}, "contact_gap"),
         (
             {

@@ -107,20 +107,37 @@ FRACTURE_KEYS = tuple(
 )
 
 
-def fracture_params(tension_pm):
-    """Validated fracture parameters of one run, from the config."""
+def fracture_params(tension_pm, **override):
+    """Validated fracture parameters of one run, from the config (``override`` replaces
+    config values)."""
     given = {k: config["fracture"][k] for k in FRACTURE_KEYS if k in config["fracture"]}
-    return FractureParams(tension_pm=float(tension_pm), **given)
+    return FractureParams(tension_pm=float(tension_pm), **{**given, **override})
+
+
+def fracture_option_string(wildcards, override):
+    """The config's fracture and solve settings as lemsim fracture options, the values in
+    the dict ``override`` replacing the config's."""
+    values = {k: config["fracture"][k] for k in FRACTURE_KEYS if k in config["fracture"]}
+    values.update(override)
+    fracture = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in values.items())
+    return f"{solve_options(wildcards)} {fracture}"
 
 
 def fracture_options(wildcards):
-    """The config's fracture and solve settings as lemsim fracture options."""
-    fracture = " ".join(
-        f"--{k.replace('_', '-')} {config['fracture'][k]}"
-        for k in FRACTURE_KEYS
-        if k in config["fracture"]
-    )
-    return f"{solve_options(wildcards)} {fracture}"
+    """The config's fracture and solve settings as lemsim fracture options (a params
+    function: Snakemake passes what its signature names, so it names only wildcards)."""
+    return fracture_option_string(wildcards, {})
+
+
+def convergence_distances():
+    """The critical distances of the convergence study's fracture part."""
+    part = config.get("convergence", {}).get("fracture", {})
+    return part.get("critical_distance", [config["fracture"].get("critical_distance", 0.0)])
+
+
+def convergence_fracture_options(wildcards):
+    """lemsim fracture options of a convergence run: its critical distance from the path."""
+    return fracture_option_string(wildcards, {"critical_distance": wildcards.cd})
 
 
 def fracture_files(pattern, seeds=None):
@@ -273,8 +290,9 @@ def convergence_files(kind):
     kps = part["kp_over_km"] if isinstance(part["kp_over_km"], list) else [part["kp_over_km"]]
     kps = [fmt(k) for k in kps]
     if kind == "fracture":
-        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc",
-                             kp=kps, pm=[fmt(p) for p in part["tension_pm"]], **grid))  # fmt: skip
+        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}.nc",
+                             kp=kps, pm=[fmt(p) for p in part["tension_pm"]],
+                             cd=[fmt(c) for c in convergence_distances()], **grid))  # fmt: skip
     if kind == "dem":
         return sorted(expand("results/convergence/g{gap}/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc",
                              kp=kps, **grid))  # fmt: skip
@@ -287,7 +305,7 @@ def convergence_files(kind):
 CONVERGENCE_OBSERVABLES = {
     "stress": ("effective_modulus", "sigma_yy_width", "sigma_yy_tail"),
     "fracture": ("fracture_peak_stress", "fracture_peak_strain", "fracture_n_events",
-                 "fracture_broken_fraction"),
+                 "fracture_broken_fraction", "fracture_debonded_grains"),
     "dem": ("dem_ks_f_n", "dem_ks_f_t", "dem_ks_f_t_over_f_n", "dem_tail_beta",
             "dem_tension_fraction"),
 }
@@ -324,9 +342,9 @@ def check_convergence():
             except ValueError as exc:
                 raise WorkflowError(f"config convergence.{part}: {exc}") from None
         if part == "fracture":
-            for pm in grid["tension_pm"]:
+            for pm, cd in itertools.product(grid["tension_pm"], convergence_distances()):
                 try:
-                    fracture_params(pm)
+                    fracture_params(pm, critical_distance=float(cd))
                 except ValueError as exc:
                     raise WorkflowError(f"config convergence.fracture: {exc}") from None
 

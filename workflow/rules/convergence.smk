@@ -4,6 +4,7 @@
 
 wildcard_constraints:
     gap=r"[0-9.e+-]+",
+    cd=r"[0-9.e+-]+",
     observable=r"[a-z_]+",
 
 
@@ -53,13 +54,15 @@ use rule fracture as convergence_fracture with:
     input:
         CONV_LATTICE,
     output:
-        "results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc",
+        "results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}.nc",
     log:
-        "logs/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
+        "logs/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}_l{cd}.log",
     benchmark:
-        "results/benchmarks/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.tsv"
+        "results/benchmarks/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}_l{cd}.tsv"
+    params:
+        options=convergence_fracture_options,
     message:
-        "Convergence: fracture of n{wildcards.n} s{wildcards.seed} nd{wildcards.nd} rho_m {wildcards.rho} contact_gap {wildcards.gap}, {wildcards.loading}, interface {wildcards.pm}"
+        "Convergence: fracture of n{wildcards.n} s{wildcards.seed} nd{wildcards.nd} rho_m {wildcards.rho} contact_gap {wildcards.gap}, {wildcards.loading}, interface {wildcards.pm}, critical distance {wildcards.cd}"
 
 
 use rule dem as convergence_dem with:

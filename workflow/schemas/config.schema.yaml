@@ -283,6 +283,11 @@ properties:
         type: integer
         minimum: 1
         default: 64
+      critical_distance:
+        description: Radius, in mean diameters, of the disk over which a bond's force is averaged (same class and orientation) before it meets its threshold; 0, or any value up to the lattice spacing, is the local criterion (docs/model.md, "Fracture").
+        type: number
+        minimum: 0
+        default: 0.0
   study:
     description: Aggregation of the stress-study runs into results/study.nc and the figures.
     type: object
@@ -384,6 +389,12 @@ $defs:
         minItems: 1
         uniqueItems: true
         items: {type: number, exclusiveMinimum: 0}
+      critical_distance:
+        description: Critical distances of the fracture part's criterion (mean diameters); fracture.critical_distance when absent.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: number, minimum: 0}
       loadings:
         description: Loadings of this part; the section's loadings when absent.
         type: array
