@@ -6,6 +6,7 @@ min_version("8.0")
 
 
 configfile: "config/config.yaml"
+configfile: "config/gravel.yaml"
 
 
 validate(config, "workflow/schemas/config.schema.yaml")
@@ -22,6 +23,7 @@ include: "workflow/rules/dem.smk"
 include: "workflow/rules/study.smk"
 include: "workflow/rules/fracture.smk"
 include: "workflow/rules/convergence.smk"
+include: "workflow/rules/gravel.smk"
 
 
 rule all:
@@ -29,6 +31,7 @@ rule all:
     input:
         paper_outputs(),
         convergence_outputs(),
+        gravel_outputs(),
 
 
 rule paper:
@@ -39,6 +42,11 @@ rule paper:
 rule convergence:
     input:
         convergence_outputs(),
+
+
+rule gravel:
+    input:
+        gravel_outputs(),
 
 
 rule packings:

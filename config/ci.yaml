@@ -72,3 +72,33 @@ convergence:
     rho_m: [0.05]
     kp_over_km: [25]
     loadings: [compression]
+# The gravel photograph (config/gravel.yaml) on an 8 x 8 corner at 10 nodes per diameter,
+# fractured on a 6 x 6 corner.
+gravel:
+  image: "skimage:gravel"
+  segment:
+    pixel_size: 1.0
+    unit: px
+    input: photo
+    smoothing: 1.0
+    threshold: 0.46
+    grains: bright
+    min_distance: 6
+    min_grain_area: 30
+  lattice:
+    nodes_per_diameter: 11
+    rho_m: [0.12]
+    rho_m_map: 0.12
+    contact_gap: 0.05
+    width: 8.0
+    height: 8.0
+  solve:
+    kp_over_km: 25
+  fracture:
+    nodes_per_diameter: 11
+    rho_m: 0.12
+    width: 6.0
+    height: 6.0
+    tension_pm: 1.0e-3
+    stop_fraction: 0.5
+    critical_distance: 0.2

@@ -15,7 +15,7 @@ import re
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,7 +26,14 @@ from lemsim import io as lio
 from lemsim import lattice as llat
 from lemsim.errors import PackingError
 from lemsim.linear import SolverError, choose_backend
-from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
+from lemsim.params import (
+    DemParams,
+    FractureParams,
+    LatticeParams,
+    PackingParams,
+    SegmentParams,
+    SolveParams,
+)
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -45,20 +52,25 @@ def _param_help(cls: type) -> dict[str, str]:
 
 
 def _add_dataclass_options(
-    parser: argparse.ArgumentParser, cls: type, choices: dict[str, tuple[str, ...]] | None = None
+    parser: argparse.ArgumentParser,
+    cls: type,
+    choices: dict[str, tuple[str, ...]] | None = None,
+    types: dict[str, Callable[[str], object]] | None = None,
 ) -> None:
     helps = _param_help(cls)
     choices = choices or {}
     for field in dataclasses.fields(cls):
         default = field.default
-        kind = float if default is None else type(default)
+        kind = (types or {}).get(field.name, float if default is None else type(default))
         parser.add_argument(
             "--" + field.name.replace("_", "-"),
             dest=field.name,
             type=kind,
             default=default,
             choices=choices.get(field.name),
-            metavar=None if field.name in choices else kind.__name__.upper(),
+            metavar=None
+            if field.name in choices
+            else getattr(kind, "metavar", kind.__name__.upper()),
             help=f"{helps.get(field.name, '')} (default: {default})",
         )
 
@@ -97,6 +109,39 @@ def _cmd_pack(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
+def _cmd_segment(args: argparse.Namespace) -> None:
+    from lemsim import grains, segment
+
+    params = SegmentParams(**{f.name: getattr(args, f.name)
+                              for f in dataclasses.fields(SegmentParams)})  # fmt: skip
+    out = lio.check_output_path(args.out)
+    start = time.perf_counter()
+    image = segment.read_image(args.image)
+    resources.require(resources.image_estimate(image.shape[0] * image.shape[1]),
+                      f"{args.image}: {image.shape[0]} x {image.shape[1]} pixels",
+                      "crop or downsample the image")  # fmt: skip
+    result = segment.segment(image, params, name=args.image)
+    shown = None
+    if params.input == "photo":
+        g = segment.gray(image, args.image)
+        shown = np.round(255 * (g - g.min()) / (g.max() - g.min())).astype(np.uint8)
+    ds = grains.to_dataset(result.label, params.pixel_size, params.unit, image=shown, attrs={
+        **params.as_attrs(), "threshold_value": result.threshold,
+        "n_merged": result.n_merged, "n_dropped": result.n_dropped,
+        **(lio.input_attrs(args.image) if not args.image.startswith("skimage:")
+           else {"input_file": args.image}),
+    })  # fmt: skip
+    lio.write_output(ds, out, kind="grains", title="Grain map segmented from an image",
+                     command="segment")  # fmt: skip
+    log.info(
+        "segment: wrote %s: %d grains (%d merged, %d dropped under %d pixels), solid "
+        "fraction %.4f, mean diameter %.4g %s (%.2f pixels), %.1f s",
+        out, ds.attrs["n_grains"], result.n_merged, result.n_dropped, params.min_grain_area,
+        ds.attrs["solid_fraction"], ds.attrs["mean_diameter"], params.unit,
+        ds.attrs["measured_mean_diameter_px"], time.perf_counter() - start,
+    )  # fmt: skip
+
+
 def _rho_m(text: str) -> float | str:
     if text == "max":
         return text
@@ -104,6 +149,18 @@ def _rho_m(text: str) -> float | str:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
+
+
+def _threshold(text: str) -> float | str:
+    if text == "otsu":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'otsu', got {text!r}") from None
+
+
+_threshold.metavar = "{otsu,NUMBER}"
 
 
 def _cmd_discretize(args: argparse.Namespace) -> None:
@@ -116,23 +173,33 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
     )
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
-    packing = lio.read(args.packing, "packing")
-    box = float(packing.attrs["width"])
-    nx, ny = llat.lattice_shape(params.width or box, params.height or box,
+    sample = lio.read(args.packing, ("packing", "grains"))
+    image = sample.attrs["lemsim_kind"] == "grains"
+    box_w = float(sample.attrs["width"])
+    box_h = float(sample.attrs["height"])
+    nx, ny = llat.lattice_shape(params.width or box_w, params.height or box_h,
                                 1.0 / params.nodes_per_diameter)  # fmt: skip
+    pixels = sample.sizes["row"] * sample.sizes["col"] if image else 0
     resources.require(
-        resources.lattice_estimate(nx * ny),
+        resources.lattice_estimate(nx * ny) + resources.image_estimate(pixels),
         f"{nx * ny:.3g} lattice nodes at nodes_per_diameter={params.nodes_per_diameter}",
         "lower --nodes-per-diameter or cut a smaller --width/--height",
     )
-    x = np.column_stack([packing["x"].values, packing["y"].values])
-    lattice = llat.build_lattice(x, packing["radius"].values, box, params)
+    if image:
+        lattice = llat.build_grain_lattice(
+            sample["label"].values, float(sample.attrs["pixel_size_d_mean"]),
+            np.column_stack([sample["grain_x"].values, sample["grain_y"].values]),
+            sample["grain_diameter"].values, params,
+            sample["grain_on_edge"].values if "grain_on_edge" in sample else None,
+        )  # fmt: skip
+        origin = {"packing_seed": 0, "packing_n_particles": sample.sizes["grain"]}
+    else:
+        x = np.column_stack([sample["x"].values, sample["y"].values])
+        lattice = llat.build_lattice(x, sample["radius"].values, box_w, params)
+        origin = {"packing_seed": sample.attrs["seed"],
+                  "packing_n_particles": sample.sizes["particle"]}  # fmt: skip
     ds = llat.to_dataset(lattice, params)
-    ds.attrs.update(
-        packing_seed=packing.attrs["seed"],
-        packing_n_particles=packing.sizes["particle"],
-        **lio.input_attrs(args.packing),
-    )
+    ds.attrs.update(**origin, **lio.input_attrs(args.packing))
     lio.write_output(
         ds,
         out,
@@ -247,7 +314,12 @@ def _cmd_dem(args: argparse.Namespace) -> None:
     params = _dataclass_from_args(DemParams, args)
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
-    lio.read(args.packing, "packing")  # checks the kind and contents
+    sample = lio.read(args.packing, ("packing", "grains"))
+    if sample.attrs["lemsim_kind"] == "grains":
+        raise ValueError(
+            f"{args.packing}: the DEM comparison is for disk packings (lemsim "
+            "pack); a grain map's grains of any shape have no disk DEM twin"
+        )
     packing_sha = lio.sha256(args.packing)
     ds = lio.read(args.lattice, "lattice")
     if ds.attrs.get("input_sha256") not in (None, packing_sha):
@@ -393,10 +465,21 @@ def _cmd_figure(args: argparse.Namespace) -> None:
         figures.save(fig, *outs)
         return
     args.file = args.file[0]
-    maps = {"phases": args.file, "cracks": args.file, "fig1": args.run, "fig3": args.run}
+    maps = {"phases": args.file, "cracks": args.file, "fig1": args.run, "fig3": args.run,
+            "grains": args.file, "segmentation": args.lattice}  # fmt: skip
     if maps.get(args.kind):
         _guard_map(maps[args.kind])
-    if args.kind == "phases":
+    if args.kind == "segmentation":
+        if args.lattice is None:
+            raise ValueError("figure segmentation: --lattice LATTICE (a lattice of the grain "
+                             "map, for the matrix) is required")  # fmt: skip
+        fig = figures.segmentation_figure(lio.read(args.file, "grains"),
+                                          lio.read(args.lattice, "lattice"))  # fmt: skip
+    elif args.kind == "grains":
+        fig = figures.grain_stress_figure(None, lio.read(args.file, "run"))
+    elif args.kind == "pdfs":
+        fig = figures.pdfs_figure(lio.read(args.file, "study"))
+    elif args.kind == "phases":
         fig = figures.phases_figure(lio.read(args.file, "lattice"))
     elif args.kind == "cracks":
         fig = figures.crack_figure(lio.read(args.file, "fracture"))
@@ -465,7 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Grains, matrix and voids on a triangular lattice (MODEL.md §2).",
     )
     helps = _param_help(LatticeParams)
-    disc.add_argument("packing", help="packing netCDF file (lemsim pack)")
+    disc.add_argument(
+        "packing", help="packing netCDF file (lemsim pack) or grain map (lemsim segment)"
+    )
     disc.add_argument("--rho-m", type=_rho_m, default=LatticeParams.rho_m, help=helps["rho_m"])
     disc.add_argument(
         "--nodes-per-diameter",
@@ -479,6 +564,21 @@ def build_parser() -> argparse.ArgumentParser:
                       help=helps["contact_gap"])  # fmt: skip
     disc.add_argument("--out", required=True, help="output lattice netCDF file")
     disc.set_defaults(func=_cmd_discretize)
+
+    seg = sub.add_parser(
+        "segment",
+        parents=[common],
+        help="grain map from an image: a photograph, a grain/pore mask or a label image",
+        description="Integer grain labels of an image (lemsim.segment): a photograph "
+        "thresholded and split by a distance-transform watershed, a mask split the same "
+        "way, or the user's labels; small grains merged or dropped; grain statistics.",
+    )
+    seg.add_argument("image", help="image file (PNG, TIFF, ...) or skimage:gravel, "
+                     "skimage:coins (scikit-image's example photographs)")  # fmt: skip
+    _add_dataclass_options(seg, SegmentParams, choices=SegmentParams.CHOICES,
+                           types={"threshold": _threshold})  # fmt: skip
+    seg.add_argument("--out", required=True, help="output grain map netCDF file")
+    seg.set_defaults(func=_cmd_segment)
 
     solve = sub.add_parser(
         "solve",
@@ -579,20 +679,24 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument(
         "kind",
         choices=["phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
-                 "response", "strength", "convergence"],
+                 "response", "strength", "convergence", "segmentation", "grains", "pdfs"],
         help="phases: quick look at a lattice; forces: lattice against DEM; fig1-fig6: the "
         "paper's figures from study.nc; cracks: crack map of a fracture run; response: "
         "response curves of fracture runs; strength: strength against rho_m and the "
         "interface threshold from fracture_study.nc; convergence: one observable of "
-        "convergence.nc against the nodes per diameter",
+        "convergence.nc against the nodes per diameter; segmentation: a grain map's image "
+        "with its grains and a lattice's matrix; grains: grain-stress map of a run; pdfs: "
+        "node and grain stress pdfs of a study in both loadings",
     )  # fmt: skip
     fig.add_argument(
         "file",
         nargs="+",
         help="input netCDF file (a lattice for phases, a comparison for forces, study.nc for "
-        "fig1-fig6, a fracture run for cracks, fracture runs for response, "
-        "fracture_study.nc for strength, convergence.nc for convergence)",
+        "fig1-fig6 and pdfs, a fracture run for cracks, fracture runs for response, "
+        "fracture_study.nc for strength, convergence.nc for convergence, a grain map for "
+        "segmentation, a run for grains)",
     )
+    fig.add_argument("--lattice", help="lattice file drawn by segmentation (its matrix)")
     fig.add_argument("--run", help="run file drawn by the maps (fig1, fig2, fig3)")
     fig.add_argument(
         "--observable",

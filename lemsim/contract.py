@@ -44,7 +44,14 @@ from lemsim.lattice import (
     lattice_shape,
     solid_bonds,
 )
-from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
+from lemsim.params import (
+    DemParams,
+    FractureParams,
+    LatticeParams,
+    PackingParams,
+    SegmentParams,
+    SolveParams,
+)
 from lemsim.stress import NODE_CLASSES as NODE_CLASS_NAMES
 
 #: The flag codes of node phases, bond classes and node classes, and of 0/1 flags.
@@ -140,6 +147,14 @@ RUN_VARS: dict[str, Var] = {
     "branch_x": _f("contact", optional=True),
     "branch_y": _f("contact", optional=True),
     "force_mismatch": _f("contact", lo=0.0, optional=True),
+    "normal_x": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True),
+    "normal_y": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True),
+    "grain_area": _f("particle", lo=0.0, optional=True),
+    **{f"grain_sigma_{c}": _f("particle", optional=True) for c in ("xx", "yy", "xy", "1", "2")},
+    "grain_load_share": _f("particle", optional=True),
+    "matrix_area": _f(lo=0.0, optional=True),
+    **{f"matrix_sigma_{c}": _f(optional=True) for c in ("xx", "yy", "xy")},
+    "matrix_load_share": _f(optional=True),
     "macro_stress_yy": _f(),
     "macro_strain_yy": _f(),
     "effective_modulus": _f(),
@@ -198,11 +213,24 @@ DEM_VARS: dict[str, Var] = {
     "unbalanced_force_ratio": _f(lo=0.0, optional=True),
 }
 
+GRAINS_VARS: dict[str, Var] = {
+    "label": _i("row", "col", lo=0),
+    "image": _i("row", "col", optional=True),  # gray levels, drawn by the figures only
+    "grain_area": _f("grain", positive=True),
+    "grain_x": _f("grain"),
+    "grain_y": _f("grain"),
+    "grain_diameter": _f("grain", positive=True),
+    "grain_aspect_ratio": _f("grain", lo=1.0 - 1e-9, optional=True),
+    "grain_on_edge": _i("grain", codes=FLAG, optional=True),
+    "grain_n_contacts": _i("grain", lo=0, optional=True),
+}
+
 _STUDY_GRID = ("rho_m", "kp_over_km", "loading", "seed")
 SUMMARY_VARS: dict[str, Var] = {
     "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0),
     "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment"),
     "effective_modulus": _f(*_STUDY_GRID),
+    "pdf_grain_sigma_yy": _f(*_STUDY_GRID, "bin_grain_sigma_yy", lo=0.0, optional=True),
 }
 STUDY_VARS: dict[str, Var] = {
     name: dataclasses.replace(var, finite=False) for name, var in SUMMARY_VARS.items()
@@ -634,6 +662,27 @@ def _convergence_consistency(f: _File) -> None:
     f.mismatch("coordinate 'contact_gap' (>= 0)", ">= 0", ~(gap >= 0), gap)
 
 
+def _grains_consistency(f: _File) -> None:
+    pixel = f.number("pixel_size_d_mean", positive=True)
+    label = f.values("label")
+    rows, cols = label.shape
+    n = f.size("grain")
+    if f.number("n_grains", integer=True) != n:
+        f.fail("attribute 'n_grains'", f"the grain count {n}", f.ds.attrs["n_grains"])
+    for name, side in (("width", cols), ("height", rows)):
+        if not math.isclose(f.number(name, positive=True), side * pixel, rel_tol=1e-9):
+            f.fail(f"attribute {name!r}", f"{side} pixels of {pixel:.9g} = {side * pixel:.9g}",
+                   _r(f.ds.attrs[name]))  # fmt: skip
+    f.mismatch(f"variable 'label' (0 for pore or a grain 1..{n}; flat index row * {cols} + "
+               "col)", f"at most {n}", label.ravel() > n, label.ravel())  # fmt: skip
+    area = np.bincount(label.ravel(), minlength=n + 1)[1:] * pixel**2
+    got = f.values("grain_area")
+    f.mismatch("variable 'grain_area' (the grain's pixels times the pixel area)", area,
+               ~np.isclose(got, area, rtol=1e-9, atol=0.0), got)  # fmt: skip
+    if "input" in f.ds.attrs:
+        _params(f, SegmentParams)
+
+
 def _comparison_consistency(f: _File) -> None:
     method = [str(m) for m in f.values("method")]
     if method != ["lattice", "dem"]:
@@ -666,6 +715,8 @@ KINDS: dict[str, Kind] = {
     "packing": Kind(PACKING_VARS, ("width", "height", "solid_fraction", "coordination",
                     "n_rattlers", "max_overlap", "seed"),
                     (Rule("packing", _packing_consistency),)),
+    "grains": Kind(GRAINS_VARS, ("pixel_size", "unit", "pixel_size_d_mean", "width", "height",
+                   "n_grains"), (Rule("grains", _grains_consistency),)),
     "lattice": Kind({**LATTICE_VARS, "node_d2": _f("node", finite=False, optional=True)},
                     LATTICE_ATTRS, (*_LATTICE_RULES, Rule("parameters", _lattice_params))),
     # No geometry in run files (lemsim.run): their bonds are the lattice's, rebuilt.

@@ -53,7 +53,8 @@ def cell_image(
 def phases_figure(ds: xr.Dataset) -> plt.Figure:
     """Quick look at a lattice: particle, matrix and void cells, and the bridges.
 
-    Grain outlines are the disks' circles. Each bridge (a pair of particles joined by
+    Grain outlines are the disks' circles (the cell edges between grains of any shape).
+    Each bridge (a pair of particles joined by
     matrix nodes) is drawn as a red segment between the two centres; pairs joined only by
     ``pp`` bonds are not drawn.
     """
@@ -68,12 +69,7 @@ def phases_figure(ds: xr.Dataset) -> plt.Figure:
         vmin=-0.5, vmax=2.5, interpolation="nearest",
     )  # fmt: skip
     px, py = ds["particle_x"].values, ds["particle_y"].values
-    outlines = [
-        Circle((cx, cy), r) for cx, cy, r in zip(px, py, ds["particle_radius"].values, strict=True)
-    ]
-    ax.add_collection(
-        PatchCollection(outlines, facecolor="none", edgecolor="#5a4d3a", linewidth=0.3)
-    )  # fmt: skip
+    _outlines(ax, ds, "#5a4d3a")
     bridges = ds["node_bridge"].values[phase == 2]
     if bridges.size:
         pairs = np.unique(bridges, axis=0)
@@ -183,7 +179,7 @@ def _map_kp(study: xr.Dataset) -> float:
 def _pdf_curve(ax: plt.Axes, da: xr.DataArray, label: str, style: str, colour: str) -> None:
     mean = da.mean("seed")
     err = da.std("seed") if da.sizes["seed"] > 1 else None
-    x = mean["bin_sigma_yy"].values
+    x = mean[next(d for d in mean.dims if d.startswith("bin_"))].values
     y = mean.values
     ok = y > 0
     ax.errorbar(x[ok], y[ok], yerr=None if err is None else err.values[ok], fmt=style,
@@ -203,6 +199,10 @@ def _sigma_map(run: xr.Dataset) -> tuple[np.ndarray, tuple, np.ndarray]:
 
 
 def _outlines(ax: plt.Axes, run: xr.Dataset, colour: str = "#555555") -> None:
+    """Grain outlines: the disks' circles, or the cell edges between grains of any shape."""
+    if run.attrs.get("grain_shape", "disk") != "disk":
+        _grain_edges(ax, run, colour)
+        return
     circles = [
         Circle((cx, cy), r)
         for cx, cy, r in zip(
@@ -214,6 +214,22 @@ def _outlines(ax: plt.Axes, run: xr.Dataset, colour: str = "#555555") -> None:
     ]
     ax.add_collection(PatchCollection(circles, facecolor="none", edgecolor=colour,
                                       linewidth=0.25))  # fmt: skip
+
+
+def _grain_edges(ax: plt.Axes, ds: xr.Dataset, colour: str) -> None:
+    """Pixels of the cell image where the grain changes (a grain's edge), in ``colour``."""
+    pos = node_positions(int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds.attrs["spacing"]))
+    owner, extent = cell_image(pos[:, 0], pos[:, 1], ds["node_particle"].values,
+                               float(ds.attrs["spacing"]))  # fmt: skip
+    edge = np.zeros(owner.shape, dtype=bool)
+    for axis in (0, 1):
+        d = np.diff(owner, axis=axis) != 0
+        lo = [slice(None)] * 2
+        lo[axis] = slice(None, -1)
+        edge[tuple(lo)] |= d
+    edge &= owner >= 0
+    ax.imshow(np.where(edge, 1.0, np.nan), origin="lower", extent=extent,
+              cmap=ListedColormap([colour]), interpolation="nearest")  # fmt: skip
 
 
 def _frame(ax: plt.Axes, run: xr.Dataset) -> None:
@@ -538,4 +554,99 @@ def convergence_figure(conv: xr.Dataset, observable: str) -> plt.Figure:
             axes[ri, ci].set_title(title, fontsize=9)
     fig.suptitle(f"{observable} against resolution: seed mean ± std; (relative change at the "
                  "last refinement); dashes: extrapolated limit", fontsize=9)  # fmt: skip
+    return fig
+
+
+def segmentation_figure(grains: xr.Dataset, lattice: xr.Dataset) -> plt.Figure:
+    """The segmented image with the grain outlines and the lattice's matrix overlaid.
+
+    The photograph (or, for a label or mask input, the grain map itself) in gray, each
+    grain's boundary pixels in red, and the matrix cells of ``lattice`` in translucent blue.
+    """
+    from skimage.segmentation import find_boundaries
+
+    label = grains["label"].values
+    w, h = float(grains.attrs["width"]), float(grains.attrs["height"])
+    base = grains["image"].values if "image" in grains else np.where(label > 0, 200, 40)
+    fig, ax = plt.subplots(figsize=(7.0, 7.0 * h / w + 0.6), dpi=150, layout="constrained")
+    ax.imshow(base, cmap="gray", vmin=0, vmax=255, extent=(0, w, 0, h), origin="upper",
+              interpolation="nearest")  # fmt: skip
+    edge = find_boundaries(label, mode="inner") & (label > 0)
+    ax.imshow(np.where(edge, 1.0, np.nan), cmap=ListedColormap(["#e03c31"]),
+              extent=(0, w, 0, h), origin="upper", interpolation="nearest")  # fmt: skip
+    phase = lattice["node_phase"].values
+    matrix, extent = cell_image(
+        lattice["node_x"].values,
+        lattice["node_y"].values,
+        (phase == 2).astype(float),
+        float(lattice.attrs["spacing"]),
+    )
+    ax.imshow(np.where(matrix > 0, 1.0, np.nan), cmap=ListedColormap(["#2f6fdf"]), alpha=0.55,
+              extent=extent, origin="lower", interpolation="nearest")  # fmt: skip
+    ax.set_xlim(0, float(lattice.attrs["width"]))
+    ax.set_ylim(0, float(lattice.attrs["height"]))
+    ax.set_xlabel(r"$x$ / $\bar d$")
+    ax.set_ylabel(r"$y$ / $\bar d$")
+    ax.set_title(
+        f"{grains.attrs['n_grains']} grains (red outlines), solid fraction "
+        f"{float(grains.attrs['solid_fraction']):.3f}; matrix (blue) $\\rho^m$ = "
+        f"{float(lattice.attrs['rho_m']):.3f}, $n_d$ = {lattice.attrs['nodes_per_diameter']}",
+        fontsize=9,
+    )
+    return fig
+
+
+def grain_stress_figure(study: xr.Dataset | None, run: xr.Dataset) -> plt.Figure:
+    """Map of the grain-averaged stress sigma^p_yy / <sigma^p_yy> (matrix grey, voids white)."""
+    if "grain_sigma_yy" not in run:
+        raise ValueError("figure grains: the run file lacks grain_sigma_yy (re-run lemsim "
+                         "solve with this version)")  # fmt: skip
+    g = run["grain_sigma_yy"].values
+    has = run["grain_area"].values > 0
+    ratio = g / g[has].mean()
+    part = run["node_particle"].values
+    phase = run["node_phase"].values
+    value = np.where(part >= 0, ratio[np.maximum(part, 0)], np.nan)
+    pos = node_positions(int(run.attrs["nx"]), int(run.attrs["ny"]), float(run.attrs["spacing"]))
+    image, extent = cell_image(pos[:, 0], pos[:, 1], value, float(run.attrs["spacing"]))
+    matrix, _ = cell_image(pos[:, 0], pos[:, 1], (phase == 2).astype(float),
+                           float(run.attrs["spacing"]))  # fmt: skip
+    w, h = float(run.attrs["width"]), float(run.attrs["height"])
+    fig, ax = plt.subplots(figsize=(7.0, 6.2 * h / w + 0.6), dpi=150, layout="constrained")
+    ax.imshow(np.where(matrix > 0, 1.0, np.nan), cmap=ListedColormap(["#b0b0b0"]),
+              extent=extent, origin="lower", interpolation="nearest")  # fmt: skip
+    cmap = plt.get_cmap("inferno_r").copy()
+    cmap.set_bad((1, 1, 1, 0))
+    im = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=3.0,
+                   interpolation="nearest")  # fmt: skip
+    _outlines(ax, run, "#444444")
+    fig.colorbar(im, ax=ax, shrink=0.8,
+                 label=r"$\sigma^p_{yy}/\langle\sigma^p_{yy}\rangle$")  # fmt: skip
+    _frame(ax, run)
+    ax.set_title(f"Grain-averaged vertical stress, {_run_title(run)} (matrix grey)", fontsize=9)
+    return fig
+
+
+def pdfs_figure(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
+    """(a) pdfs of sigma_yy / sigma_bar over the nodes and (b) of the grain stresses.
+
+    Both loadings at every rho_m of the study and its first k_p/k_m, the first seed (an image
+    sample has one).
+    """
+    kp = float(study["kp_over_km"].values[0])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.6), dpi=150, layout="constrained")
+    rhos = sorted(study["rho_m"].values.tolist(), key=_rho_key)
+    for k, rho in enumerate(rhos):
+        for loading, style in (("tension", "o-"), ("compression", "s--")):
+            sel = {"rho_m": rho, "kp_over_km": kp, "loading": loading}
+            label = f"{loading}, $\\rho^m$ = {rho}"
+            da = study["pdf_sigma_yy"].sel(sel, drop=True).sel(node_class="all")
+            _pdf_curve(a, da, label, style, f"C{k}")
+            if "pdf_grain_sigma_yy" in study:
+                _pdf_curve(b, study["pdf_grain_sigma_yy"].sel(sel, drop=True), label, style,
+                           f"C{k}")  # fmt: skip
+    a.set_title(f"(a) node stresses, $k^p/k^m$ = {kp:g}", loc="left", fontsize=10)
+    b.set_xlabel(r"$\sigma^p_{yy}/\langle\sigma^p_{yy}\rangle$")
+    b.set_title("(b) grain-averaged stresses", loc="left", fontsize=10)
+    a.legend(frameon=False, fontsize=7)
     return fig

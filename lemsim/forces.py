@@ -4,8 +4,17 @@ The force that particle q exerts on particle p is the vector sum of the forces, 
 nodes, of every bond from a node of p to a node of q (a ``pp`` contact bond) or to a matrix
 node labelled (p, q) (their bridge). The pair's force is the mean of the (p, q) reading and
 minus the (q, p) reading; their sum (zero for a bridge in equilibrium that touches no third
-particle) is kept as a quality figure. With ``n = (c_q - c_p)/|c_q - c_p|`` and ``t`` the
-normal turned by +90 degrees: ``f_n = -F . n`` (compression positive), ``f_t = F . t``.
+particle) is kept as a quality figure. With ``n`` the pair's normal and ``t`` the normal
+turned by +90 degrees: ``f_n = -F . n`` (compression positive), ``f_t = F . t``.
+
+The normal of two disks is their line of centres, ``n = (c_q - c_p)/|c_q - c_p|``. Grains
+of any shape (a grain map's) take it from the contact geometry instead: perpendicular to the
+contact line, the major axis of p's and q's nodes on the pair's bonds (contact and bridge
+bonds), oriented from p to q, where that line is within 45 degrees of square to the
+p-to-q direction of the two sides' mean nodes, and that direction otherwise (a short or
+wrapped bridge) (:func:`_interface_normals`). On disks this reproduces the line of centres
+to a median 1.8 degrees at 20 nodes per diameter (4.6 at 10; tests/test_grains.py). A pair
+whose bonds touch one grain only falls back to the centres.
 """
 
 from __future__ import annotations
@@ -15,6 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from lemsim.lattice import BOND_PM, BOND_PP, contact_ends, interface_ends
+
+#: The contact line's normal is kept where it is within 45 degrees of the p-to-q direction.
+MIN_COS_ACROSS = np.sqrt(0.5)
 
 
 @dataclass(frozen=True)
@@ -27,6 +39,8 @@ class ContactForces:
         Particle ids, ``p < q``.
     force
         Force of q on p, shape ``(n, 2)``, mean of the two readings.
+    normal
+        Unit normal from p to q (module docstring).
     mismatch
         ``|F_(q on p) + F_(p on q)|``: the action-reaction difference of the readings.
     f_n, f_t
@@ -38,6 +52,7 @@ class ContactForces:
     p: np.ndarray
     q: np.ndarray
     force: np.ndarray
+    normal: np.ndarray
     mismatch: np.ndarray
     f_n: np.ndarray
     f_t: np.ndarray
@@ -54,11 +69,16 @@ def contact_forces(
     e: np.ndarray,
     force: np.ndarray,
     particle_xy: np.ndarray,
+    node_xy: np.ndarray | None = None,
 ) -> ContactForces:
-    """Inter-particle forces of a solved lattice (see the module docstring)."""
+    """Inter-particle forces of a solved lattice (see the module docstring).
+
+    ``node_xy`` (node positions ``(n_nodes, 2)``) selects the normal from the contact
+    geometry, for grains of any shape; None takes the line of centres (disks).
+    """
     n_part = particle_xy.shape[0]
     f_on_i = force[:, None] * e  # force of the bond on its node i; on j it is -f_on_i
-    keys, sides, vecs = [], [], []
+    keys, sides, vecs, nodes = [], [], [], []
     pp = bond_class == BOND_PP
     a, b = contact_ends(node_particle, bond_i, bond_j, pp)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
@@ -68,6 +88,7 @@ def contact_forces(
     keys += [key, key]
     sides += [np.where(a == lo, 0, 1), np.where(b == lo, 0, 1)]
     vecs += [f, -f]
+    nodes += [bond_i[pp], bond_j[pp]]
     pm = bond_class == BOND_PM
     i_is_m, owner, label = interface_ends(node_phase, node_particle, node_bridge, bond_i,
                                           bond_j, pm)  # fmt: skip
@@ -76,6 +97,7 @@ def contact_forces(
     keys.append((label[:, 0] * n_part + label[:, 1])[in_pair])
     sides.append(np.where(owner == label[:, 0], 0, 1)[in_pair])
     vecs.append(f[in_pair])
+    nodes.append(np.where(i_is_m, bond_j[pm], bond_i[pm])[in_pair])
     key = np.concatenate(keys)
     side = np.concatenate(sides)
     vec = np.concatenate(vecs)
@@ -91,13 +113,55 @@ def contact_forces(
     mismatch = np.hypot(*(reading[0] + reading[1]).T)
     branch = particle_xy[q] - particle_xy[p]
     n = branch / np.hypot(branch[:, 0], branch[:, 1])[:, None]
+    if node_xy is not None:
+        n = _interface_normals(node_xy[np.concatenate(nodes)], inverse, side, m, n)
     t = np.column_stack([-n[:, 1], n[:, 0]])
     return ContactForces(
         p=p,
         q=q,
         force=on_p,
+        normal=n,
         mismatch=mismatch,
         f_n=-np.sum(on_p * n, axis=1),
         f_t=np.sum(on_p * t, axis=1),
         branch=branch,
     )
+
+
+def _side_means(xy: np.ndarray, pair: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean position ``(m, 2)`` of the entries of each pair, and their count."""
+    count = np.bincount(pair, minlength=m).astype(float)
+    total = np.column_stack([np.bincount(pair, xy[:, c], minlength=m) for c in (0, 1)])
+    return total / np.maximum(count, 1)[:, None], count
+
+
+def _interface_normals(
+    xy: np.ndarray, pair: np.ndarray, side: np.ndarray, m: int, fallback: np.ndarray
+) -> np.ndarray:
+    """Unit normals to each pair's contact line (module docstring).
+
+    ``xy`` holds the particle node of each bond entry, ``pair`` its pair index and ``side``
+    0 (the pair's p) or 1 (q). The contact line is the major axis of the covariance of the
+    pair's nodes (both sides: the two faces of a bridge, or the rows of a contact zone);
+    the normal is perpendicular to it, oriented from p's mean node to q's, unless it lies
+    more than 45 degrees off that direction, which then is the normal.
+    """
+    mean, _ = _side_means(xy, pair, m)
+    d = xy - mean[pair]
+    cxx, cyy, cxy = (np.bincount(pair, w, minlength=m) for w in
+                     (d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1]))  # fmt: skip
+    # The minor axis of [[cxx, cxy], [cxy, cyy]]: the major axis's angle plus 90 degrees.
+    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * np.pi
+    n = np.column_stack([np.cos(theta), np.sin(theta)])
+    mean_p, count_p = _side_means(xy[side == 0], pair[side == 0], m)
+    mean_q, count_q = _side_means(xy[side == 1], pair[side == 1], m)
+    across = mean_q - mean_p
+    length = np.hypot(across[:, 0], across[:, 1])
+    unit = across / np.maximum(length, 1e-300)[:, None]
+    cos = np.sum(n * unit, axis=1)
+    n *= np.where(cos < 0, -1.0, 1.0)[:, None]
+    line = (np.hypot(0.5 * (cxx - cyy), cxy) > 0) & (np.abs(cos) >= MIN_COS_ACROSS)
+    out = fallback.copy()
+    has = (count_p > 0) & (count_q > 0) & (length > 0)
+    out[has] = np.where(line[has, None], n[has], unit[has])
+    return out

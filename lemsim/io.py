@@ -156,8 +156,11 @@ def write_output(
     write_atomic(with_provenance(ds, kind=kind, title=title, history=history), path)
 
 
-def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
+def read(path: str | os.PathLike, kind: str | tuple[str, ...]) -> xr.Dataset:
     """Load a lemsim netCDF file of the given kind into memory and validate its contents.
+
+    ``kind`` may be a tuple of the kinds accepted (``("packing", "grains")``: the sample of
+    ``lemsim discretize``); the file is validated as the kind it says it is.
 
     Raises
     ------
@@ -167,8 +170,10 @@ def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
         file, the variable or attribute, what was expected and the first offending index.
     """
     path = Path(path)
+    kinds = (kind,) if isinstance(kind, str) else kind
+    wanted = " or ".join(kinds)
     if not path.is_file():
-        raise InputFileError(f"{path}: no such file (expected a {kind} netCDF file)")
+        raise InputFileError(f"{path}: no such file (expected a {wanted} netCDF file)")
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             nbytes = sum(v.nbytes for v in ds.variables.values())
@@ -183,9 +188,9 @@ def read(path: str | os.PathLike, kind: str) -> xr.Dataset:
     except Exception as exc:  # netCDF4/HDF5 raise a variety of types for corrupt files
         raise InputFileError(f"{path}: not a readable netCDF file ({exc})") from exc
     found = ds.attrs.get("lemsim_kind")
-    if found != kind:
-        raise InputFileError(f"{path}: expected a {kind} file, got lemsim_kind={found!r}")
-    validate(ds, kind, path)
+    if found not in kinds:
+        raise InputFileError(f"{path}: expected a {wanted} file, got lemsim_kind={found!r}")
+    validate(ds, found, path)
     return ds
 
 

@@ -1,4 +1,8 @@
-"""Discretization of a packing on a triangular lattice: grains, matrix and voids.
+"""Discretization of a sample on a triangular lattice: grains, matrix and voids.
+
+Two kinds of sample: a packing's disks (:func:`build_lattice`) and a grain map's grains of
+any shape (:func:`build_grain_lattice`; the surfaces come from :mod:`lemsim.grains`); both
+then place the matrix by the one rule below (:func:`_place`).
 
 MODEL.md section 2. The sample is the rectangle ``[0, W] x [0, H]`` of the periodic box;
 every periodic image of a disk that intersects it is a particle of the sample, with its own
@@ -44,6 +48,10 @@ RUN_LATTICE_VARS = ("node_phase", "node_particle", "particle_x", "particle_y", "
 
 #: Nearest centres queried at first per node; refined where that cannot be exact.
 K_FIRST = 8
+#: The narrowest grain (equivalent diameter) a lattice resolves, in lattice spacings.
+MIN_GRAIN_SPACINGS = 3.0
+#: The lattice's ``grain_shape`` values: a packing's disks, or a grain map's grains.
+GRAIN_SHAPES = ("disk", "image")
 
 
 @dataclass(frozen=True)
@@ -100,6 +108,9 @@ class Lattice:
         Void-candidate fraction, the largest possible ``rho_m``.
     n_contact_zone_nodes
         Pore nodes that joined their nearest particle in a contact zone (``contact_gap``).
+    grain_shape
+        ``"disk"`` (a packing's disks) or ``"image"`` (grains of any shape from a grain
+        map: ``particles`` then holds their centroids and equivalent radii).
     """
 
     nx: int
@@ -121,6 +132,7 @@ class Lattice:
     rho_m: float
     pore_fraction: float
     n_contact_zone_nodes: int = 0
+    grain_shape: str = "disk"
 
 
 def sample_particles(
@@ -271,14 +283,98 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
     spacing = 1.0 / params.nodes_per_diameter
     particles = sample_particles(x, radius, box, width, height)
     nx, ny, pos = lattice_nodes(width, height, spacing)
-    n_nodes = pos.shape[0]
     from scipy.spatial import cKDTree  # not at import: the CLI's start-up would pay it
 
     tree = cKDTree(particles.x)
-    inside, particle, d1, d2, pair, nearest = _nearest_surfaces(tree, particles.radius, pos)
+    surfaces = _nearest_surfaces(tree, particles.radius, pos)
+    return _place(nx, ny, spacing, width, height, pos, surfaces, particles, params)
+
+
+def build_grain_lattice(
+    label: np.ndarray,
+    pixel: float,
+    centroid: np.ndarray,
+    diameter: np.ndarray,
+    params: LatticeParams,
+    on_edge: np.ndarray | None = None,
+) -> Lattice:
+    """Discretize a grain map (grains of any shape, :mod:`lemsim.grains`) at ``rho_m``.
+
+    The same rule as :func:`build_lattice`: a node in a grain's pixel is a particle node,
+    the pore nodes are ranked by their distance to the second-nearest grain surface
+    (:func:`lemsim.grains.node_surfaces`), contact zones and bridges likewise. Particles are
+    the grains (particle ``g - 1`` for label ``g``), with their centroids and equivalent
+    radii as ``particles.x`` and ``particles.radius``; the lattice's ``grain_shape`` is
+    ``"image"``.
+
+    Parameters
+    ----------
+    label
+        Grain map, 0 pore, grains 1..N.
+    pixel
+        Pixel side, mean diameters.
+    centroid, diameter
+        Grain centroids ``(N, 2)`` and equivalent diameters, mean diameters.
+    params
+        Resolution, matrix fraction, contact zones; ``width``/``height`` cut the
+        rectangle from the image's bottom-left corner (None: the whole image).
+    on_edge
+        Grains cut by the image border, whose equivalent diameter does not measure their
+        width; they are exempt from the narrow-grain check (None: none is).
+
+    Raises
+    ------
+    ValueError
+        If ``rho_m`` exceeds the pore fraction, the rectangle exceeds the image, or a grain
+        is narrower than :data:`MIN_GRAIN_SPACINGS` lattice spacings.
+    """
+    from lemsim.grains import node_surfaces
+
+    full_w, full_h = label.shape[1] * pixel, label.shape[0] * pixel
+    width = full_w if params.width is None else params.width
+    height = full_h if params.height is None else params.height
+    for name, value, side in (("width", width, full_w), ("height", height, full_h)):
+        if value > side * (1 + 1e-12):
+            raise ValueError(f"{name}: expected at most the image's {side:g}, got {value}")
+    spacing = 1.0 / params.nodes_per_diameter
+    whole = np.ones(diameter.size, dtype=bool) if on_edge is None else ~on_edge.astype(bool)
+    small = np.flatnonzero(whole & (diameter < MIN_GRAIN_SPACINGS * spacing))
+    if small.size:
+        g = small[np.argmin(diameter[small])]
+        raise ValueError(
+            f"nodes_per_diameter: {small.size} grain(s) narrower than {MIN_GRAIN_SPACINGS} "
+            f"lattice spacings at nodes_per_diameter={params.nodes_per_diameter} (grain "
+            f"{g + 1}: {diameter[g] / spacing:.2f} spacings); expected a lattice fine "
+            f"enough (nodes_per_diameter >= "
+            f"{math.ceil(MIN_GRAIN_SPACINGS / float(diameter[small].min()))}) or a larger "
+            "min_grain_area in the segmentation"
+        )
+    nx, ny, pos = lattice_nodes(width, height, spacing)
+    surfaces = node_surfaces(label, pixel, pos)
+    particles = SampleParticles(x=centroid, radius=diameter / 2,
+                                source=np.arange(diameter.size))  # fmt: skip
+    return _place(nx, ny, spacing, width, height, pos, surfaces, particles, params,
+                  grain_shape="image")  # fmt: skip
+
+
+def _place(
+    nx: int,
+    ny: int,
+    spacing: float,
+    width: float,
+    height: float,
+    pos: np.ndarray,
+    surfaces: tuple,
+    particles: SampleParticles,
+    params: LatticeParams,
+    grain_shape: str = "disk",
+) -> Lattice:
+    """Contact zones, matrix and bonds from the nodes' grains and surfaces (module)."""
+    inside, particle, d1, d2, pair, nearest = surfaces
+    n_nodes = pos.shape[0]
     # Contact zones: a pore node in a gap thinner than contact_gap joins its nearest grain.
     zone = ~inside & (d1 + d2 < params.contact_gap)
-    inside |= zone
+    inside = inside | zone
     particle = np.where(zone, nearest, particle)
     candidates = np.flatnonzero(~inside)
     pore_fraction = candidates.size / n_nodes
@@ -326,6 +422,7 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
         rho_m=n_matrix / n_nodes,
         pore_fraction=pore_fraction,
         n_contact_zone_nodes=int(zone.sum()),
+        grain_shape=grain_shape,
     )
 
 
@@ -422,6 +519,7 @@ def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
             "rho_m": lattice.rho_m,
             "rho_m_requested": str(params.rho_m),
             "contact_gap": float(params.contact_gap),
+            "grain_shape": lattice.grain_shape,
             "n_contact_zone_nodes": int(lattice.n_contact_zone_nodes),
             "pore_fraction": lattice.pore_fraction,
             "width": lattice.width,
@@ -476,4 +574,5 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
         rho_m=float(ds.attrs["rho_m"]),
         pore_fraction=float(ds.attrs.get("pore_fraction", np.nan)),
         n_contact_zone_nodes=int(ds.attrs.get("n_contact_zone_nodes", 0)),
+        grain_shape=str(ds.attrs.get("grain_shape", "disk")),
     )

@@ -230,6 +230,80 @@ class LatticeParams:
 
 
 @dataclass(frozen=True)
+class SegmentParams:
+    """Parameters of a grain map made from an image (:mod:`lemsim.segment`).
+
+    Parameters
+    ----------
+    pixel_size
+        Side of one pixel, > 0, in ``unit``; required (no default).
+    unit
+        Unit of ``pixel_size``: ``"d_mean"`` (the pixel size is already in mean grain
+        diameters, which then is not measured), or a physical length name (``"mm"``,
+        ``"um"``, ...), in which case the mean diameter is measured on the grains.
+    input
+        ``"photo"`` (a grayscale or colour photograph, segmented), ``"mask"`` (a
+        two-valued grain/pore image, grain = the higher value, split into grains) or
+        ``"labels"`` (an integer label image, 0 = pore, taken as it is).
+    smoothing
+        Standard deviation of the Gaussian smoothing before the threshold, pixels, >= 0
+        (photo).
+    threshold
+        ``"otsu"`` or a number in (0, 1): the fraction of the smoothed intensity range
+        above its minimum (photo).
+    grains
+        ``"bright"`` (grains lighter than the pores) or ``"dark"`` (photo).
+    min_distance
+        Smallest distance between two grain centres (maxima of the distance transform),
+        pixels, >= 1 (photo and mask).
+    min_grain_area
+        Grains of fewer pixels merge into the neighbour they share the longest border with,
+        or become pore; holes in grains smaller than this are filled (photo), >= 1.
+    """
+
+    pixel_size: float | None = None
+    unit: str = "d_mean"
+    input: str = "photo"
+    smoothing: float = 1.0
+    threshold: float | str = "otsu"
+    grains: str = "bright"
+    min_distance: int = 6
+    min_grain_area: int = 20
+
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
+        "input": ("photo", "mask", "labels"),
+        "grains": ("bright", "dark"),
+    }
+
+    def __post_init__(self) -> None:
+        _require_choices(self)
+        _require(
+            _is_real(self.pixel_size) and self.pixel_size > 0.0,
+            "pixel_size",
+            "a number > 0 (the side of a pixel, in unit)",
+            self.pixel_size,
+        )
+        _require(isinstance(self.unit, str) and self.unit.strip() != "", "unit",
+                 "a length unit name or 'd_mean'", self.unit)  # fmt: skip
+        _require(_is_real(self.smoothing) and self.smoothing >= 0.0, "smoothing",
+                 "a number >= 0 (pixels)", self.smoothing)  # fmt: skip
+        _require(
+            self.threshold == "otsu" or (_is_real(self.threshold) and 0.0 < self.threshold < 1.0),
+            "threshold",
+            "'otsu' or a number in (0, 1)",
+            self.threshold,
+        )
+        for name in ("min_distance", "min_grain_area"):
+            value = getattr(self, name)
+            _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                     name, "an integer >= 1 (pixels)", value)  # fmt: skip
+
+    def as_attrs(self) -> dict[str, int | float | str]:
+        """The parameters as netCDF global attributes."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
 class SolveParams:
     """Parameters of one elastic solve of a lattice (MODEL.md §2–§4).
 

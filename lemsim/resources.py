@@ -24,6 +24,8 @@ from pathlib import Path
 
 #: Peak bytes per lattice node of ``lemsim discretize`` (measured: 380-450).
 LATTICE_BYTES_PER_NODE = 500
+#: Segmentation and grain-map discretization: a few float64 and int64 copies of the image.
+IMAGE_BYTES_PER_PIXEL = 200
 #: Peak bytes per dof of ``lemsim solve`` by backend, above the imports (measured with
 #: benchmarks/bench_scale.py: PARDISO 980-1450 from 1e5 to 8.9e6 dofs, CHOLMOD 1300-1900
 #: from 1e5 to 4e6; SuperLU, whose ordering fills more, not re-measured since the lean
@@ -149,6 +151,11 @@ def require(estimate: float, what: str, hint: str) -> None:
             f"{what} would need about {format_bytes(estimate)} of memory, more than the "
             f"{format_bytes(available)} available ({source}); {hint}"
         )
+
+
+def image_estimate(n_pixels: int) -> float:
+    """Peak bytes of segmenting, or discretizing, an image of ``n_pixels`` pixels."""
+    return IMAGE_BYTES_PER_PIXEL * float(n_pixels)
 
 
 def lattice_estimate(n_nodes: int) -> float:

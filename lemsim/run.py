@@ -58,6 +58,8 @@ class Run:
         0 void, 1 particle interior, 2 particle contact zone, 3 matrix.
     contacts
         Forces between particle pairs (:class:`lemsim.forces.ContactForces`).
+    grains
+        Grain and matrix stresses (:class:`lemsim.stress.GrainStress`).
     macro_stress_yy
         ``F_top / W``, tension positive.
     effective_modulus
@@ -70,6 +72,7 @@ class Run:
     stress: np.ndarray
     node_class: np.ndarray
     contacts: lforces.ContactForces
+    grains: lstress.GrainStress
     macro_stress_yy: float
     effective_modulus: float
     virial_mismatch: float
@@ -88,7 +91,11 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
     contacts = lforces.contact_forces(
         lattice.node_phase, lattice.node_particle, lattice.node_bridge, lattice.bond_i,
         lattice.bond_j, lattice.bond_class, e, sol.bond_force, lattice.particles.x,
+        None if lattice.grain_shape == "disk" else np.column_stack([lattice.node_x,
+                                                                   lattice.node_y]),
     )  # fmt: skip
+    grains = lstress.grain_stress(lattice.node_phase, lattice.node_particle, sigma,
+                                  lattice.particles.radius.size, lattice.spacing)  # fmt: skip
     macro = sol.f_top / lattice.width
     total = float(np.sum(sigma[:, 1])) * lstress.cell_area(lattice.spacing)
     expected = sol.f_top * sol.platen_distance
@@ -98,6 +105,7 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
         stress=sigma,
         node_class=cls,
         contacts=contacts,
+        grains=grains,
         macro_stress_yy=macro,
         effective_modulus=macro / sol.strain,
         virial_mismatch=mismatch,
@@ -166,6 +174,12 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
                                                    "c_q - c_p, x"}),
             "branch_y": (contact, c.branch[:, 1], {**disp, "long_name": "branch vector "
                                                    "c_q - c_p, y"}),
+            "normal_x": (contact, c.normal[:, 0], {"units": "1", "long_name": "unit normal "
+                         "from p to q, x (line of centres of disks; contact geometry of "
+                         "grains of any shape)"}),
+            "normal_y": (contact, c.normal[:, 1], {"units": "1", "long_name": "unit normal "
+                         "from p to q, y"}),
+            **grain_vars(result.grains),
             "force_mismatch": (contact, c.mismatch, {**force, "long_name": "action-reaction "
                                "difference |F(q on p) + F(p on q)| of the two readings"}),
             "macro_stress_yy": ((), result.macro_stress_yy,
@@ -204,6 +218,30 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
         }
     )  # fmt: skip
     return ds
+
+
+def grain_vars(g: lstress.GrainStress) -> dict:
+    """The run file's grain-stress variables (``particle`` dim) and matrix scalars."""
+    part = "particle"
+    stress = {"units": STRESS_UNITS}
+    out = {
+        "grain_area": (part, g.area, {"units": "d_mean2", "long_name": "grain area n_p V "
+                       "(0: no node in the sample)"}),
+        **{f"grain_sigma_{c}": (part, g.sigma[:, k], {**stress, "long_name": f"grain-averaged "
+           f"stress {c}, tension positive"}) for k, c in enumerate(("xx", "yy", "xy"))},
+        "grain_sigma_1": (part, g.principal[:, 0], {**stress, "long_name": "larger principal "
+                          "grain stress"}),
+        "grain_sigma_2": (part, g.principal[:, 1], {**stress, "long_name": "smaller principal "
+                          "grain stress"}),
+        "grain_load_share": (part, g.load_share, {"units": "1", "long_name": "A_p sigma^p_yy "
+                             "over the sample's sum_i V sigma^i_yy"}),
+        "matrix_area": ((), g.matrix_area, {"units": "d_mean2", "long_name": "matrix area"}),
+        **{f"matrix_sigma_{c}": ((), g.matrix_sigma[k], {**stress, "long_name": "matrix-"
+           f"averaged stress {c}"}) for k, c in enumerate(("xx", "yy", "xy"))},
+        "matrix_load_share": ((), g.matrix_load_share, {"units": "1", "long_name": "A_m "
+                              "sigma^m_yy over the sample's sum_i V sigma^i_yy"}),
+    }  # fmt: skip
+    return out
 
 
 def geometry(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -1,18 +1,55 @@
-"""Node stresses (Moreau) and the macroscopic stress of a solved lattice (MODEL.md §5).
+"""Node stresses (Moreau), grain stresses and the macroscopic stress of a lattice (MODEL.md §5).
 
 ``sigma^i_ab = (1/V) sum_j r^ij_a f^ij_b`` with ``r^ij = (x_j - x_i)/2`` and
 ``f^ij = N_ij e_ij`` the force of bond ij on node i, ``V = sqrt(3)/2 a^2`` the hexagonal
 cell area. Tension positive. Each bond adds ``(l/2) N e (x) e / V`` to both of its nodes, so
 ``sigma^i`` is symmetric and ``sum_i V sigma^i`` is the bond virial ``sum l N e (x) e``.
+
+A grain's stress is the area average of its nodes', ``sigma^p = sum_{i in p} V sigma^i /
+A_p`` with ``A_p = n_p V``; the matrix's likewise. Since every solid node is in one grain or
+the matrix, ``sum_p A_p sigma^p + A_m sigma^m`` is the sample's bond virial, which
+equilibrium makes ``F_top L`` for the yy component (the sum rule the tests check).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from lemsim.lattice import BOND_P, BOND_PM, BOND_PP, MATRIX, PARTICLE
+
+
+@dataclass(frozen=True)
+class GrainStress:
+    """Area-averaged stresses of the grains and of the matrix (module docstring).
+
+    Attributes
+    ----------
+    area
+        ``A_p = n_p V`` per grain, mean diameters squared (0 for a grain with no node: a
+        sliver of a periodic image at the sample's edge).
+    sigma
+        ``(n_grains, 3)``: xx, yy, xy, tension positive, k_m per mean diameter (0 where the
+        area is 0).
+    principal
+        ``(n_grains, 2)``: the principal values, largest first.
+    load_share
+        ``A_p sigma^p_yy / sum_i V sigma^i_yy``: the grain's part of the sample's yy virial
+        (with the matrix's, they sum to 1).
+    matrix_area, matrix_sigma, matrix_load_share
+        The same for the matrix as one phase.
+    """
+
+    area: np.ndarray
+    sigma: np.ndarray
+    principal: np.ndarray
+    load_share: np.ndarray
+    matrix_area: float
+    matrix_sigma: np.ndarray
+    matrix_load_share: float
+
 
 #: Node classes for the stress distributions.
 NODE_CLASSES = ("void", "particle_interior", "particle_contact_zone", "matrix")
@@ -76,3 +113,42 @@ def node_classes(
     zone[bond_j[p][edge[bond_i[p]]]] = True
     cls[zone & (node_phase == PARTICLE)] = 2
     return cls
+
+
+def principal_values(sigma: np.ndarray) -> np.ndarray:
+    """Principal values ``(n, 2)``, largest first, of stresses ``(n, 3)`` (xx, yy, xy)."""
+    mean = 0.5 * (sigma[:, 0] + sigma[:, 1])
+    radius = np.hypot(0.5 * (sigma[:, 0] - sigma[:, 1]), sigma[:, 2])
+    return np.column_stack([mean + radius, mean - radius])
+
+
+def grain_stress(
+    node_phase: np.ndarray,
+    node_particle: np.ndarray,
+    sigma: np.ndarray,
+    n_grains: int,
+    spacing: float,
+) -> GrainStress:
+    """Grain and matrix stresses from the node stresses (module docstring)."""
+    v = cell_area(spacing)
+    is_p = node_phase == PARTICLE
+    owner = node_particle[is_p]
+    count = np.bincount(owner, minlength=n_grains).astype(float)
+    total = np.column_stack([np.bincount(owner, sigma[is_p, c], minlength=n_grains)
+                             for c in range(3)])  # fmt: skip
+    mean = np.divide(total, count[:, None], out=np.zeros_like(total), where=count[:, None] > 0)
+    is_m = node_phase == MATRIX
+    n_m = int(is_m.sum())
+    m_sigma = sigma[is_m].mean(axis=0) if n_m else np.zeros(3)
+    virial = float(sigma[:, 1].sum()) * v
+    share = total[:, 1] * v / virial if virial != 0 else np.zeros(n_grains)
+    m_share = float(sigma[is_m, 1].sum()) * v / virial if virial != 0 else 0.0
+    return GrainStress(
+        area=count * v,
+        sigma=mean,
+        principal=principal_values(mean),
+        load_share=share,
+        matrix_area=n_m * v,
+        matrix_sigma=m_sigma,
+        matrix_load_share=m_share,
+    )

@@ -22,6 +22,9 @@ from scipy import stats as sps
 from lemsim import stats as lstats
 from lemsim.stress import NODE_CLASSES
 
+#: The grain-stress pdf merges this many sigma_yy bins into one (hundreds of grains, not
+#: hundreds of thousands of nodes).
+GRAIN_BIN_MERGE = 4
 #: Node classes of the sigma_yy pdfs: every non-void node, then each class.
 CLASSES = ("all", *NODE_CLASSES[1:])
 
@@ -40,6 +43,13 @@ def normalized_sigma(run: xr.Dataset) -> tuple[np.ndarray, np.ndarray, float]:
     bar = float(sigma.mean())
     solid = run["node_phase"].values != 0
     return sigma[solid] / bar, run["node_class"].values[solid], bar
+
+
+def grain_sigma(run: xr.Dataset) -> np.ndarray:
+    """``sigma^p_yy / <sigma^p_yy>`` of the grains with nodes (mean over those grains)."""
+    has = run["grain_area"].values > 0
+    g = run["grain_sigma_yy"].values[has]
+    return g / g.mean()
 
 
 def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> xr.Dataset:
@@ -82,6 +92,26 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
         "rho_m_obtained": field(float(run.attrs["rho_m"]), (), {
             "units": "1", "long_name": "matrix fraction of the lattice"}),
     }  # fmt: skip
+    if "grain_sigma_yy" in run:
+        gs = grain_sigma(run)
+        data["pdf_grain_sigma_yy"] = field(
+            lstats.pdf(gs, edges[::GRAIN_BIN_MERGE]),
+            ("bin_grain_sigma_yy",),
+            {
+                "units": "1",
+                "long_name": "pdf of the grain-averaged sigma^p_yy over its mean "
+                f"over the grains (bins of {GRAIN_BIN_MERGE} sigma_yy bins: grains are few)",
+            },
+        )
+        data["moment_grain_sigma_yy"] = field(
+            [gs.mean(), gs.std(), sps.skew(gs), np.mean(gs > 3.0)] if gs.size > 2 else [0.0] * 4,
+            ("moment",),
+            {
+                "units": "1",
+                "long_name": "mean, standard deviation, skewness of "
+                "sigma^p_yy / <sigma^p_yy>, and the fraction above 3",
+            },
+        )
     for name, fedges in lstats.BINS.items():
         data[f"pdf_{name}"] = field(lstats.pdf(forces[name], fedges), (f"bin_{name}",), {
             "units": "1", "long_name": f"pdf of the lattice pair forces, {name} "
@@ -91,6 +121,14 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
         "node_class": list(CLASSES),
         "moment": ["mean", "std", "skewness", "fraction_above_3"],
         "bin_sigma_yy": centres,
+        **(
+            {
+                "bin_grain_sigma_yy": 0.5
+                * (edges[::GRAIN_BIN_MERGE][1:] + edges[::GRAIN_BIN_MERGE][:-1])
+            }
+            if "grain_sigma_yy" in run
+            else {}
+        ),
         **{f"bin_{k}": 0.5 * (e[1:] + e[:-1]) for k, e in lstats.BINS.items()},
     }
     return xr.Dataset(data, coords=coords)

@@ -166,7 +166,7 @@ def _truncate(src, dst):
         (["--width", "1e6"], "width"),
         ("missing-variable", "lacks the variable 'radius'"),
         ("truncated", "not a readable netCDF file"),
-        ("wrong-kind", "expected a packing file"),
+        ("wrong-kind", "expected a packing or grains file"),
         ("no-file", "no such file"),
     ],
 )
@@ -336,7 +336,7 @@ def test_dem_and_compare_write_files_of_the_data_contract(tmp_path, packing_file
     ("case", "expect"),
     [
         ("other-packing", "made from another packing"),
-        ("lattice-as-packing", "expected a packing file"),
+        ("lattice-as-packing", "expected a packing or grains file"),
         ("bad-k-n", "k_n: expected a number > 0"),
         ("bad-friction", "friction"),
         ("bad-increments", "increments"),

@@ -28,6 +28,7 @@ SOURCES = {
     "comparison": "dem/n500_s1/nd8_rho_m0.05/tension_kp25_comparison.nc",
     "fracture_study": "fracture_study.nc",
     "convergence": "convergence.nc",
+    "grains": "gravel/grains.nc",
 }
 DEM_RUN = "runs/n500_s1/nd8_rho_m0.05/tension_kp25.nc"
 
@@ -45,6 +46,18 @@ def command(kind, path, results, out):
         "study": ["figure", "fig4", path, "--out", out + ".png"],
         "comparison": ["figure", "forces", path, "--out", out + ".png"],
         "fracture_study": ["figure", "strength", path, "--out", out + ".png"],
+        "grains": [
+            "discretize",
+            path,
+            "--nodes-per-diameter",
+            "12",
+            "--width",
+            "3",
+            "--height",
+            "3",
+            "--out",
+            out,
+        ],  # fmt: skip
         "convergence": [
             "figure",
             "convergence",
@@ -348,6 +361,26 @@ def _others():
     def ladder_gap(ds):
         return ds.assign_coords(contact_gap=-1.0 - ds["contact_gap"].values), "'contact_gap'"
 
+    def grains_label(ds):
+        ds["label"].values[5, 7] = ds.sizes["grain"] + 3
+        return "'label'"
+
+    def grains_area(ds):
+        ds["grain_area"].values[4] *= 1.5
+        return "'grain_area'"
+
+    def grains_count(ds):
+        ds.attrs["n_grains"] += 1
+        return "'n_grains'"
+
+    def grains_width(ds):
+        ds.attrs["width"] *= 2
+        return "'width'"
+
+    def grains_param(ds):
+        ds.attrs["min_grain_area"] = 0
+        return "'min_grain_area'"
+
     def comparison_pairs(ds):
         ds.attrs["n_shared_pairs"] = 0
         return "'n_shared_pairs'"
@@ -371,6 +404,9 @@ def _others():
         ("comparison", "comparison", comparison_method),
         ("comparison", "comparison", comparison_pairs),
         ("convergence", "ladder", ladder_order), ("convergence", "ladder", ladder_gap),
+        ("grains", "grains", grains_label), ("grains", "grains", grains_area),
+        ("grains", "grains", grains_count), ("grains", "grains", grains_width),
+        ("grains", "grains", grains_param),
     ]  # fmt: skip
 
 

@@ -63,11 +63,12 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(ci_gri
                         assert ds.attrs["n_shared_pairs"] > 100
                         assert 0 <= float(ds["ks_f_n"]) < 0.5
                     assert (tmp_path / f"results/figures/forces/{name}.png").stat().st_size > 0
-    for fig in range(1, 7):
+    for fig in [f"fig{k}" for k in range(1, 7)] + ["grains"]:
         for ext in ("png", "pdf"):
-            assert (tmp_path / f"results/figures/fig{fig}.{ext}").stat().st_size > 1000
+            assert (tmp_path / f"results/figures/{fig}.{ext}").stat().st_size > 1000
     _check_study(tmp_path, cfg)
     _check_fracture(tmp_path, cfg)
+    _check_gravel(tmp_path, cfg)
     again = snakemake(tmp_path, "-c2", "--configfile", str(ROOT / "config/ci.yaml"))
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -157,8 +158,42 @@ def _check_fracture(workdir, cfg):
             assert (workdir / f"results/figures/{fig}.{ext}").stat().st_size > 1000
 
 
+def _check_gravel(workdir, cfg):
+    """The photograph's pipeline: grain map, runs with grain stresses, study, figures."""
+    base = workdir / "results/gravel"
+    gcfg = cfg["gravel"]
+    with xr.open_dataset(base / "grains.nc") as g:
+        assert g.attrs["lemsim_kind"] == "grains" and g.attrs["n_grains"] > 100
+        assert g.attrs["threshold"] == gcfg["segment"]["threshold"]
+        assert {"n_merged", "n_dropped", "solid_fraction", "coordination"} <= set(g.attrs)
+        assert "image" in g and g["label"].shape == (512, 512)
+    nd, kp = gcfg["lattice"]["nodes_per_diameter"], gcfg["solve"]["kp_over_km"]
+    for rho in gcfg["lattice"]["rho_m"]:
+        for loading in ("tension", "compression"):
+            with xr.open_dataset(base / f"runs/nd{nd}_rho_m{rho}/{loading}_kp{kp:g}.nc") as r:
+                assert r.attrs["grain_shape"] == "image"
+                assert r.attrs["width"] == pytest.approx(gcfg["lattice"]["width"], abs=1e-12)
+                total = float((r["grain_area"] * r["grain_sigma_yy"]).sum()
+                              + r["matrix_area"] * r["matrix_sigma_yy"])  # fmt: skip
+                expect = r.attrs["f_top"] * r.attrs["platen_distance"]
+                assert total == pytest.approx(expect, rel=1e-8)
+                assert np.allclose(np.hypot(r["normal_x"], r["normal_y"]), 1.0)
+    with xr.open_dataset(base / "study.nc") as st:
+        assert sorted(st["loading"].values) == ["compression", "tension"]
+        width = np.diff(st["bin_grain_sigma_yy"].values).mean()
+        total = (st["pdf_grain_sigma_yy"].sum("bin_grain_sigma_yy") * width).values
+        assert np.all((total > 0.95) & (total <= 1 + 1e-9))
+    for name in (
+        "segmentation",
+        "pdfs",
+        *(f"{k}_{lo}" for k in ("stress", "grains", "cracks") for lo in ("tension", "compression")),
+    ):
+        assert (base / f"figures/{name}.png").stat().st_size > 1000, name
+
+
 def test_full_grid_plans(tmp_path):
-    proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"))
+    proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"),
+                     str(ROOT / "config/gravel.yaml"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
     samples = cfg["packing"]["samples"]
@@ -195,6 +230,23 @@ def test_full_grid_plans(tmp_path):
     assert f"summarize {n_stress}" in out and "aggregate 1" in out and "figure 6" in out
     assert f"fracture {n_frac}" in out and f"crack_figure {n_frac}" in out
     assert "fracture_summary 1" in out and "strength_figure 1" in out
+    gravel = yaml.safe_load((ROOT / "config/gravel.yaml").read_text())["gravel"]
+    n_g = len(gravel["lattice"]["rho_m"])
+    for rule, n in (
+        ("segment", 1),
+        ("discretize", n_g),
+        ("solve", 2 * n_g),
+        ("summarize", 2 * n_g),
+        ("aggregate", 1),
+        ("fracture_discretize", 1),
+        ("fracture", 2),
+        ("stress_figure", 2),
+        ("grains_figure", 2),
+        ("crack_figure", 2),
+        ("pdfs_figure", 1),
+        ("segmentation_figure", 1),
+    ):
+        assert f"gravel_{rule} {n}" in out, rule
     conv = cfg["convergence"]
     gaps = len(conv["contact_gap"])
     counts = {}

@@ -360,6 +360,7 @@ def paper_outputs():
         *dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
         "results/study.nc",
         *figure_files(),
+        "results/figures/grains.png",
         *fracture_outputs(),
     ]
 
@@ -370,6 +371,89 @@ FIGS = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6")
 def figure_files():
     """The six paper figures, PNG and PDF."""
     return [f"results/figures/{fig}.{ext}" for fig in FIGS for ext in ("png", "pdf")]
+
+
+# --- the gravel photograph (config/gravel.yaml, workflow/rules/gravel.smk) ---------------
+
+GRAVEL_LATTICE = "results/gravel/lattices/nd{nd}_rho_m{rho}.nc"
+GRAVEL_RUN = "results/gravel/runs/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+GRAVEL_SUMMARY = "results/gravel/summaries/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+GRAVEL_FRACTURE_LATTICE = "results/gravel/fracture/lattice_nd{nd}_rho_m{rho}.nc"
+GRAVEL_FRACTURE = "results/gravel/fracture/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc"
+
+
+def gravel_section(part):
+    """One part of the config's gravel section (config/gravel.yaml)."""
+    if "gravel" not in config:
+        raise WorkflowError("config: no 'gravel' section (config/gravel.yaml, loaded by the "
+                            "Snakefile when no --configfile is given; add it to yours)")
+    return config["gravel"][part]
+
+
+def gravel_options(values):
+    """A dict of settings as lemsim options (None values left out: the CLI's default)."""
+    return " ".join(f"--{k.replace('_', '-')} {v}" for k, v in values.items() if v is not None)
+
+
+def gravel_segment_options(wildcards):
+    """lemsim segment options of the gravel section."""
+    return gravel_options(gravel_section("segment"))
+
+
+def gravel_lattice_options(wildcards):
+    """lemsim discretize options of the gravel stress lattices."""
+    lat = gravel_section("lattice")
+    return gravel_options({k: lat.get(k) for k in ("contact_gap", "width", "height")})
+
+
+def gravel_fracture_lattice_options(wildcards):
+    """lemsim discretize options of the gravel fracture lattice (its corner)."""
+    frac = gravel_section("fracture")
+    gap = gravel_section("lattice").get("contact_gap")
+    return gravel_options({"contact_gap": gap, "width": frac.get("width"),
+                           "height": frac.get("height")})
+
+
+def gravel_fracture_options(wildcards):
+    """lemsim fracture options: the fracture and solve sections', the gravel overrides."""
+    frac = gravel_section("fracture")
+    return fracture_option_string(wildcards, {k: frac[k] for k in
+                                              ("stop_fraction", "critical_distance") if k in frac})
+
+
+def gravel_runs(pattern):
+    """``pattern`` over the gravel stress runs (every rho_m, both loadings)."""
+    lat = gravel_section("lattice")
+    return expand(pattern, nd=lat["nodes_per_diameter"], rho=[fmt(r) for r in lat["rho_m"]],
+                  loading=["tension", "compression"], kp=fmt(gravel_section("solve")["kp_over_km"]))
+
+
+def gravel_map(pattern, loading):
+    """``pattern`` for the map run (rho_m_map) of ``loading``."""
+    lat = gravel_section("lattice")
+    return pattern.format(nd=lat["nodes_per_diameter"], rho=fmt(lat["rho_m_map"]),
+                          loading=loading, kp=fmt(gravel_section("solve")["kp_over_km"]))
+
+
+def gravel_fracture_run(wildcards):
+    """The fracture run of the loading in the wildcards (a crack map's input)."""
+    frac = gravel_section("fracture")
+    return GRAVEL_FRACTURE.format(nd=frac["nodes_per_diameter"], rho=fmt(frac["rho_m"]),
+                                  loading=wildcards.loading, pm=fmt(frac["tension_pm"]),
+                                  kp=fmt(gravel_section("solve")["kp_over_km"]))
+
+
+def gravel_outputs():
+    """The gravel target's files; none when the config has no gravel section."""
+    if "gravel" not in config:
+        return []
+    return [
+        "results/gravel/study.nc",
+        "results/gravel/figures/segmentation.png",
+        "results/gravel/figures/pdfs.png",
+        *expand("results/gravel/figures/{kind}_{loading}.png", kind=["stress", "grains", "cracks"],
+                loading=["tension", "compression"]),
+    ]
 
 
 check_config()

@@ -76,3 +76,26 @@ rule figure:
     shell:
         "lemsim figure {wildcards.fig} {input.study} --run {input.run}"
         " --out {output.png} {output.pdf} 2> {log}"
+
+
+rule grain_stress_figure:
+    input:
+        map_run(),
+    output:
+        png=report(
+            "results/figures/grains.png",
+            caption="../report/grains.rst",
+            category="Figures",
+        ),
+        pdf="results/figures/grains.pdf",
+    log:
+        "logs/figure/grains.log",
+    resources:
+        mem_mb=4000,
+        runtime=5,
+    message:
+        "Drawing the grain-stress map of the map run"
+    conda:
+        "../envs/lemsim.yaml"
+    shell:
+        "lemsim figure grains {input} --out {output.png} {output.pdf} 2> {log}"

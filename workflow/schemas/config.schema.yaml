@@ -304,6 +304,103 @@ properties:
           count: {type: integer, minimum: 2, description: number of bins}
         required: [lo, hi, count]
         default: {lo: -2.0, hi: 8.0, count: 100}
+  gravel:
+    description: >
+      A real image end to end (snakemake gravel, config/gravel.yaml): an image segmented
+      into grains (lemsim segment), cemented at each rho_m, solved in both loadings with the
+      solve section's settings, summarized into results/gravel/study.nc, and fractured.
+    type: object
+    additionalProperties: false
+    required: [image, segment, lattice, solve, fracture]
+    properties:
+      image:
+        description: The image, a file path or skimage:gravel / skimage:coins.
+        type: string
+        minLength: 1
+      segment:
+        description: lemsim segment options (lemsim.params.SegmentParams).
+        type: object
+        additionalProperties: false
+        required: [pixel_size]
+        properties:
+          pixel_size:
+            description: Side of a pixel in unit (required).
+            type: number
+            exclusiveMinimum: 0
+          unit:
+            description: Unit of pixel_size; d_mean (already in mean grain diameters) or a length name, the mean diameter then measured.
+            type: string
+            minLength: 1
+            default: d_mean
+          input:
+            description: photo (segmented), mask (two values, split into grains) or labels (integer labels, 0 pore).
+            enum: [photo, mask, labels]
+            default: photo
+          smoothing:
+            description: Gaussian smoothing before the threshold, pixels.
+            type: number
+            minimum: 0
+            default: 1.0
+          threshold:
+            description: otsu, or the fraction of the smoothed intensity range above its minimum.
+            oneOf:
+              - const: otsu
+              - {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+            default: otsu
+          grains:
+            description: Grains lighter (bright) or darker (dark) than the pores.
+            enum: [bright, dark]
+            default: bright
+          min_distance:
+            description: Smallest distance between two grain centres, pixels.
+            type: integer
+            minimum: 1
+            default: 6
+          min_grain_area:
+            description: Grains of fewer pixels merge into a neighbour or become pore.
+            type: integer
+            minimum: 1
+            default: 20
+      lattice:
+        description: The stress runs' lattices.
+        type: object
+        additionalProperties: false
+        required: [nodes_per_diameter, rho_m, rho_m_map]
+        properties:
+          nodes_per_diameter: {type: integer, minimum: 2, description: Lattice nodes per mean grain diameter.}
+          rho_m:
+            description: Matrix fractions, one lattice each; max fills every pore.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items:
+              oneOf:
+                - {type: number, minimum: 0}
+                - const: max
+          rho_m_map: {description: The rho_m of the maps (one of rho_m)., oneOf: [{type: number, minimum: 0}, {const: max}]}
+          contact_gap: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.0, description: Contact zones (lattice.contact_gap).}
+          width: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: Width cut from the bottom left; null for the whole image.}
+          height: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: Height cut from the bottom left; null for the whole image.}
+      solve:
+        description: The stress runs' stiffness ratio (the other settings are the solve section's).
+        type: object
+        additionalProperties: false
+        required: [kp_over_km]
+        properties:
+          kp_over_km: {type: number, exclusiveMinimum: 0, description: k_p / k_m.}
+      fracture:
+        description: One fracture run per loading on a corner of the sample; other thresholds are the fracture section's.
+        type: object
+        additionalProperties: false
+        required: [nodes_per_diameter, rho_m, tension_pm]
+        properties:
+          nodes_per_diameter: {type: integer, minimum: 2, description: Lattice nodes per mean grain diameter.}
+          rho_m: {description: Matrix fraction., oneOf: [{type: number, minimum: 0}, {const: max}]}
+          width: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: Width of the corner; null for the whole image.}
+          height: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: Height of the corner; null for the whole image.}
+          tension_pm: {type: number, exclusiveMinimum: 0, description: Interface tensile threshold (k_m a).}
+          stop_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.3, description: Stop when the stress falls below this fraction of the peak.}
+          critical_distance: {type: number, minimum: 0, default: 0.0, description: Critical distance of the fracture criterion (fracture.critical_distance).}
   convergence:
     description: >
       The resolution-convergence study (snakemake convergence): the same samples at a ladder

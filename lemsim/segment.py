@@ -1,0 +1,231 @@
+"""Grains from an image: a label image, a grain/pore mask, or a grayscale photograph.
+
+Three routes give one integer label per pixel (0 = pore, grains 1..N, consecutive):
+
+- **labels**: the user's own label image, taken as it is (integer dtype required);
+- **mask**: a two-valued grain/pore image (grain = the higher value), split into grains
+  by the watershed below;
+- **photo**: a grayscale (or colour, turned gray) photograph or micrograph. It is smoothed
+  by a Gaussian of ``smoothing`` pixels, thresholded (Otsu's threshold, or a given
+  fraction of the intensity range; grains ``bright`` or ``dark``), holes in grains smaller
+  than ``min_grain_area`` filled, and split into grains: markers at the maxima of the
+  distance transform at least ``min_distance`` pixels apart, then a watershed of the
+  negated distance transform inside the mask (scikit-image).
+
+Then, on every route, grains of fewer than ``min_grain_area`` pixels merge into the grain
+they share the longest border with (4-neighbour pixel edges), or become pore where they
+touch no grain; the counts come out with the labels. Pixel ``(row, col)`` covers
+``x in [col s, (col + 1) s]``, ``y in [(R - 1 - row) s, (R - row) s]`` for an image of
+``R`` rows and a pixel size ``s``: row 0 is the top of the image, y points up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from lemsim.params import SegmentParams
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Labels of an image and what the small-grain pass did to them.
+
+    Attributes
+    ----------
+    label
+        ``(rows, cols)`` int32, 0 pore, grains 1..N.
+    threshold
+        The intensity threshold used (photo route; NaN otherwise), image units.
+    n_merged, n_dropped
+        Grains below ``min_grain_area`` merged into a neighbour, and turned into pore.
+    """
+
+    label: np.ndarray
+    threshold: float
+    n_merged: int
+    n_dropped: int
+
+
+#: Example photographs shipped with scikit-image, named ``skimage:NAME`` on the CLI.
+EXAMPLES = ("gravel", "coins")
+
+
+def read_image(path: str) -> np.ndarray:
+    """The pixels of an image file (PNG, TIFF, JPEG, ... by imageio), or ``skimage:NAME``.
+
+    Raises
+    ------
+    OSError
+        Naming the file, if it is missing or not an image imageio can read.
+    ValueError
+        For an unknown ``skimage:`` example.
+    """
+    if path.startswith("skimage:"):
+        name = path.removeprefix("skimage:")
+        if name not in EXAMPLES:
+            raise ValueError(f"{path}: expected one of the examples "
+                             f"{', '.join('skimage:' + e for e in EXAMPLES)}")  # fmt: skip
+        import skimage.data
+
+        return np.asarray(getattr(skimage.data, name)())
+    import imageio.v3 as iio
+
+    if not Path(path).is_file():
+        raise OSError(f"{path}: no such image file")
+    try:
+        return np.asarray(iio.imread(path))
+    except Exception as exc:  # imageio raises many types for a file it cannot decode
+        raise OSError(f"{path}: not an image imageio can read ({exc})") from None
+
+
+def gray(image: np.ndarray, name: str = "image") -> np.ndarray:
+    """A 2D float image from a gray, RGB or RGBA array (alpha dropped; Rec. 709 luma)."""
+    if image.ndim == 3 and image.shape[-1] in (3, 4):
+        from skimage.color import rgb2gray
+
+        return rgb2gray(image[..., :3])
+    if image.ndim != 2:
+        raise ValueError(f"{name}: expected a 2D gray image or an RGB(A) image, got an array "
+                         f"of shape {image.shape}")  # fmt: skip
+    return image.astype(float)
+
+
+def _require_grains_and_pores(mask: np.ndarray, name: str, how: str) -> None:
+    if not mask.any():
+        raise ValueError(f"{name}: no grain pixel {how}; expected grains and pores")
+    if mask.all():
+        raise ValueError(f"{name}: no pore pixel {how}; expected grains and pores (the "
+                         "matrix and voids fill the pores)")  # fmt: skip
+
+
+def split_mask(mask: np.ndarray, min_distance: int) -> np.ndarray:
+    """Grains of a boolean grain mask: watershed of the distance transform (module)."""
+    from skimage.feature import peak_local_max
+    from skimage.segmentation import watershed
+
+    distance = ndimage.distance_transform_edt(mask)
+    components, _ = ndimage.label(mask)
+    peaks = peak_local_max(distance, min_distance=min_distance, labels=components,
+                           exclude_border=False)  # fmt: skip
+    markers = np.zeros(mask.shape, dtype=np.int32)
+    markers[tuple(peaks.T)] = np.arange(1, len(peaks) + 1)
+    # A component with no maximum found (a plateau) still gets a marker of its own.
+    missing = np.setdiff1d(np.arange(1, components.max() + 1), components[markers > 0])
+    if missing.size:
+        first = ndimage.labeled_comprehension(
+            np.arange(mask.size).reshape(mask.shape), components, missing,
+            lambda v: v[0], np.int64, -1)  # fmt: skip
+        markers.flat[first] = len(peaks) + 1 + np.arange(missing.size)
+    return watershed(-distance, markers, mask=mask).astype(np.int32)
+
+
+def photo_mask(image: np.ndarray, params: SegmentParams, name: str) -> tuple[np.ndarray, float]:
+    """Grain mask of a grayscale photograph, and the threshold (module docstring)."""
+    from skimage.filters import threshold_otsu
+    from skimage.morphology import remove_small_holes
+
+    smooth = ndimage.gaussian_filter(image, params.smoothing) if params.smoothing > 0 else image
+    lo, hi = float(smooth.min()), float(smooth.max())
+    if hi <= lo:
+        raise ValueError(f"{name}: the image is uniform (every pixel {lo:g}); expected grains "
+                         "and pores of different intensity")  # fmt: skip
+    if params.threshold == "otsu":
+        t = float(threshold_otsu(smooth))
+    else:
+        t = lo + float(params.threshold) * (hi - lo)
+    mask = smooth > t if params.grains == "bright" else smooth < t
+    _require_grains_and_pores(mask, name, f"after the threshold {t:.4g} (grains "
+                              f"{params.grains})")  # fmt: skip
+    mask = remove_small_holes(mask, max_size=params.min_grain_area)
+    return mask, t
+
+
+def border_lengths(label: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs ``(a, b)``, ``a < b``, of different labels sharing pixel edges, and the count.
+
+    Label 0 (pore) is included as a label. 4-neighbour edges, each counted once.
+    """
+    pairs = []
+    for a, b in ((label[:, :-1], label[:, 1:]), (label[:-1, :], label[1:, :])):
+        diff = a != b
+        pairs.append(np.column_stack([np.minimum(a[diff], b[diff]), np.maximum(a[diff], b[diff])]))
+    edge = np.concatenate(pairs).astype(np.int64)
+    n = int(label.max()) + 1
+    keys, counts = np.unique(edge[:, 0] * n + edge[:, 1], return_counts=True)
+    return keys // n, keys % n, counts
+
+
+def remove_small(label: np.ndarray, min_area: int) -> tuple[np.ndarray, int, int]:
+    """Merge or drop the grains under ``min_area`` pixels; relabel 1..N (module docstring).
+
+    Returns the new labels, the number merged and the number dropped.
+    """
+    from skimage.segmentation import relabel_sequential
+
+    label, _, _ = relabel_sequential(label)
+    area = np.bincount(label.ravel())
+    small = np.flatnonzero(area < min_area)
+    small = small[small > 0]
+    target = np.arange(area.size)
+    n_merged = 0
+    if small.size:
+        a, b, count = border_lengths(label)
+        is_small = np.zeros(area.size, dtype=bool)
+        is_small[small] = True
+        # Each small grain's candidates: neighbours that are grains and not small.
+        own = np.concatenate([a, b])
+        other = np.concatenate([b, a])
+        length = np.concatenate([count, count])
+        ok = is_small[own] & (other > 0) & ~is_small[other]
+        own, other, length = own[ok], other[ok], length[ok]
+        order = np.lexsort((other, -length, own))  # longest border first, then lowest id
+        own, other = own[order], other[order]
+        first = np.r_[own.size > 0, own[1:] != own[:-1]][: own.size]
+        target[small] = 0
+        target[own[first]] = other[first]
+        n_merged = int(first.sum())
+    merged = target[label]
+    out, _, _ = relabel_sequential(merged)
+    return out.astype(np.int32), n_merged, int(small.size) - n_merged
+
+
+def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Segmentation:
+    """Labels of ``image`` by the route ``params.input`` (module docstring).
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``: a non-integer or negative label image, an image with no grain or
+        no pore, a uniform photograph, or nothing left after the small-grain pass.
+    """
+    threshold = float("nan")
+    if params.input == "labels":
+        if image.ndim != 2 or not np.issubdtype(image.dtype, np.integer):
+            raise ValueError(f"{name}: expected integer labels (a 2D image of an integer "
+                             f"dtype, 0 = pore) for input=labels, got {image.dtype} of shape "
+                             f"{image.shape}")  # fmt: skip
+        if image.min() < 0:
+            raise ValueError(f"{name}: expected labels >= 0 (0 = pore), got {image.min()}")
+        label = image.astype(np.int64)
+        _require_grains_and_pores(label > 0, name, "(label 0 is pore)")
+    else:
+        values = gray(image, name)
+        if params.input == "mask":
+            levels = np.unique(values)
+            if levels.size != 2:
+                raise ValueError(f"{name}: expected a mask of two values (grain = the higher) "
+                                 f"for input=mask, got {levels.size} distinct values")  # fmt: skip
+            mask = values == levels[1]
+        else:
+            mask, threshold = photo_mask(values, params, name)
+        label = split_mask(mask, params.min_distance)
+    out, n_merged, n_dropped = remove_small(label, params.min_grain_area)
+    if out.max() == 0:
+        raise ValueError(f"{name}: no grain of at least min_grain_area={params.min_grain_area} "
+                         "pixels; lower min_grain_area or check the threshold")  # fmt: skip
+    _require_grains_and_pores(out > 0, name, "after the small-grain pass")
+    return Segmentation(label=out, threshold=threshold, n_merged=n_merged, n_dropped=n_dropped)
