@@ -309,9 +309,16 @@ class _AMG:
         import pyamg
 
         a = full_matrix(upper_matrix(self._pattern, data))
-        ml = pyamg.smoothed_aggregation_solver(
-            a, B=self._near_null, symmetry="symmetric", strength="symmetric", max_coarse=500
-        )
+        # pyamg's spectral-radius estimates start from numpy's global random state: seeded
+        # here (and restored) so that the same inputs give the same bytes.
+        state = np.random.get_state()  # noqa: NPY002 (pyamg's, the legacy global)
+        np.random.seed(0)  # noqa: NPY002
+        try:
+            ml = pyamg.smoothed_aggregation_solver(
+                a, B=self._near_null, symmetry="symmetric", strength="symmetric", max_coarse=500
+            )
+        finally:
+            np.random.set_state(state)  # noqa: NPY002
         self._m = ml.aspreconditioner(cycle="V")
 
     def solve(self, b: np.ndarray) -> np.ndarray:

@@ -503,6 +503,294 @@ def _stiffness(lattice: Lattice, params: SolveParams, bond_stiffness: np.ndarray
     return params.class_stiffness()[lattice.bond_class]
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """What one solve holds fixed (set-up phase).
+
+    Attributes
+    ----------
+    system
+        The lattice's system (bonds, dofs, platens, pattern).
+    k
+        Bond stiffnesses.
+    unilateral
+        Bonds under the unilateral law (contacts of nonzero stiffness).
+    contacts
+        Their indices.
+    eps
+        The proximal stiffness per free dof.
+    band
+        The hysteresis band of the contact state, an elongation.
+    what
+        Names the sample and loading in messages.
+    """
+
+    system: LatticeSystem
+    k: np.ndarray
+    unilateral: np.ndarray
+    contacts: np.ndarray
+    eps: float
+    band: float
+    what: str
+
+    def forces(self, d: np.ndarray, closed: np.ndarray) -> np.ndarray:
+        """Bond forces of elongations ``d`` in the contact state ``closed``.
+
+        Of the contact state, not of min(d, 0): a contact kept closed inside the hysteresis
+        band carries its (tiny) tension, as in the matrix, so that a settled state
+        converges quadratically instead of linearly.
+        """
+        return self.k * np.where(self.unilateral & ~closed, 0.0, d)
+
+    def state(self, d: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        """The contact state of elongations ``d``: ``previous`` kept inside the band."""
+        return np.where(np.abs(d) <= self.band, previous, d < 0.0) & self.unilateral
+
+
+class _NewtonMatrices:
+    """The Newton matrices of every contact state, and their solves (iterate phase).
+
+    The matrix without the unilateral contacts is assembled once, in the one buffer of
+    values that every contact state reuses (the factorizations read or copy it when they
+    factorize): a state restores the few entries that contacts touch and adds its closed
+    contacts'. A state close to the factorized one is solved by CG preconditioned with the
+    held factorization; others are factorized anew (numeric phase only).
+    """
+
+    def __init__(self, problem: _Problem, params: SolveParams, solver: Factorization) -> None:
+        self.problem = problem
+        self.params = params
+        self.solver = solver
+        system, k, eps = problem.system, problem.k, problem.eps
+        self.data = system.values(np.where(problem.unilateral, 0.0, k), eps)
+        self.where, self.what = system.values(k, eps, bonds=problem.contacts)
+        self.touched = self.where.ravel()
+        self.base = self.data[self.touched]
+        self.cg_iterations = 0
+        self.held: np.ndarray | None = None  # the closed set the factorization holds
+        self.last: np.ndarray | None = None  # the contact state the buffer holds
+
+    def values(self, closed: np.ndarray) -> np.ndarray:
+        """The matrix values of the contact state ``closed`` (in the shared buffer)."""
+        if self.last is not None and np.array_equal(closed, self.last):
+            return self.data
+        on = closed[self.problem.contacts]
+        self.data[self.touched] = self.base
+        np.add.at(self.data, self.where[on].ravel(), self.what[on].ravel())
+        self.last = closed.copy()
+        return self.data
+
+    def solve(
+        self, closed: np.ndarray, rhs: np.ndarray, tol: float, step: int, residual: float
+    ) -> np.ndarray:
+        """Solve ``(K_closed + eps I) p = rhs`` to relative residual ``tol``.
+
+        ``step`` and ``residual`` (the Newton step and its residual) name the state in a
+        failed factorization's message.
+        """
+        params, solver = self.params, self.solver
+        values = self.values(closed)
+        a = solver.matvec(values)
+        held = self.held
+        same = held is not None and np.array_equal(closed, held)
+        if held is not None and not same:
+            # The held matrix differs by a rank-r change, so CG preconditioned by it takes
+            # at most r + 1 iterations: worth it while that costs less than refactorizing
+            # (a numeric refactorization costs 2-4 solves on these matrices). The choice is
+            # by count, never by timing, so that the same inputs give the same bytes.
+            if int(np.sum(closed != held)) < params.reuse_iterations:
+                # A quick try: on failure the matrix is refactorized anyway.
+                x, its, res = pcg(a, rhs, solver.solve, tol, params.reuse_iterations, aim=1.0)
+                self.cg_iterations += its
+                if res <= tol:
+                    return x
+        if not same:
+            try:
+                solver.factor(values)
+            except SolverError as exc:
+                raise SolverError(
+                    f"{self.problem.what}: {exc} (eps = {self.problem.eps:.1e}; Newton step "
+                    f"{step}, relative residual {residual:.3e})"
+                ) from None
+            self.held = closed.copy()
+        x = None
+        if solver.exact:
+            x = solver.solve(rhs)
+            res = float(np.linalg.norm(rhs - a(x))) / max(float(np.linalg.norm(rhs)), 1e-300)
+            if res <= tol:
+                return x
+        x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations, x0=x)
+        self.cg_iterations += its
+        if res > tol:
+            raise SolverError(
+                f"{self.problem.what}: the linear solve did not converge ({solver.backend}, "
+                f"{its} CG iterations, max_cg_iterations {params.max_cg_iterations}): "
+                f"relative residual {res:.3e} > tolerance {tol:.1e}"
+            )
+        return x
+
+
+@dataclass(frozen=True)
+class _Equilibrium:
+    """The end of the contact iteration: displacements, elongations, contact state."""
+
+    u: np.ndarray
+    d: np.ndarray
+    closed: np.ndarray
+    iterations: int
+    changed: tuple[int, ...]
+    residual: float
+
+
+def _set_up(
+    lattice: Lattice,
+    params: SolveParams,
+    name: str,
+    bond_stiffness: np.ndarray | None,
+    system: LatticeSystem | None,
+) -> tuple[_Problem, Factorization]:
+    """The system, the unilateral bonds, eps and the factorization's backend."""
+    sign = 1.0 if params.loading == "tension" else -1.0
+    k = _stiffness(lattice, params, bond_stiffness)
+    if system is None:
+        system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
+    elif (system.strain, system.platens) != (sign * params.strain, params.platens) or not (
+        np.array_equal(system.k, k)
+    ):
+        raise ValueError(
+            f"system: built for another loading, platen condition or stiffness than this "
+            f"solve of {name}"
+        )
+    unilateral = (lattice.bond_class == BOND_PP) & (params.contact_law == "unilateral")
+    unilateral &= k > 0
+    problem = _Problem(
+        system=system,
+        k=k,
+        unilateral=unilateral,
+        contacts=np.flatnonzero(unilateral),
+        eps=params.regularization * float(k[k > 0].min()),
+        band=HYSTERESIS * params.strain * lattice.spacing,
+        what=f"{name} ({params.loading})",
+    )
+    near_null = None
+    if params.solver == "amg":
+        xy = np.column_stack([lattice.node_x, lattice.node_y]).ravel()
+        near_null = np.zeros((2 * system.n_nodes, 3))
+        near_null[0::2, 0] = 1.0
+        near_null[1::2, 1] = 1.0
+        near_null[0::2, 2] = -xy[1::2]
+        near_null[1::2, 2] = xy[0::2]
+    return problem, Factorization(system.pattern, params.solver, near_null)
+
+
+def _iterate(problem: _Problem, params: SolveParams, newton: _NewtonMatrices) -> _Equilibrium:
+    """Damped semismooth Newton on the true energy: p = -(K_closed + eps I)^-1 grad E(u).
+
+    The eps term is a proximal one (centred on the current iterate), so it biases no
+    converged solution; along floppy modes the gradient vanishes and nothing moves.
+    Raises on a cycle of contact states, a stagnating residual or the iteration cap.
+    """
+    system, what = problem.system, problem.what
+    free, BT, cons = system.free, system.BT, system.constrained
+    u = system.initial()
+    closed = problem.unilateral.copy()  # the bilateral problem: every contact closed
+    changed: list[int] = []
+    states: list[bytes] = []
+    residuals: list[float] = []
+    residual = previous = math.inf
+    stalled = 0
+    t = 1.0
+    damped = params.line_search == "armijo"
+    for iteration in range(1, params.max_active_set_iterations + 1):
+        d = system.elongation(u)
+        new = problem.state(d, closed)
+        changed.append(int(np.sum(new != closed)))
+        closed = new
+        full = BT @ problem.forces(d, closed)
+        g = np.where(free, full, 0.0)
+        scale = float(np.linalg.norm(full[cons])) or 1.0
+        del full  # n-length vectors that outlive their use sit beside the factor
+        residual = float(np.linalg.norm(g)) / scale
+        settled = changed[-1] == 0 and iteration > 1
+        if residual <= params.tolerance and settled:
+            return _Equilibrium(u, d, closed, iteration, tuple(changed), residual)
+        states.append(np.packbits(closed[problem.contacts]).tobytes())
+        residuals.append(residual)
+        period = active_set_cycle(states, residuals)
+        if period:
+            raise cycling_error(what, period, states, residual, damped)
+        # Only full steps stagnate at round-off; a shortened one is still on its way.
+        stuck = settled and t == 1.0 and residual > STALL_FACTOR * previous
+        stalled = stalled + 1 if stuck else 0
+        previous = residual
+        if stalled >= STALL_STEPS:
+            raise SolverError(
+                f"{what}: the contact set has settled but the residual stagnates at "
+                f"{residual:.3e} > tolerance {params.tolerance:.1e} (round-off floor; "
+                "raise the tolerance)"
+            )
+        step = newton.solve(closed, -g, NEWTON_TOLERANCE, iteration, residual)
+        if damped:
+            t = step_length(d, system.elongation(step), problem.k, problem.unilateral,
+                            float(g @ step))  # fmt: skip
+        u = u + t * step
+        log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g", what,
+                  iteration, changed[-1], residual, t)  # fmt: skip
+    raise SolverError(
+        f"{what}: the contact iteration did not settle in "
+        f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations); "
+        f"{changed[-1]} contacts changed in the last one, relative residual {residual:.3e}"
+    )
+
+
+def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Solution:
+    """Floppy dofs, the loaded part, bond forces and platen reactions of the equilibrium."""
+    system, k, free = problem.system, problem.k, problem.system.free
+    # Floppy dofs: their displacement is not fixed by the bonds (mechanisms, hanging
+    # parts). The response to a random load scaled by eps is of order one there and of
+    # order eps / stiffness (below 1e-5) elsewhere.
+    probe = np.where(free, np.random.default_rng(0).standard_normal(free.size), 0.0)
+    response = newton.solve(eq.closed, problem.eps * probe, PROBE_TOLERANCE, eq.iterations,
+                            eq.residual)  # fmt: skip
+    floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, 2).any(axis=1)
+
+    u = eq.u
+    active = (k > 0) & ~(problem.unilateral & ~eq.closed)
+    still = connected_to_both(system.n_nodes, system.bond_i, system.bond_j, active,
+                              system.bottom, system.top)  # fmt: skip
+    active &= still[system.bond_i] & still[system.bond_j]
+    force = np.where(active, k * eq.d, 0.0)  # the elongations of the final u
+    u[~np.repeat(still, 2)] = 0.0
+    nodal = (system.BT @ force).reshape(-1, 2)
+    reaction = np.zeros_like(nodal)
+    cons = system.constrained
+    reaction.flat[cons] = nodal.flat[cons]
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(force))):
+        raise SolverError(f"{problem.what}: non-finite displacements or forces")
+    solver = newton.solver
+    return Solution(
+        u=u.reshape(-1, 2),
+        bond_force=force,
+        bond_active=active,
+        loaded=still,
+        floppy=floppy & still,
+        bottom=system.bottom,
+        top=system.top,
+        reaction=reaction,
+        f_top=float(reaction[system.top, 1].sum()),
+        platen_distance=system.platen_distance,
+        strain=system.strain,
+        newton_iterations=eq.iterations,
+        contacts_changed=eq.changed,
+        cg_iterations=newton.cg_iterations,
+        factorizations=solver.factorizations,
+        linear_solves=solver.solves,
+        residual=eq.residual,
+        eps=problem.eps,
+        backend=solver.backend,
+    )
+
+
 def solve(
     lattice: Lattice,
     params: SolveParams,
@@ -511,6 +799,11 @@ def solve(
     system: LatticeSystem | None = None,
 ) -> Solution:
     """Solve the elastic equilibrium of a lattice under uniaxial tension or compression.
+
+    Three phases: :func:`_set_up` (the system, the unilateral bonds, eps, the backend),
+    :func:`_iterate` (the damped semismooth Newton iteration on the contact state, its
+    linear solves by :class:`_NewtonMatrices`), :func:`_finish` (floppy dofs, the loaded
+    part, forces and reactions).
 
     Parameters
     ----------
@@ -538,199 +831,6 @@ def solve(
     SolverError
         If a linear solve or the contact iteration does not converge, with the residual.
     """
-    sign = 1.0 if params.loading == "tension" else -1.0
-    k = _stiffness(lattice, params, bond_stiffness)
-    if system is None:
-        system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
-    elif (system.strain, system.platens) != (sign * params.strain, params.platens) or not (
-        np.array_equal(system.k, k)
-    ):
-        raise ValueError(
-            f"system: built for another loading, platen condition or stiffness than this "
-            f"solve of {name}"
-        )
-    what_ = f"{name} ({params.loading})"
-    unilateral = (lattice.bond_class == BOND_PP) & (params.contact_law == "unilateral")
-    unilateral &= k > 0
-    eps = params.regularization * float(k[k > 0].min())
-    band = HYSTERESIS * params.strain * lattice.spacing
-
-    near_null = None
-    if params.solver == "amg":
-        xy = np.column_stack([lattice.node_x, lattice.node_y]).ravel()
-        near_null = np.zeros((2 * system.n_nodes, 3))
-        near_null[0::2, 0] = 1.0
-        near_null[1::2, 1] = 1.0
-        near_null[0::2, 2] = -xy[1::2]
-        near_null[1::2, 2] = xy[0::2]
-    solver = Factorization(system.pattern, params.solver, near_null)
-    exact = solver.exact
-    free = system.free
-    BT = system.BT
-
-    def forces(d: np.ndarray, closed: np.ndarray) -> np.ndarray:
-        # Of the contact state, not of min(d, 0): a contact kept closed inside the
-        # hysteresis band carries its (tiny) tension, as in the matrix, so that a settled
-        # state converges quadratically instead of linearly.
-        return k * np.where(unilateral & ~closed, 0.0, d)
-
-    def state(d: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        return np.where(np.abs(d) <= band, previous, d < 0.0) & unilateral
-
-    # The matrix without the unilateral contacts, once, in the one buffer of values that
-    # every contact state reuses (the factorizations read or copy it when they factorize):
-    # a state restores the few entries that contacts touch and adds its closed contacts'.
-    contacts = np.flatnonzero(unilateral)
-    data = system.values(np.where(unilateral, 0.0, k), eps)
-    where, what = system.values(k, eps, bonds=contacts)
-    touched = where.ravel()
-    base = data[touched]
-    cg_total = 0
-    held: np.ndarray | None = None  # the closed set whose matrix the factorization holds
-    last: list = [None]  # the contact state whose values the buffer holds
-
-    def matrix_values(closed: np.ndarray) -> np.ndarray:
-        if last[0] is not None and np.array_equal(closed, last[0]):
-            return data
-        on = closed[contacts]
-        data[touched] = base
-        np.add.at(data, where[on].ravel(), what[on].ravel())
-        last[0] = closed.copy()
-        return data
-
-    def newton_solve(closed: np.ndarray, rhs: np.ndarray, tol: float) -> np.ndarray:
-        """Solve ``(K_closed + eps I) p = rhs`` to relative residual ``tol``."""
-        nonlocal cg_total, held
-        values = matrix_values(closed)
-        a = solver.matvec(values)
-        same = held is not None and np.array_equal(closed, held)
-        if held is not None and not same:
-            # The held matrix differs by a rank-r change, so CG preconditioned by it takes
-            # at most r + 1 iterations: worth it while that costs less than refactorizing
-            # (a numeric refactorization costs 2-4 solves on these matrices). The choice is
-            # by count, never by timing, so that the same inputs give the same bytes.
-            if int(np.sum(closed != held)) < params.reuse_iterations:
-                # A quick try: on failure the matrix is refactorized anyway.
-                x, its, res = pcg(a, rhs, solver.solve, tol, params.reuse_iterations, aim=1.0)
-                cg_total += its
-                if res <= tol:
-                    return x
-        if not same:
-            try:
-                solver.factor(values)
-            except SolverError as exc:
-                raise SolverError(
-                    f"{what_}: {exc} (eps = {eps:.1e}; Newton step {iteration}, relative "
-                    f"residual {residual:.3e})"
-                ) from None
-            held = closed.copy()
-        x = None
-        if exact:
-            x = solver.solve(rhs)
-            res = float(np.linalg.norm(rhs - a(x))) / max(float(np.linalg.norm(rhs)), 1e-300)
-            if res <= tol:
-                return x
-        x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations, x0=x)
-        cg_total += its
-        if res > tol:
-            raise SolverError(
-                f"{what_}: the linear solve did not converge ({solver.backend}, {its} CG "
-                f"iterations, max_cg_iterations {params.max_cg_iterations}): relative "
-                f"residual {res:.3e} > tolerance {tol:.1e}"
-            )
-        return x
-
-    # Damped semismooth Newton on the true energy: p = -(K_closed + eps I)^-1 grad E(u).
-    # The eps term is a proximal one (centred on the current iterate), so it biases no
-    # converged solution; along floppy modes the gradient vanishes and nothing moves.
-    u = system.initial()
-    closed = unilateral.copy()  # the bilateral problem: every contact closed
-    changed: list[int] = []
-    states: list[bytes] = []
-    residuals: list[float] = []
-    residual = previous = math.inf
-    stalled = 0
-    t = 1.0
-    cons = system.constrained
-    damped = params.line_search == "armijo"
-    for iteration in range(1, params.max_active_set_iterations + 1):
-        d = system.elongation(u)
-        new = state(d, closed)
-        changed.append(int(np.sum(new != closed)))
-        closed = new
-        full = BT @ forces(d, closed)
-        g = np.where(free, full, 0.0)
-        scale = float(np.linalg.norm(full[cons])) or 1.0
-        del full  # n-length vectors that outlive their use sit beside the factor
-        residual = float(np.linalg.norm(g)) / scale
-        settled = changed[-1] == 0 and iteration > 1
-        if residual <= params.tolerance and settled:
-            break
-        states.append(np.packbits(closed[contacts]).tobytes())
-        residuals.append(residual)
-        period = active_set_cycle(states, residuals)
-        if period:
-            raise cycling_error(what_, period, states, residual, damped)
-        # Only full steps stagnate at round-off; a shortened one is still on its way.
-        stuck = settled and t == 1.0 and residual > STALL_FACTOR * previous
-        stalled = stalled + 1 if stuck else 0
-        previous = residual
-        if stalled >= STALL_STEPS:
-            raise SolverError(
-                f"{what_}: the contact set has settled but the residual stagnates at "
-                f"{residual:.3e} > tolerance {params.tolerance:.1e} (round-off floor; "
-                "raise the tolerance)"
-            )
-        step = newton_solve(closed, -g, NEWTON_TOLERANCE)
-        if damped:
-            t = step_length(d, system.elongation(step), k, unilateral, float(g @ step))
-        u = u + t * step
-        log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g", what_,
-                  iteration, changed[-1], residual, t)  # fmt: skip
-    else:
-        raise SolverError(
-            f"{what_}: the contact iteration did not settle in "
-            f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations); "
-            f"{changed[-1]} contacts changed in the last one, relative residual {residual:.3e}"
-        )
-    # Floppy dofs: their displacement is not fixed by the bonds (mechanisms, hanging
-    # parts). The response to a random load scaled by eps is of order one there and of
-    # order eps / stiffness (below 1e-5) elsewhere.
-    probe = np.where(free, np.random.default_rng(0).standard_normal(free.size), 0.0)
-    response = newton_solve(closed, eps * probe, PROBE_TOLERANCE)
-    floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, 2).any(axis=1)
-
-    delta = d  # the elongations of the final u (the loop stops before stepping)
-    active = (k > 0) & ~(unilateral & ~closed)
-    still = connected_to_both(system.n_nodes, system.bond_i, system.bond_j, active,
-                              system.bottom, system.top)  # fmt: skip
-    active &= still[system.bond_i] & still[system.bond_j]
-    force = np.where(active, k * delta, 0.0)
-    u[~np.repeat(still, 2)] = 0.0
-    nodal = (BT @ force).reshape(-1, 2)
-    reaction = np.zeros_like(nodal)
-    cons = system.constrained
-    reaction.flat[cons] = nodal.flat[cons]
-    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(force))):
-        raise SolverError(f"{what_}: non-finite displacements or forces")
-    return Solution(
-        u=u.reshape(-1, 2),
-        bond_force=force,
-        bond_active=active,
-        loaded=still,
-        floppy=floppy & still,
-        bottom=system.bottom,
-        top=system.top,
-        reaction=reaction,
-        f_top=float(reaction[system.top, 1].sum()),
-        platen_distance=system.platen_distance,
-        strain=system.strain,
-        newton_iterations=iteration,
-        contacts_changed=tuple(changed),
-        cg_iterations=cg_total,
-        factorizations=solver.factorizations,
-        linear_solves=solver.solves,
-        residual=residual,
-        eps=eps,
-        backend=solver.backend,
-    )
+    problem, solver = _set_up(lattice, params, name, bond_stiffness, system)
+    newton = _NewtonMatrices(problem, params, solver)
+    return _finish(problem, newton, _iterate(problem, params, newton))

@@ -25,14 +25,16 @@ def snakemake(workdir, *args, timeout=None, env=None):
 
 #: What the resolution-convergence study writes under results/ (target ``convergence``).
 CONVERGENCE_PARTS = ("convergence", "convergence.nc")
+#: What the gravel photograph's pipeline writes under results/ (target ``gravel``).
+GRAVEL_PARTS = ("gravel",)
 
 
-def result_files(workdir, convergence=True):
+def result_files(workdir, paper_only=False):
     """The pipeline's outputs under ``workdir/results``, relative paths, sorted.
 
     ``results/benchmarks`` (each job's wall time and memory) is left out: it is a
-    measurement, not a result. ``convergence=False`` leaves out the convergence study's
-    outputs too (what the target ``paper`` makes).
+    measurement, not a result. ``paper_only=True`` leaves out the convergence study's and
+    the gravel photograph's outputs too (what the target ``paper`` makes).
     """
     base = Path(workdir) / "results"
     files = []
@@ -40,8 +42,8 @@ def result_files(workdir, convergence=True):
         parts = p.relative_to(base).parts
         if not p.is_file() or parts[0] == "benchmarks":
             continue
-        if not convergence and (
-            parts[0] in CONVERGENCE_PARTS or parts[:2] == ("figures", "convergence")
+        if paper_only and (
+            parts[0] in CONVERGENCE_PARTS + GRAVEL_PARTS or parts[:2] == ("figures", "convergence")
         ):
             continue
         files.append(p.relative_to(workdir))

@@ -125,6 +125,16 @@ def test_amg_on_a_floppy_sample_raises_at_its_iteration_cap_with_the_residual(la
         solve(lattice_60, SolveParams(loading="tension", solver="amg", max_cg_iterations=3))
 
 
+def test_amg_gives_the_same_bytes_twice_and_leaves_numpy_global_state_alone(lattice_60):
+    # pyamg's spectral-radius estimates draw from numpy's global random state.
+    params = SolveParams(loading="tension", solver="amg", max_cg_iterations=400)
+    np.random.seed(123)  # noqa: NPY002 (the legacy global state pyamg draws from)
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    a, b = solve(lattice_60, params), solve(lattice_60, params)
+    assert np.array_equal(a.bond_force, b.bond_force) and a.cg_iterations == b.cg_iterations
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+
+
 def test_amg_within_its_cap_gives_the_direct_bond_forces(lattice_60):
     direct = solve(lattice_60, SolveParams(loading="tension", solver="direct"))
     amg = solve(lattice_60, SolveParams(loading="tension", solver="amg", max_cg_iterations=400))

@@ -59,7 +59,7 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, ci
     completed = {line.split()[0] for line in states if line.endswith("COMPLETED")}
     assert submitted <= completed, submitted - completed
     files = result_files(workdir)
-    assert files == result_files(ci_grid, convergence=False) and len(files) > 50
+    assert files == result_files(ci_grid, paper_only=True) and len(files) > 50
     for rel in files:
         assert (workdir / rel).read_bytes() == (ci_grid / rel).read_bytes(), rel
     (artifacts_dir() / "slurm_run.txt").write_text(
