@@ -112,8 +112,7 @@ def _cmd_pack(args: argparse.Namespace) -> None:
 def _cmd_segment(args: argparse.Namespace) -> None:
     from lemsim import grains, segment
 
-    params = SegmentParams(**{f.name: getattr(args, f.name)
-                              for f in dataclasses.fields(SegmentParams)})  # fmt: skip
+    params = _dataclass_from_args(SegmentParams, args)
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     image = segment.read_image(args.image)
@@ -142,25 +141,25 @@ def _cmd_segment(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
-def _rho_m(text: str) -> float | str:
-    if text == "max":
-        return text
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
+def _number_or(word: str) -> Callable[[str], float | str]:
+    """An argparse type taking a number or the literal ``word``."""
+
+    def parse(text: str) -> float | str:
+        if text == word:
+            return text
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a number or {word!r}, got {text!r}"
+            ) from None
+
+    parse.metavar = f"{{{word},NUMBER}}"
+    return parse
 
 
-def _threshold(text: str) -> float | str:
-    if text == "otsu":
-        return text
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'otsu', got {text!r}") from None
-
-
-_threshold.metavar = "{otsu,NUMBER}"
+_rho_m = _number_or("max")
+_threshold = _number_or("otsu")
 
 
 def _cmd_discretize(args: argparse.Namespace) -> None:
