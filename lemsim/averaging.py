@@ -3,20 +3,34 @@
 A local bond criterion (a bond breaks when its own force reaches its threshold) is not
 objective where stresses concentrate: at a bridge's edge, a contact zone's rim or a crack
 tip the largest bond force grows without limit as the lattice is refined, so strength and
-the strain at the peak fall with the spacing. lemsim's remedy is the criterion of the
-theory of critical distances (Taylor, *The Theory of Critical Distances*, 2007; the
-"area method"): a bond breaks when the force *averaged over a disk of radius* ``l`` (the
-critical distance, a material length in mean diameters) reaches its threshold. The average
-runs over the intact bonds of the same class (p, m, pm, pp) and the same one of the
-lattice's three orientations, so that it is the phase's own directional stress, smoothed
-over ``l``:
+the strain at the peak fall with the spacing. lemsim's remedy is a nonlocal criterion: a
+bond breaks when the force *averaged over a disk of radius* ``l`` (the critical distance,
+a material length in mean diameters) reaches its threshold. The average runs over the bonds
+of the same class (p, m, pm, pp) and the same one of the lattice's three orientations, so
+that it is the phase's own directional stress, smoothed over ``l``:
 
-    n̄_b = Σ_c w(|x_b − x_c|) n_c / Σ_c w(|x_b − x_c|),   c intact, same class and orientation,
+    n̄_b = Σ_c w(|x_b − x_c|) v_c / Σ_c w(|x_b − x_c|),   c of b's class and orientation,
 
-with the bell-shaped weight ``w(r) = (1 − r²/l²)²`` for ``r < l`` (Bažant & Jirásek 2002),
-``x`` the bond midpoints. ``n̄`` is linear in the bond forces, so the event-driven loop of
-:mod:`lemsim.fracture` stays exact. Bonds of one orientation have midpoints a spacing
-``a`` apart at the closest, so ``l <= a`` leaves each bond alone: the local criterion.
+with the bell-shaped weight ``w(r) = (1 − r²/l²)²`` for ``r < l`` (Bažant & Jirásek
+2002), ``x`` the bond midpoints. Which bonds count, and with what, is
+``FractureParams.average_over``:
+
+``"intact"`` (the default)
+    the intact bonds with their forces, ``v_c = n_c``: the theory of critical distances
+    (Taylor, *The Theory of Critical Distances*, 2007; the "area method") on the material
+    that is left;
+``"all"``
+    every bond, a broken one with the force it would carry intact at its current
+    elongation, ``v_c = k_c d_c`` (``min(k_c d_c, 0)`` for a unilateral contact): within a
+    class every bond has one stiffness, so ``n̄ = k ē``, the phase's strain averaged over
+    ``l``, as in the nonlocal damage model (Pijaudier-Cabot & Bažant 1987). A crack's
+    opening keeps loading the bonds around it, so damage gathers in a band about ``l``
+    wide.
+
+docs/model.md, "Objective fracture", has what each does under refinement. ``n̄`` is linear
+in the elongations, so the event-driven loop of :mod:`lemsim.fracture` stays exact. Bonds
+of one orientation have midpoints a spacing ``a`` apart at the closest, so ``l <= a``
+leaves each bond alone: the local criterion.
 """
 
 from __future__ import annotations
@@ -26,13 +40,13 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from lemsim.lattice import Lattice
+from lemsim.solver import bond_geometry
 
 
 def bond_orientation(lattice: Lattice) -> np.ndarray:
     """Which of the triangular lattice's three bond directions (0°, 60°, 120°) each bond has."""
-    dx = lattice.node_x[lattice.bond_j] - lattice.node_x[lattice.bond_i]
-    dy = lattice.node_y[lattice.bond_j] - lattice.node_y[lattice.bond_i]
-    angle = np.mod(np.arctan2(dy, dx), np.pi)
+    _, e = bond_geometry(lattice)
+    angle = np.mod(np.arctan2(e[:, 1], e[:, 0]), np.pi)
     return (np.rint(angle / (np.pi / 3)).astype(np.int64)) % 3
 
 
@@ -73,24 +87,29 @@ def averaging_weights(lattice: Lattice, radius: float) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
 
-def averaged(weights: sp.csr_matrix, force: np.ndarray, intact: np.ndarray) -> np.ndarray:
-    """Bond forces averaged over the intact bonds within the critical distance.
+def averaged(
+    weights: sp.csr_matrix, value: np.ndarray, counted: np.ndarray | None = None
+) -> np.ndarray:
+    """The weighted mean of ``value`` over each bond's neighbours within the distance.
 
     Parameters
     ----------
     weights
         :func:`averaging_weights`.
-    force
-        Bond forces (tension positive).
-    intact
-        Bonds not broken; a broken bond's average is 0.
+    value
+        What each bond counts with (forces, tension positive).
+    counted
+        The bonds that enter the means (``"intact"``: the intact ones); None for all. A
+        bond not counted gets 0.
 
     Returns
     -------
     numpy.ndarray
-        ``n̄``, in the units of ``force``.
+        ``n̄``, in the units of ``value``.
     """
-    alive = intact.astype(float)
+    if counted is None:
+        return (weights @ value) / (weights @ np.ones(value.size))
+    alive = counted.astype(float)
     total = weights @ alive
-    mean = weights @ (force * alive)
-    return np.divide(mean, total, out=np.zeros_like(mean), where=intact & (total > 0))
+    mean = weights @ (value * alive)
+    return np.divide(mean, total, out=np.zeros_like(mean), where=counted & (total > 0))

@@ -600,7 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     frac.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
     _add_dataclass_options(frac, SolveParams, choices=SolveParams.CHOICES)
-    _add_dataclass_options(frac, FractureParams)
+    _add_dataclass_options(frac, FractureParams, choices=FractureParams.CHOICES)
     frac.add_argument("--out", required=True, help="output fracture netCDF file")
     frac.set_defaults(func=_cmd_fracture)
 

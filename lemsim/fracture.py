@@ -13,9 +13,15 @@ strain ``params.strain``. Each event therefore:
    response curve,
 3. breaks that bond for good and restores the equilibrium (contacts may open or close).
 
-The run stops when the stress at the next event falls below ``stop_fraction`` of the peak
-(``softened``), when no path of load-carrying bonds joins the platens any more
-(``disconnected``), or after ``max_events`` (``max_events``).
+The run stops when a stress falls below ``stop_fraction`` of the peak (``softened``): with
+``softening = "next_break"`` the stress at which the next bond breaks, with
+``"held_strain"`` the stress the sample carries at the largest strain reached so far
+(``lambda_max`` times the unit strain's, with the bonds left: what a displacement-controlled
+test would hold; a cascade of breaks at falling load that the sample survives, such as one
+grain's interface unzipping in compression, does not end the run). It also stops when no
+path of load-carrying bonds joins the platens any more (``disconnected``), or after
+``max_events`` (``max_events``). The events do not depend on the rule, only where the log
+ends.
 
 Speed: every matrix of the run is ``A0 + G S G^T``, the matrix ``A0`` of the last
 factorization plus a rank-r change (one column of ``G`` per bond whose stiffness changed
@@ -258,16 +264,18 @@ class _Setup:
     ----------
     system
         The intact lattice's linear system (elongation operator ``B``, free dofs, platens).
-    params, what
-        The solve parameters (exact backend) and the run's name in messages.
+    params, what, sign
+        The solve parameters (exact backend), the run's name in messages, and the
+        loading's sign (+1 tension, -1 compression).
     k, unilateral, contacts
         Bond stiffnesses; which bonds are unilateral contacts, and their indices.
     eps, band, damped
         Proximal regularization, contact hysteresis band (length), Armijo line search.
     f_t, f_c
         Tensile and compressive thresholds per bond (forces, magnitudes).
-    weights
-        :func:`lemsim.averaging.averaging_weights`, or None for the local criterion.
+    weights, average_over
+        :func:`lemsim.averaging.averaging_weights`, or None for the local criterion; which
+        bonds the average counts (``FractureParams.average_over``).
     floor
         Lower bound of the residual's scale (a fraction of the intact reactions).
     """
@@ -275,6 +283,7 @@ class _Setup:
     system: LatticeSystem
     params: SolveParams
     what: str
+    sign: float
     k: np.ndarray
     unilateral: np.ndarray
     contacts: np.ndarray
@@ -284,6 +293,7 @@ class _Setup:
     f_t: np.ndarray
     f_c: np.ndarray
     weights: sp.csr_matrix | None
+    average_over: str
     floor: float
 
 
@@ -333,6 +343,7 @@ def _set_up(
         system=system,
         params=params,
         what=f"{name} ({params.loading}, fracture)",
+        sign=sign,
         k=k,
         unilateral=unilateral,
         contacts=np.flatnonzero(unilateral),
@@ -342,6 +353,7 @@ def _set_up(
         f_t=t_cls[cls] * unit,
         f_c=c_cls[cls] * unit,
         weights=weights,
+        average_over=fparams.average_over,
         floor=floor,
     )
     closed = unilateral & intact.bond_active
@@ -461,11 +473,19 @@ def _next_break(setup: _Setup, state: _State) -> tuple[int, float, float]:
     """The next bond to break: its index, the load factor, and its criterion force.
 
     The load factor is the smallest multiple of the unit strain at which an intact bond's
-    force, as the criterion sees it (its own, or averaged over the critical distance),
-    reaches its threshold; ``inf`` where no intact bond is loaded.
+    force, as the criterion sees it (its own, or averaged over the critical distance:
+    :mod:`lemsim.averaging`), reaches its threshold; ``inf`` where no intact bond is
+    loaded.
     """
     n = state.keff * state.d
-    seen = n if setup.weights is None else averaged(setup.weights, n, ~state.broken)
+    if setup.weights is None:
+        seen = n
+    elif setup.average_over == "intact":
+        seen = averaged(setup.weights, n, ~state.broken)
+    else:
+        would = setup.k * state.d
+        would = np.where(setup.unilateral, np.minimum(would, 0.0), would)
+        seen = averaged(setup.weights, np.where(state.broken, would, n))
     ratio = np.maximum(seen / setup.f_t, -seen / setup.f_c)
     ratio[state.broken] = 0.0
     b = int(np.argmax(ratio))
@@ -508,7 +528,7 @@ def fracture(
     params: SolveParams,
     fparams: FractureParams,
     name: str = "lattice",
-    callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+    callback: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
 ) -> FractureResult:
     """Break the bonds of ``lattice`` one at a time under a monotonic load (see module).
 
@@ -524,8 +544,8 @@ def fracture(
     name
         Names the sample in error messages.
     callback
-        Called after each event's equilibrium as ``callback(event, bond_force, broken)``
-        (forces at the unit strain).
+        Called after each event's equilibrium as ``callback(event, bond_force, broken,
+        elongation)`` (forces and elongations at the unit strain).
 
     Returns
     -------
@@ -540,13 +560,14 @@ def fracture(
         steps, with the residual.
     """
     setup, intact, lowrank, state = _set_up(lattice, params, fparams, name)
-    sign = 1.0 if params.loading == "tension" else -1.0
+    sign = setup.sign
     top = setup.system.top
     f0 = float(state.full[2 * top + 1].sum())
     n0 = float(np.abs(state.keff * state.d).max())
     rows: list[tuple] = []
     break_event = np.full(setup.k.size, -1, dtype=np.int64)
-    peak, status = 0.0, "max_events"
+    held_strain = fparams.softening == "held_strain"
+    peak, held, status = 0.0, 0.0, "max_events"
     while True:
         f_top = float(state.full[2 * top + 1].sum())
         sigma = f_top / lattice.width
@@ -555,15 +576,19 @@ def fracture(
         if abs(f_top) <= DISCONNECTED * abs(f0) and _disconnected(setup, state, n0):
             status = "disconnected"
             break
+        if held_strain and rows and abs(held * sigma) < fparams.stop_fraction * peak:
+            status = "softened"
+            break
         b, lam, seen = _next_break(setup, state)
         if not np.isfinite(lam):
             status = "disconnected"
             break
         stress = lam * sigma
         peak = max(peak, abs(stress))
-        if abs(stress) < fparams.stop_fraction * peak:
+        if not held_strain and abs(stress) < fparams.stop_fraction * peak:
             status = "softened"
             break
+        held = max(held, lam)
         if len(rows) >= fparams.max_events:
             status = "max_events"
             break
@@ -573,7 +598,7 @@ def fracture(
         rows.append((lam, lam * sign * params.strain, stress, np.nan, seen, changed, its,
                      state.res))  # fmt: skip
         if callback is not None:
-            callback(event, state.keff * state.d, state.broken.copy())
+            callback(event, state.keff * state.d, state.broken.copy(), state.d.copy())
         if event % 100 == 0:
             log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d",
                      setup.what, event, lam * sign * params.strain, stress, peak,
@@ -596,7 +621,6 @@ def _result(
     table = np.array(rows, dtype=float).reshape(-1, 8)
     bonds = np.flatnonzero(break_event >= 0)
     bonds = bonds[np.argsort(break_event[bonds])]
-    sign = 1.0 if setup.params.loading == "tension" else -1.0
     return FractureResult(
         load_factor=table[:, 0],
         strain=table[:, 1],
@@ -613,7 +637,7 @@ def _result(
         break_event=break_event,
         bond_force=state.keff * state.d,
         intact=intact,
-        effective_modulus=f0 / lattice.width / (sign * setup.params.strain),
+        effective_modulus=f0 / lattice.width / (setup.sign * setup.params.strain),
         status=status,
         factorizations=lowrank.factorizations,
         triangular_solves=lowrank.pairs,

@@ -547,8 +547,8 @@ class FractureParams:
     compression_p, compression_m, compression_pm, compression_pp
         Compressive thresholds (magnitudes), > 0.
     stop_fraction
-        The run stops once the stress at which the next bond breaks falls below this
-        fraction of the peak stress, in [0, 1) (0: until the sample disconnects).
+        The run stops once the stress of ``softening`` falls below this fraction of the
+        peak stress, in [0, 1) (0: until the sample disconnects).
     max_events
         Cap on the number of broken bonds; reaching it ends the run with status
         ``max_events`` (not an error: the log so far is exact).
@@ -560,6 +560,16 @@ class FractureParams:
         compared with its threshold, in mean diameters, >= 0 (:mod:`lemsim.averaging`;
         the theory of critical distances). 0, or any ``l`` up to the lattice spacing, is
         the local criterion: each bond's own force.
+    average_over
+        Which bonds that average counts: ``"intact"`` (their forces) or ``"all"`` (broken
+        bonds too, with the force they would carry intact at their elongation; the
+        nonlocal damage model), :mod:`lemsim.averaging`.
+    softening
+        Which stress ``stop_fraction`` watches: ``"next_break"``, the stress at which the
+        next bond breaks (a dip of the saw-tooth ends the run), or ``"held_strain"``, the
+        stress the sample carries at the largest strain reached so far with the bonds
+        left (displacement control: a local cascade that the sample survives does not end
+        the run; runs are longer).
     """
 
     tension_p: float = 5e-3
@@ -574,6 +584,14 @@ class FractureParams:
     max_events: int = 100_000
     refactor_period: int = 64
     critical_distance: float = 0.0
+    average_over: str = "intact"
+    softening: str = "next_break"
+
+    #: The allowed values of the string fields (the CLI's choices too).
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
+        "average_over": ("intact", "all"),
+        "softening": ("next_break", "held_strain"),
+    }
 
     def __post_init__(self) -> None:
         for mode in ("tension", "compression"):
@@ -590,6 +608,7 @@ class FractureParams:
         _require(_is_real(self.critical_distance) and self.critical_distance >= 0.0,
                  "critical_distance", "a length >= 0 in mean diameters",
                  self.critical_distance)  # fmt: skip
+        _require_choices(self)
 
     def thresholds(self) -> tuple[np.ndarray, np.ndarray]:
         """Tensile and compressive thresholds per class (p, m, pm, pp), in k_m a."""

@@ -47,18 +47,40 @@ def test_weights_are_the_bell_function_on_the_same_orientation_neighbours():
         assert np.allclose(np.sort(rows.data[rows.indptr[k] : rows.indptr[k + 1]]), expected)
 
 
-def test_the_average_keeps_a_field_uniform_per_orientation_and_skips_broken_bonds():
+def test_the_average_keeps_uniform_and_linear_fields_per_orientation():
+    # Normalized weights keep a uniform field of each orientation exactly; symmetric bell
+    # weights on a symmetric neighbourhood keep a linear one wherever the disk lies inside
+    # the sample (at the edges the disk is cut and the mean shifts inward).
+    lat = homogeneous_lattice(6.0, 6.0, 0.25)
+    ell = 0.8
+    w = averaging_weights(lat, ell)
+    o = bond_orientation(lat)
+    field = np.array([1.0, -2.0, 3.0])[o]
+    assert np.allclose(averaged(w, field), field, rtol=1e-14)
+    xm = 0.5 * (lat.node_x[lat.bond_i] + lat.node_x[lat.bond_j])
+    ym = 0.5 * (lat.node_y[lat.bond_i] + lat.node_y[lat.bond_j])
+    linear = field + 0.3 * xm - 0.7 * ym
+    out = averaged(w, linear)
+    inside = (xm > ell) & (xm < xm.max() - ell) & (ym > ell) & (ym < ym.max() - ell)
+    assert inside.sum() > 0.4 * o.size
+    assert np.allclose(out[inside], linear[inside], rtol=0, atol=1e-12)
+    # At the lower edge the disk keeps only the bonds above, where this field is lower.
+    bottom = (ym < 0.5 * ell) & (xm > ell) & (xm < xm.max() - ell)
+    assert bottom.sum() > 10 and np.all(out[bottom] < linear[bottom] - 0.01)
+
+
+def test_the_intact_average_skips_broken_bonds_whatever_they_hold():
     lat = homogeneous_lattice(6.0, 6.0, 0.25)
     w = averaging_weights(lat, 0.8)
     o = bond_orientation(lat)
     field = np.array([1.0, -2.0, 3.0])[o]
-    assert np.allclose(averaged(w, field, np.ones(o.size, dtype=bool)), field, rtol=1e-14)
     rng = np.random.default_rng(4)
     intact = rng.random(o.size) > 0.3
     noisy = np.where(intact, field, rng.normal(size=o.size) * 100)  # broken bonds' values
     out = averaged(w, noisy, intact)
     assert np.allclose(out[intact], field[intact], rtol=1e-14)
     assert np.all(out[~intact] == 0.0)
+    assert not np.allclose(averaged(w, noisy)[intact], field[intact])  # "all" counts them
 
 
 def notched(spacing: float, size: float = 8.0, notch: float = 2.0):
@@ -105,17 +127,23 @@ def test_a_notch_weakens_a_local_lattice_like_the_root_of_the_spacing_not_a_nonl
     assert nonlocal_[-1] > 2.5 * local[-1]
 
 
-def test_each_event_breaks_the_bond_a_dense_average_of_the_last_equilibrium_picks():
+@pytest.mark.parametrize("average_over", ["intact", "all"])
+def test_each_event_breaks_the_bond_a_dense_average_of_the_last_equilibrium_picks(
+    average_over,
+):
     # An independent average: dense distances between every pair of bonds, orientation from
-    # the bond vector's slope, the same class; the next break and its load factor must be
-    # those of the fracture loop (which uses a k-d tree and the lattice's orientations).
+    # the bond vector's slope, the same class; broken bonds left out ("intact") or counted
+    # with the force they would carry intact, k times their elongation ("all"). The next
+    # break and its load factor must be those of the fracture loop (a k-d tree and the
+    # lattice's orientations).
     lat = homogeneous_lattice(3.0, 3.0, 0.25)
     rng = np.random.default_rng(7)
     cls = np.where(rng.random(lat.bond_i.size) < 0.5, BOND_M, BOND_P).astype(np.int8)
     lat = dataclasses.replace(lat, bond_class=cls)
     params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=1.0)
     ell = 0.6
-    fp = FractureParams(tension_m=1e-3, tension_p=1.5e-3, max_events=12, critical_distance=ell)
+    fp = FractureParams(tension_m=1e-3, tension_p=1.5e-3, max_events=12, critical_distance=ell,
+                        average_over=average_over)  # fmt: skip
     dx = lat.node_x[lat.bond_j] - lat.node_x[lat.bond_i]
     dy = lat.node_y[lat.bond_j] - lat.node_y[lat.bond_i]
     slope = np.where(np.abs(dy) < 1e-9, 0, np.where(dx * dy > 0, 1, 2))
@@ -126,15 +154,24 @@ def test_each_event_breaks_the_bond_a_dense_average_of_the_last_equilibrium_pick
     w = np.where(same & (r < ell), (1 - (r / ell) ** 2) ** 2, 0.0)
     t, _ = fp.thresholds()
     f_t = t[cls] * params.k_m * lat.spacing
-    picks = []
+    k = params.class_stiffness()[cls]
+    picks, counted = [], []
 
-    def check(event, force, broken):
-        alive = ~broken
-        mean = (w @ (force * alive)) / (w @ alive)
-        ratio = np.where(alive, mean / f_t, 0.0)
+    def check(event, force, broken, elongation):
+        if average_over == "intact":
+            alive = ~broken
+            mean = (w @ (force * alive)) / (w @ alive)
+        else:
+            would = np.where(broken, k * elongation, force)
+            mean = (w @ would) / w.sum(axis=1)
+            # Broken bonds open: their would-be force is not zero.
+            counted.append(np.abs(would[broken]).min() if broken.any() else np.inf)
+        ratio = np.where(broken, 0.0, mean / f_t)
         picks.append((int(np.argmax(ratio)), 1.0 / ratio.max()))
 
     result = fracture(lat, params, fp, callback=check)
     assert result.bond.size >= 8
     assert [b for b, _ in picks[:-1]] == result.bond[1:].tolist()
     assert np.allclose([lam for _, lam in picks[:-1]], result.load_factor[1:], rtol=1e-9)
+    if average_over == "all":
+        assert min(counted) > 0.1 * f_t.min()

@@ -85,7 +85,7 @@ def test_every_tenth_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_0
     k = params.class_stiffness()[lat.bond_class]
     checked: list[tuple[int, float, float]] = []
 
-    def check(event: int, force: np.ndarray, broken: np.ndarray) -> None:
+    def check(event: int, force: np.ndarray, broken: np.ndarray, elongation: np.ndarray) -> None:
         if event % 10 != 9:
             return
         fresh = solve(lat, params, bond_stiffness=np.where(broken, 0.0, k))
@@ -142,6 +142,32 @@ def test_fracture_trends_on_a_small_seeded_grid(lattice_05, lattice_12):
     assert np.mean(s.bond_class == BOND_M) > np.mean(w.bond_class == BOND_M)
 
 
+def test_held_strain_softening_ends_where_the_held_stress_falls_not_at_a_dip():
+    # The events do not depend on the stopping rule, only where the log ends, so a
+    # next_break run is a prefix of a held_strain one. In compression next_break ends at a
+    # dip of the saw-tooth (a cascade at falling load) while the sample keeps nearly all
+    # its stiffness; held_strain ends at the first event after which the stress carried at
+    # the largest strain reached, lambda_max times the unit strain's with the bonds left,
+    # is below stop_fraction of the peak.
+    lat = lattice_of(make_packing(PackingParams(n_particles=40, seed=1)), 0.12)
+    compression = SolveParams(loading="compression")
+    fp = FractureParams(stop_fraction=0.3, critical_distance=0.25, average_over="all")
+    dip = fracture(lat, compression, fp)
+    held = fracture(lat, compression, dataclasses.replace(fp, softening="held_strain"))
+    n = dip.bond.size
+    assert dip.status == held.status == "softened"
+    assert held.bond.size > 2 * n and np.array_equal(held.bond[:n], dip.bond)
+    assert held.stress[:n].tobytes() == dip.stress.tobytes()
+    secant = dip.stress_after[-1] / dip.strain[-1] / dip.effective_modulus
+    assert secant > 0.6
+    lam_max = np.maximum.accumulate(held.load_factor)
+    carried = np.abs(lam_max * held.stress_after / held.load_factor)
+    peak = np.maximum.accumulate(np.abs(held.stress))
+    above = carried >= 0.3 * peak
+    assert above[:-1].all() and not above[-1]
+    assert -held.peak_stress > -dip.peak_stress  # the envelope went on rising
+
+
 def test_low_rank_solver_matches_a_factorization_of_the_modified_matrix(lattice_05):
     lat = lattice_05
     params = SolveParams()
@@ -190,6 +216,8 @@ def test_fracture_is_deterministic(lattice_05):
         ({"stop_fraction": 1.0}, "stop_fraction"),
         ({"max_events": 0}, "max_events"),
         ({"refactor_period": 2.5}, "refactor_period"),
+        ({"softening": "peak"}, "softening"),
+        ({"average_over": "broken"}, "average_over"),
     ],
 )
 def test_bad_fracture_parameters_name_the_parameter(kwargs, name):

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
+from snakerun import result_files
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
@@ -41,21 +42,16 @@ def _snakemake(workdir, *args):
 
 
 def _outputs(workdir):
-    return {
-        p.relative_to(workdir): p.read_bytes() for p in sorted((workdir / "results").rglob("*.nc"))
-    }
+    """The netCDF results of the target ``paper`` under ``workdir``, by relative path."""
+    return {p: (workdir / p).read_bytes() for p in result_files(workdir, paper_only=True)
+            if p.suffix == ".nc"}  # fmt: skip
 
 
-def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path):
-    first, second = tmp_path / "a", tmp_path / "b"
-    first.mkdir()
+def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path, ci_grid):
+    # The reference: the shared CI grid, run to the end on 2 cores in another directory.
+    # Here, one core: kill the run once the first packing is written, then resume it.
+    second = tmp_path / "b"
     second.mkdir()
-    # The paper's grid (target paper): the convergence ladder runs the same commands again.
-    run = _snakemake(first, "-c2", "paper")
-    log = run.communicate(timeout=600)[0]
-    assert run.returncode == 0, log[-3000:]
-
-    # In another directory, one core: kill the run once the first packing is written.
     run = _snakemake(second, "-c1", "paper")
     deadline = time.monotonic() + 300
     packings = second / "results/packings"
@@ -65,13 +61,13 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     run.send_signal(signal.SIGTERM)
     run.communicate(timeout=120)
     partial = _outputs(second)
-    assert 0 < len(partial) < len(_outputs(first))
+    assert 0 < len(partial) < len(_outputs(ci_grid))
     assert not [p for p in (second / "results").rglob("*") if p.name.startswith(".")]
 
     resume = _snakemake(second, "-c1", "--rerun-incomplete", "paper")
     log = resume.communicate(timeout=600)[0]
     assert resume.returncode == 0, log[-3000:]
-    a, b = _outputs(first), _outputs(second)
-    assert a.keys() == b.keys()
+    a, b = _outputs(ci_grid), _outputs(second)
+    assert a.keys() == b.keys() and len(a) > 30
     differing = [str(k) for k in a if a[k] != b[k]]
     assert differing == []

@@ -268,7 +268,7 @@ properties:
         exclusiveMinimum: 0
         default: 0.05
       stop_fraction:
-        description: The run stops once the stress at the next break falls below this fraction of the peak (0 runs until the sample disconnects).
+        description: The run stops once the stress that softening names falls below this fraction of the peak (0 runs until the sample disconnects).
         type: number
         minimum: 0
         exclusiveMaximum: 1
@@ -288,6 +288,16 @@ properties:
         type: number
         minimum: 0
         default: 0.0
+      average_over:
+        description: Which bonds the critical-distance average counts, "intact" (their forces) or "all" (broken bonds too, with the force they would carry intact at their elongation; docs/model.md, "Objective fracture").
+        type: string
+        enum: [intact, all]
+        default: intact
+      softening:
+        description: Which stress stop_fraction watches, "next_break" (the stress at the next break) or "held_strain" (the stress carried at the largest strain reached so far, as under displacement control; docs/model.md, "Objective fracture").
+        type: string
+        enum: [next_break, held_strain]
+        default: next_break
   study:
     description: Aggregation of the stress-study runs into results/study.nc and the figures.
     type: object

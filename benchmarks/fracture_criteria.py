@@ -1,0 +1,148 @@
+"""Fracture criteria and stopping rules under refinement: which strength is objective.
+
+Run by hand; it prints Markdown tables that docs/model.md ("Objective fracture") quotes.
+Not a speed benchmark: a measurement of the physics too slow for the tests and, with the
+held-strain rule in compression (thousands of events a run), for the pipeline's grid::
+
+    MKL_NUM_THREADS=1 python benchmarks/fracture_criteria.py --jobs 2 \\
+        --nd 10 14 20 --seeds 1 2 3 --out /tmp/criteria.json
+
+The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
+packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
+other thresholds at their defaults, to 30 % of the peak. For each resolution, seed and
+loading it runs the local criterion and the critical distance ℓ = 0.2 d̄ averaged over the
+intact bonds or over all bonds (``FractureParams.average_over``), each under the two
+stopping rules (``FractureParams.softening``). Both rules follow the same events (only the
+end of the log differs), so each criterion runs once with ``held_strain`` and the
+``next_break`` run is read off as the prefix before its first stop.
+
+Per run it records the strength (the peak of the log), the strain at the peak, the events
+to the peak and in all, and the secant modulus (stress after the break over its strain,
+over the intact modulus) at the peak and where the ``next_break`` rule would have stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from lemsim.fracture import fracture
+from lemsim.lattice import LatticeParams, build_lattice
+from lemsim.linear import SolverError
+from lemsim.packing import make_packing
+from lemsim.params import FractureParams, PackingParams, SolveParams
+
+CRITERIA = {"local": (0.0, "intact"), "intact": (0.2, "intact"), "all": (0.2, "all")}
+STOP = 0.3
+
+
+def next_break_end(stress: np.ndarray, load_factor: np.ndarray, stop: float) -> int:
+    """Events a ``next_break`` run keeps: up to the first whose stress is below ``stop``
+    of the peak so far (that event is not made)."""
+    peak = np.maximum.accumulate(np.abs(stress))
+    below = np.flatnonzero(np.abs(stress) < stop * peak)
+    return int(below[0]) if below.size else stress.size
+
+
+def one(task: tuple[int, int, str, str, int]) -> dict:
+    seed, nd, loading, criterion, max_events = task
+    packing = make_packing(PackingParams(n_particles=100, seed=seed))
+    grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05)
+    lat = build_lattice(packing.x, packing.radius, packing.box, grid)
+    ell, average_over = CRITERIA[criterion]
+    fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, critical_distance=ell,
+                        average_over=average_over, softening="held_strain",
+                        max_events=max_events)  # fmt: skip
+    params = SolveParams(loading=loading, kp_over_km=25.0)
+    start = time.perf_counter()
+    try:
+        r = fracture(lat, params, fp, name=f"s{seed} nd{nd}")
+    except SolverError as exc:  # kept in the table's count, not averaged
+        return {"seed": seed, "nd": nd, "loading": loading, "criterion": criterion,
+                "error": str(exc)}  # fmt: skip
+    wall = time.perf_counter() - start
+    secant = r.stress_after / r.strain / r.effective_modulus
+    out = {"seed": seed, "nd": nd, "loading": loading, "criterion": criterion,
+           "status": r.status, "wall_s": wall}  # fmt: skip
+    n = next_break_end(r.stress, r.load_factor, STOP)
+    # The held-strain rule can end a log before the next-break rule would (the stress at
+    # the held strain is below the fraction, the next break's above): then the next-break
+    # figures are of a log cut short, and say so.
+    out["next_break_cut_short"] = bool(n == r.stress.size and r.status == "softened")
+    for rule, stop in (("held_strain", r.stress.size), ("next_break", n)):
+        s = np.abs(r.stress[:stop])
+        peak = int(np.argmax(s))
+        out[rule] = {"strength": float(s[peak]), "strain": float(abs(r.strain[peak])),
+                     "peak_event": peak, "events": int(stop),
+                     "secant_at_peak": float(secant[peak]),
+                     "secant_at_end": float(secant[stop - 1])}  # fmt: skip
+    return out
+
+
+def table(rows: list[dict], rule: str, loading: str, nds: list[int]) -> str:
+    lines = [f"{rule}, {loading}: strength (1e-4 k_m/d̄, seed mean ± std) at "
+             + " / ".join(map(str, nds)) + " nodes per diameter, change per step; "
+             "events to the peak; secant at the end",
+             "",
+             "| criterion | strength | change per step | events to the peak | secant at the end |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for criterion in CRITERIA:
+        got = [[r[rule] for r in rows if r["criterion"] == criterion and r["nd"] == nd
+                and r["loading"] == loading and "error" not in r] for nd in nds]  # fmt: skip
+        if not all(got):
+            continue
+        mean = [np.mean([g["strength"] for g in x]) * 1e4 for x in got]
+        std = [np.std([g["strength"] for g in x]) * 1e4 for x in got]
+        steps = [f"{100 * (b / a - 1):+.0f} %" for a, b in zip(mean, mean[1:], strict=False)]
+        events = [f"{np.mean([g['peak_event'] for g in x]):.0f}" for x in got]
+        secant = [f"{np.mean([g['secant_at_end'] for g in x]):.2f}" for x in got]
+        lines.append(f"| {criterion} | " + " / ".join(f"{m:.2f} ± {s:.2f}" for m, s in
+                     zip(mean, std, strict=True)) + f" | {', '.join(steps)} | "
+                     + " / ".join(events) + " | " + " / ".join(secant) + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--nd", type=int, nargs="+", default=[10, 14, 20])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--loadings", nargs="+", default=["tension", "compression"])
+    ap.add_argument("--criteria", nargs="+", default=list(CRITERIA), choices=list(CRITERIA))
+    ap.add_argument("--max-events", type=int, default=100_000)
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--out", help="JSON file of every run (read back with --table-only)")
+    ap.add_argument("--table-only", action="store_true", help="tables from --out, no runs")
+    args = ap.parse_args()
+    if args.table_only:
+        with open(args.out) as f:
+            rows = json.load(f)
+    else:
+        tasks = [(s, nd, ld, c, args.max_events) for nd in args.nd for ld in args.loadings
+                 for c in args.criteria for s in args.seeds]  # fmt: skip
+        start = time.perf_counter()
+        with ProcessPoolExecutor(args.jobs) as pool:
+            rows = list(pool.map(one, tasks))
+        print(f"{len(rows)} runs in {time.perf_counter() - start:.0f} s, {args.jobs} jobs, "
+              f"{platform.node()}, {time.strftime('%Y-%m-%d')}, "
+              f"MKL_NUM_THREADS={os.environ.get('MKL_NUM_THREADS')}")  # fmt: skip
+        if args.out:
+            with open(args.out, "w") as f:
+                json.dump(rows, f, indent=1)
+    nds = sorted({r["nd"] for r in rows})
+    for r in rows:
+        if "error" in r:
+            print(f"failed: {r['criterion']} {r['loading']} seed {r['seed']} nd {r['nd']}: "
+                  f"{r['error']}")  # fmt: skip
+    for rule in ("next_break", "held_strain"):
+        for loading in args.loadings:
+            print("\n" + table(rows, rule, loading, nds) + "\n")
+
+
+if __name__ == "__main__":
+    main()
