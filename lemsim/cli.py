@@ -122,7 +122,7 @@ def _cmd_segment(args: argparse.Namespace) -> None:
     result = segment.segment(image, params, name=args.image)
     shown = None
     if params.input == "photo":
-        g = segment.gray(image, args.image)
+        g = result.gray
         shown = np.round(255 * (g - g.min()) / (g.max() - g.min())).astype(np.uint8)
     ds = grains.to_dataset(result.label, params.pixel_size, params.unit, image=shown, attrs={
         **params.as_attrs(), "threshold_value": result.threshold,

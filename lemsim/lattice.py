@@ -259,6 +259,21 @@ def _nearest_surfaces(
     return particle >= 0, particle, d1, d2, pair, nearest
 
 
+def _sample_size(
+    params: LatticeParams, full_w: float, full_h: float, what: str
+) -> tuple[float, float]:
+    """The sample rectangle: ``params.width``/``height`` or the whole ``full_w x full_h``.
+
+    Raises ValueError naming the side that exceeds ``what`` (the box or the image).
+    """
+    width = full_w if params.width is None else params.width
+    height = full_h if params.height is None else params.height
+    for name, value, side in (("width", width, full_w), ("height", height, full_h)):
+        if value > side * (1 + 1e-12):
+            raise ValueError(f"{name}: expected at most {what} {side:g}, got {value}")
+    return width, height
+
+
 def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: LatticeParams) -> Lattice:
     """Discretize a periodic packing's sample rectangle at matrix fraction ``rho_m``.
 
@@ -275,11 +290,7 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
         If ``rho_m`` exceeds the pore fraction of this sample at this resolution (the
         message gives the maximum), or the rectangle is larger than the box.
     """
-    width = box if params.width is None else params.width
-    height = box if params.height is None else params.height
-    for name, value in (("width", width), ("height", height)):
-        if value > box * (1 + 1e-12):
-            raise ValueError(f"{name}: expected at most the packing's box {box}, got {value}")
+    width, height = _sample_size(params, box, box, "the packing's box")
     spacing = 1.0 / params.nodes_per_diameter
     particles = sample_particles(x, radius, box, width, height)
     nx, ny, pos = lattice_nodes(width, height, spacing)
@@ -330,12 +341,8 @@ def build_grain_lattice(
     """
     from lemsim.grains import node_surfaces
 
-    full_w, full_h = label.shape[1] * pixel, label.shape[0] * pixel
-    width = full_w if params.width is None else params.width
-    height = full_h if params.height is None else params.height
-    for name, value, side in (("width", width, full_w), ("height", height, full_h)):
-        if value > side * (1 + 1e-12):
-            raise ValueError(f"{name}: expected at most the image's {side:g}, got {value}")
+    width, height = _sample_size(params, label.shape[1] * pixel, label.shape[0] * pixel,
+                                 "the image's")  # fmt: skip
     spacing = 1.0 / params.nodes_per_diameter
     whole = np.ones(diameter.size, dtype=bool) if on_edge is None else ~on_edge.astype(bool)
     small = np.flatnonzero(whole & (diameter < MIN_GRAIN_SPACINGS * spacing))

@@ -42,12 +42,15 @@ class Segmentation:
         The intensity threshold used (photo route; NaN otherwise), image units.
     n_merged, n_dropped
         Grains below ``min_grain_area`` merged into a neighbour, and turned into pore.
+    gray
+        The gray levels the photo and mask routes segmented (:func:`gray`); None for labels.
     """
 
     label: np.ndarray
     threshold: float
     n_merged: int
     n_dropped: int
+    gray: np.ndarray | None = None
 
 
 #: Example photographs shipped with scikit-image, named ``skimage:NAME`` on the CLI.
@@ -203,6 +206,7 @@ def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Se
         no pore, a uniform photograph, or nothing left after the small-grain pass.
     """
     threshold = float("nan")
+    values = None
     if params.input == "labels":
         if image.ndim != 2 or not np.issubdtype(image.dtype, np.integer):
             raise ValueError(f"{name}: expected integer labels (a 2D image of an integer "
@@ -228,4 +232,5 @@ def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Se
         raise ValueError(f"{name}: no grain of at least min_grain_area={params.min_grain_area} "
                          "pixels; lower min_grain_area or check the threshold")  # fmt: skip
     _require_grains_and_pores(out > 0, name, "after the small-grain pass")
-    return Segmentation(label=out, threshold=threshold, n_merged=n_merged, n_dropped=n_dropped)
+    return Segmentation(label=out, threshold=threshold, n_merged=n_merged, n_dropped=n_dropped,
+                        gray=values)  # fmt: skip
