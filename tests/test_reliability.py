@@ -49,10 +49,11 @@ def _outputs(workdir):
 
 def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path, ci_grid):
     # The reference: the shared CI grid, run to the end on 2 cores in another directory.
-    # Here, one core: kill the run once the first packing is written, then resume it.
+    # Here, one core, the stress study: kill the run once the first packing is written,
+    # then resume it.
     second = tmp_path / "b"
     second.mkdir()
-    run = _snakemake(second, "-c1", "paper")
+    run = _snakemake(second, "-c1", "study")
     deadline = time.monotonic() + 300
     packings = second / "results/packings"
     while not (packings.exists() and any(packings.glob("*.nc"))):
@@ -64,10 +65,10 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     assert 0 < len(partial) < len(_outputs(ci_grid))
     assert not [p for p in (second / "results").rglob("*") if p.name.startswith(".")]
 
-    resume = _snakemake(second, "-c1", "--rerun-incomplete", "paper")
+    resume = _snakemake(second, "-c1", "--rerun-incomplete", "study")
     log = resume.communicate(timeout=600)[0]
     assert resume.returncode == 0, log[-3000:]
     a, b = _outputs(ci_grid), _outputs(second)
-    assert a.keys() == b.keys() and len(a) > 30
-    differing = [str(k) for k in a if a[k] != b[k]]
+    assert b.keys() <= a.keys() and len(b) > 30 and Path("results/study.nc") in b
+    differing = [str(k) for k in b if a[k] != b[k]]
     assert differing == []

@@ -47,19 +47,22 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, ci
                                                                      test_cluster):  # fmt: skip
     workdir = tmp_path / "cluster_run"
     start = time.monotonic()
-    proc = profile_run(workdir, "paper")  # the convergence ladder adds jobs, not coverage
+    # The stress study (packings, lattices, solves, summaries, the aggregate): every kind of
+    # job the cluster runs, in half the jobs of the target paper.
+    proc = profile_run(workdir, "study")
     wall = time.monotonic() - start
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-4000:]
     submitted = set(re.findall(r"SLURM jobid (\d+)", out))
     total = int(re.search(r"^total\s+(\d+)", out, flags=re.M).group(1))
-    assert len(submitted) == total - 1, (len(submitted), total)  # every job but `paper`
+    assert len(submitted) == total - 1, (len(submitted), total)  # every job but `study`
     states = subprocess.run(["squeue", "-h", "-t", "all", "-o", "%i %T"], capture_output=True,
                             text=True, check=True).stdout.split("\n")  # fmt: skip
     completed = {line.split()[0] for line in states if line.endswith("COMPLETED")}
     assert submitted <= completed, submitted - completed
     files = result_files(workdir)
-    assert files == result_files(ci_grid, paper_only=True) and len(files) > 50
+    assert set(files) <= set(result_files(ci_grid)) and len(files) > 40
+    assert "results/study.nc" in map(str, files)
     for rel in files:
         assert (workdir / rel).read_bytes() == (ci_grid / rel).read_bytes(), rel
     (artifacts_dir() / "slurm_run.txt").write_text(

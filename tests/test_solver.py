@@ -373,17 +373,36 @@ def test_singular_matrix_is_a_solver_error(backend):
 
 
 @pytest.mark.parametrize("backend", EXACT)
-def test_singular_system_of_a_sample_raises_with_the_sample_and_the_residual(lattice_80, backend):
+def test_singular_system_of_a_sample_raises_or_balances_never_returns_out_of_balance(
+    lattice_80, backend
+):
     # A proximal stiffness far below round-off leaves the floppy modes (nodes on one bond,
-    # hinged chains) of this sample singular: a zero pivot (PARDISO's Cholesky) or a
-    # solve whose residual explodes (SuperLU) must raise, never return.
-    with pytest.raises(SolverError) as err:
-        solve(lattice_80, SolveParams(loading="tension", solver=backend, regularization=1e-20),
-              name="l80.nc")  # fmt: skip
-    message = str(err.value)
-    assert message.startswith("l80.nc (tension): ")
-    assert "singular" in message or "did not converge" in message
-    assert float(message.split("relative residual ")[1].split()[0].rstrip(")")) > 1e-9
+    # hinged chains) of this sample singular. The system stays consistent (K positive
+    # semidefinite, so K_fi u_i lies in the range of K_ff: the imposed displacements never
+    # load a floppy mode), so a solver may raise or return a true equilibrium; never a
+    # solution out of balance. Cholesky (PARDISO, CHOLMOD) meets a zero pivot and raises;
+    # SuperLU's pivoting may raise (round-off in the tiny pivots blows the residual up) or
+    # balance (scipy 1.17's does).
+    params = SolveParams(loading="tension", solver=backend, regularization=1e-20)
+    try:
+        sol = solve(lattice_80, params, name="l80.nc")
+    except SolverError as err:
+        message = str(err)
+        assert message.startswith("l80.nc (tension): ")
+        assert "singular" in message or "did not converge" in message
+        assert float(message.split("relative residual ")[1].split()[0].rstrip(")")) > 1e-9
+        return
+    assert backend == "superlu", f"{backend} returned from a zero pivot"
+    # Balance checked independently: bond forces along the bonds plus the platen
+    # reactions, summed at every node.
+    _, e = bond_geometry(lattice_80)
+    net = sol.reaction.copy()
+    np.add.at(net, lattice_80.bond_i, sol.bond_force[:, None] * e)
+    np.add.at(net, lattice_80.bond_j, -sol.bond_force[:, None] * e)
+    scale = np.linalg.norm(sol.reaction)
+    assert np.linalg.norm(net) <= params.tolerance * scale
+    # No floppy node thrown off: nothing moves more than twice the top platen.
+    assert np.abs(sol.u).max() < 2 * params.strain * lattice_80.height
 
 
 def test_fixed_pattern_assembly_equals_the_sparse_product(lattice_80):
