@@ -42,7 +42,7 @@ CRITERIA = {"local": (0.0, "intact"), "intact": (0.2, "intact"), "all": (0.2, "a
 STOP = 0.3
 
 
-def next_break_end(stress: np.ndarray, load_factor: np.ndarray, stop: float) -> int:
+def next_break_end(stress: np.ndarray, stop: float) -> int:
     """Events a ``next_break`` run keeps: up to the first whose stress is below ``stop``
     of the peak so far (that event is not made)."""
     peak = np.maximum.accumulate(np.abs(stress))
@@ -70,7 +70,7 @@ def one(task: tuple[int, int, str, str, int]) -> dict:
     secant = r.stress_after / r.strain / r.effective_modulus
     out = {"seed": seed, "nd": nd, "loading": loading, "criterion": criterion,
            "status": r.status, "wall_s": wall}  # fmt: skip
-    n = next_break_end(r.stress, r.load_factor, STOP)
+    n = next_break_end(r.stress, STOP)
     # The held-strain rule can end a log before the next-break rule would (the stress at
     # the held strain is below the fraction, the next break's above): then the next-break
     # figures are of a log cut short, and say so.
