@@ -69,7 +69,7 @@ def main() -> None:
         stamps: list[float] = []
         fp = FractureParams(max_events=args.events, refactor_period=period, stop_fraction=0.0)
 
-        def tick(event, force, broken, elongation, stamps=stamps):
+        def tick(event, force, broken, elongation, stiffness, stamps=stamps):
             stamps.append(time.perf_counter())
 
         t0 = time.perf_counter()

@@ -10,8 +10,9 @@ held-strain rule in compression (thousands of events a run), for the pipeline's 
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
 packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
 other thresholds at their defaults, to 30 % of the peak. For each resolution, seed and
-loading it runs the local criterion and the critical distance ℓ = 0.2 d̄ averaged over the
-intact bonds or over all bonds (``FractureParams.average_over``), each under the two
+loading it runs the local criterion, the critical distance ℓ = 0.2 d̄ averaged over the
+intact bonds or over all bonds (``FractureParams.average_over``), and the saw-tooth law
+with the local criterion (``FractureParams.teeth``, ``crack_opening``), each under the two
 stopping rules (``FractureParams.softening``). Both rules follow the same events (only the
 end of the log differs), so each criterion runs once with ``held_strain`` and the
 ``next_break`` run is read off as the prefix before its first stop.
@@ -38,7 +39,14 @@ from lemsim.linear import SolverError
 from lemsim.packing import make_packing
 from lemsim.params import FractureParams, PackingParams, SolveParams
 
-CRITERIA = {"local": (0.0, "intact"), "intact": (0.2, "intact"), "all": (0.2, "all")}
+#: FractureParams of each criterion: local, the critical distance over the intact bonds or
+#: over all, and the saw-tooth law (5 teeth, crack opening 3e-4 d̄) with the local criterion.
+CRITERIA = {
+    "local": {"critical_distance": 0.0},
+    "intact": {"critical_distance": 0.2},
+    "all": {"critical_distance": 0.2, "average_over": "all"},
+    "sawtooth": {"teeth": 5, "crack_opening": 3e-4},
+}
 STOP = 0.3
 
 
@@ -55,10 +63,8 @@ def one(task: tuple[int, int, str, str, int]) -> dict:
     packing = make_packing(PackingParams(n_particles=100, seed=seed))
     grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05)
     lat = build_lattice(packing.x, packing.radius, packing.box, grid)
-    ell, average_over = CRITERIA[criterion]
-    fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, critical_distance=ell,
-                        average_over=average_over, softening="held_strain",
-                        max_events=max_events)  # fmt: skip
+    fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, softening="held_strain",
+                        max_events=max_events, **CRITERIA[criterion])  # fmt: skip
     params = SolveParams(loading=loading, kp_over_km=25.0)
     start = time.perf_counter()
     try:

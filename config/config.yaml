@@ -50,6 +50,10 @@ fracture:
   tension_pm: [2.5e-4, 5.0e-4, 1.0e-3]
   stop_fraction: 0.3
   critical_distance: 0.2
+  # The saw-tooth bond law (teeth > 1; docs/model.md, "Objective fracture") ends its
+  # softening line at this crack opening (mean diameters); the grid stays elastic-brittle.
+  teeth: 1
+  crack_opening: 3.0e-4
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
 # The resolution-convergence study (snakemake convergence; docs/reproduction.md,
@@ -72,6 +76,7 @@ convergence:
     kp_over_km: 25
     tension_pm: [5.0e-4]
     critical_distance: [0.0, 0.2]
+    teeth: [1, 5]
     loadings: [tension, compression]
   dem:
     n_particles: 5000

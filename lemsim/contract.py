@@ -169,6 +169,7 @@ FRACTURE_VARS: dict[str, Var] = {
     "event_stress_after": _f("event", optional=True),
     "event_bond": _i("event", index_of="bond"),
     "event_class": _i("event", codes=BOND_CLASSES),
+    "event_tooth": _i("event", lo=1, optional=True),
     "event_mode": _i("event", codes=FLAG, optional=True),
     "event_force": _f("event", optional=True),
     "event_x": _f("event", optional=True),
@@ -177,6 +178,7 @@ FRACTURE_VARS: dict[str, Var] = {
     "event_residual": _f("event", lo=0.0, optional=True),
     "bond_broken": _i("bond", codes=FLAG),
     "bond_break_event": _i("bond", index_of="event", none=True, optional=True),
+    "bond_tooth": _i("bond", lo=0, optional=True),
     "broken_fraction": _f("bond_class", lo=0.0, hi=1.0),
     "broken_count": _i("bond_class", lo=0, optional=True),
     "peak_stress": _f(),
@@ -251,8 +253,8 @@ CONVERGENCE_VARS: dict[str, Var] = {
     "effective_modulus": _f(*_LADDER, *_STUDY_GRID, finite=False, optional=True),
     "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True),
     "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True),
-    "fracture_peak_stress": _f(*_LADDER, "critical_distance", *_FRACTURE_GRID, finite=False,
-                               optional=True),
+    "fracture_peak_stress": _f(*_LADDER, "critical_distance", "teeth", *_FRACTURE_GRID,
+                               finite=False, optional=True),
     **{f"dem_ks_{n}": _f(*_LADDER, "comparison_loading", finite=False, lo=0.0, hi=1.0,
                          optional=True) for n in ("f_n", "f_t", "f_t_over_f_n")},
 }  # fmt: skip
@@ -606,11 +608,26 @@ def _fracture_consistency(f: _File) -> None:
     cls = f.values("bond_class")[event_bond]
     f.mismatch("variable 'event_class' (the class of the bond event_bond)", cls,
                f.values("event_class") != cls, f.values("event_class"))  # fmt: skip
+    # The saw-tooth law (attribute teeth): an event steps a bond down a tooth; its last one,
+    # event_tooth = teeth, breaks it. Files without event_tooth log breaks only.
+    teeth = f.number("teeth", integer=True) if "teeth" in f.ds.attrs else 1
+    final = np.ones(n_event, dtype=bool)
+    if "event_tooth" in f.ds:
+        tooth = f.values("event_tooth")
+        f.mismatch(f"variable 'event_tooth' (at most the attribute teeth = {teeth})", str(teeth),
+                   tooth > teeth, tooth)  # fmt: skip
+        final = tooth == teeth
+        if "bond_tooth" in f.ds:
+            reached = np.zeros(f.size("bond"), dtype=np.int64)
+            np.maximum.at(reached, event_bond, tooth)
+            got = f.values("bond_tooth")
+            f.mismatch("variable 'bond_tooth' (the last event_tooth of each bond, 0 without "
+                       "events)", reached, got != reached, got)  # fmt: skip
     broken = np.zeros(f.size("bond"), dtype=bool)
-    broken[event_bond] = True
+    broken[event_bond[final]] = True
     got = f.values("bond_broken")
-    f.mismatch("variable 'bond_broken' (1 exactly on the bonds of the event log)",
-               broken.astype(int), got != broken, got)  # fmt: skip
+    f.mismatch("variable 'bond_broken' (1 exactly on the bonds that the event log breaks "
+               "for good)", broken.astype(int), got != broken, got)  # fmt: skip
 
 
 def _dem_consistency(f: _File) -> None:

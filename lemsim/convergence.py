@@ -10,8 +10,8 @@ lattice resolutions n_d (spacing a = 1 / n_d) and, for each contact-zone variant
   ``(contact_gap, nodes_per_diameter, rho_m, kp_over_km, loading, seed)``;
 - **fracture** (from fracture runs): strength and strain at the peak (magnitudes), events,
   broken fraction per bond class and the fraction of grains the cracks debonded, on
-  ``(contact_gap, nodes_per_diameter, critical_distance, rho_m, tension_pm, loading,
-  seed)`` with ``fracture_`` names;
+  ``(contact_gap, nodes_per_diameter, critical_distance, teeth, rho_m, tension_pm,
+  loading, seed)`` with ``fracture_`` names (``teeth``: the bond law, 1 brittle);
 - **dem** (from lattice-versus-DEM comparisons): the Kolmogorov-Smirnov distances of f_n,
   f_t and f_t/f_n, the exponential tail rate beta (``tail_beta``) of each method's f_n
   pdf and its fraction of pairs in tension, on ``(contact_gap, nodes_per_diameter,
@@ -53,7 +53,7 @@ ATTRS = {
     "sigma_yy_tail": ("1", "fraction of non-void nodes with sigma_yy above 3 sigma_bar"),
     "fracture_peak_stress": ("k_m d_mean-1", "strength: |macroscopic stress| at the peak"),
     "fracture_peak_strain": ("1", "|macroscopic strain| at the peak stress"),
-    "fracture_n_events": ("1", "broken bonds"),
+    "fracture_n_events": ("1", "events: bonds broken or stepped down a tooth"),
     "fracture_broken_fraction": ("1", "broken fraction of each bond class"),
     "fracture_debonded_grains": ("1", "fraction of the grains with a broken interface bond"),
     "dem_ks_f_n": ("1", "KS distance lattice-DEM, f_n / <f_n>"),
@@ -114,7 +114,8 @@ def fracture_entry(run: xr.Dataset, path: str = "fracture run") -> xr.Dataset:
     if "critical_distance" not in run.attrs:
         raise ValueError(f"{path}: lacks the attribute 'critical_distance' (made by an older "
                          "lemsim?)")  # fmt: skip
-    s = s.expand_dims(critical_distance=[float(run.attrs["critical_distance"])])
+    s = s.expand_dims(critical_distance=[float(run.attrs["critical_distance"])],
+                      teeth=[int(run.attrs.get("teeth", 1))])  # fmt: skip
     return _resolution_dims(s, run.attrs, path)
 
 
@@ -232,4 +233,6 @@ def assemble(
         ds["critical_distance"].attrs.update(
             units="d_mean", long_name="critical distance of the fracture criterion"
         )
+    if "teeth" in ds.coords:
+        ds["teeth"].attrs.update(units="1", long_name="teeth of the bond law (1: brittle)")
     return ds

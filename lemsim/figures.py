@@ -469,7 +469,8 @@ def strength_figure(study: xr.Dataset) -> plt.Figure:
 
 def _series_label(coords: dict) -> str:
     names = {"rho_m": r"$\rho^m$", "kp_over_km": r"$k_p/k_m$", "tension_pm": "interface",
-             "bond_class": "class", "method": "", "critical_distance": r"$\ell$"}  # fmt: skip
+             "bond_class": "class", "method": "", "critical_distance": r"$\ell$",
+             "teeth": "teeth"}  # fmt: skip
     parts = []
     for k, v in coords.items():
         if k == "bond_class" and not isinstance(v, str):

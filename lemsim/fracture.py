@@ -12,6 +12,12 @@ strain ``params.strain``. Each event therefore:
    ``lambda`` times the unit strain's), records ``(lambda strain, lambda sigma)`` on the
    response curve,
 3. breaks that bond for good and restores the equilibrium (contacts may open or close).
+   With the saw-tooth law (``teeth > 1``) a bond that reaches its tensile threshold steps
+   down one tooth instead: its secant stiffness and its threshold fall along a straight
+   softening line from ``(F_t / k, F_t)`` to zero force, placed so that the teeth
+   dissipate ``F_t crack_opening / 2`` (:func:`teeth_of`, :func:`equivalent_end`); its
+   last tooth breaks it. One event per tooth, each a stiffness change of the same kind as
+   a break, so everything below holds for both laws.
 
 The run stops when a stress falls below ``stop_fraction`` of the peak (``softened``): with
 ``softening = "next_break"`` the stress at which the next bond breaks, with
@@ -39,6 +45,7 @@ after every event against ``params.tolerance`` and one more step is taken where 
 Phases: :func:`_set_up` (intact solve, factorization, the fixed :class:`_Setup`),
 :func:`_next_break` (the criterion), :func:`_break` and :func:`_settle` (the equilibrium
 after a change), :func:`_result`; :func:`fracture` runs the loop and its stopping rules.
+:func:`teeth_of` is the saw-tooth law on plain arrays.
 """
 
 from __future__ import annotations
@@ -51,6 +58,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import xarray as xr
+from scipy.optimize import brentq
 
 from lemsim.averaging import averaged, averaging_weights
 from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
@@ -85,7 +93,7 @@ RESIDUAL_FLOOR = 1e-3
 class FractureResult:
     """The log of an event-driven fracture run.
 
-    Per-event arrays (one entry per broken bond, in order) are the state just before the
+    Per-event arrays (one entry per break or tooth, in order) are the state just before the
     break unless said otherwise. Strains and stresses are signed (tension positive),
     stresses in units of k_m per mean diameter, forces in k_m mean diameters.
 
@@ -98,7 +106,10 @@ class FractureResult:
     stress_after
         ``lambda F_top / W`` with the bond broken and equilibrium restored (same strain).
     bond, bond_class, compressive
-        The broken bond, its class, and whether it broke in compression.
+        The bond of the event, its class, and whether it broke in compression.
+    tooth
+        The bond's teeth stepped down after the event (1 ... ``teeth``); ``teeth`` where it
+        broke for good (always, with ``teeth = 1`` or a compressive break).
     force
         Its force at the break as the criterion sees it (signed): its own force, or with a
         ``critical_distance`` the average of :mod:`lemsim.averaging`; the threshold.
@@ -106,9 +117,11 @@ class FractureResult:
         Contacts opened or closed, Newton steps and the relative out-of-balance force of
         the equilibrium after the break.
     broken
-        Per bond: broken by the end of the run.
+        Per bond: broken (for good) by the end of the run.
     break_event
-        Per bond: the event that broke it, -1 for intact bonds.
+        Per bond: the event that broke it for good, -1 for the others.
+    bond_tooth
+        Per bond: the teeth stepped down by the end (0 intact, ``teeth`` broken).
     bond_force
         Bond forces of the final state at the unit strain.
     intact
@@ -129,12 +142,14 @@ class FractureResult:
     bond: np.ndarray
     bond_class: np.ndarray
     compressive: np.ndarray
+    tooth: np.ndarray
     force: np.ndarray
     contacts_changed: np.ndarray
     newton_iterations: np.ndarray
     residual: np.ndarray
     broken: np.ndarray
     break_event: np.ndarray
+    bond_tooth: np.ndarray
     bond_force: np.ndarray
     intact: Solution
     effective_modulus: float
@@ -256,6 +271,85 @@ class LowRankSolver:
         return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
 
 
+def teeth_of(
+    k: np.ndarray, f_t: np.ndarray, tooth: np.ndarray, teeth: int, end: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tensile threshold and secant stiffness of bonds at a tooth of the saw-tooth law.
+
+    Tooth ``i`` (``0 ... teeth - 1``) of a bond of stiffness ``k`` and tensile threshold
+    ``F_t`` has the threshold ``F_i = F_t (1 - i / teeth)`` and the secant stiffness
+    ``F_i / delta_i`` that puts ``(delta_i, F_i)`` on the teeth's line, from the elastic
+    limit ``(F_t / k, F_t)`` to ``(end, 0)``:
+    ``delta_i = end - (1 - i / teeth) (end - F_t / k)``. Tooth 0 is the intact bond
+    (stiffness ``k`` exactly). ``end`` is :func:`equivalent_end` of the crack opening.
+
+    Parameters
+    ----------
+    k, f_t
+        Intact stiffnesses (k_m) and tensile thresholds (forces, k_m mean diameters).
+    tooth
+        Teeth stepped down so far, each below ``teeth``.
+    teeth, end
+        The number of teeth, and the elongation where the teeth's line reaches zero force
+        (mean diameters, above every ``F_t / k``).
+
+    Returns
+    -------
+    threshold, secant
+        Per bond, the force at which it steps down next, and its stiffness now.
+    """
+    left = 1.0 - tooth / teeth
+    threshold = f_t * left
+    reach = end - left * (end - f_t / k)
+    secant = np.where(tooth == 0, k, threshold / np.where(tooth == 0, 1.0, reach))
+    return threshold, secant
+
+
+def sawtooth_dissipation(limit: float, end: float, teeth: int) -> float:
+    """Energy one bond dissipates down its teeth at fixed elongation, per unit threshold.
+
+    With the teeth of :func:`teeth_of` between ``(limit, 1)`` and ``(end, 0)`` (limit
+    ``F_t / k``; forces per ``F_t``), each step down at ``delta_i`` releases
+    ``delta_i^2 (k_i - k_{i+1}) / 2``, the last to ``k_teeth = 0``. In units of ``F_t``
+    times the length unit of ``limit`` and ``end``. ``teeth = 1``: ``limit / 2``.
+    """
+    i = np.arange(teeth + 1)
+    left = 1.0 - i / teeth
+    delta = end - left * (end - limit)
+    secant = left / delta
+    return float(0.5 * np.sum(delta[:-1] ** 2 * (secant[:-1] - secant[1:])))
+
+
+def equivalent_end(limit: np.ndarray, crack_opening: float, teeth: int) -> np.ndarray:
+    """Where the teeth's line must end for each bond to dissipate ``F_t crack_opening / 2``.
+
+    The teeth of a line ending at the crack opening ``w_c`` dissipate less than the area
+    ``F_t w_c / 2`` under it (the saw-tooth cuts corners), and by a fraction that depends
+    on ``w_c / limit``, so on the spacing. The end is stretched until
+    :func:`sawtooth_dissipation` equals that area: each bond dissipates exactly the
+    linear-softening energy at every resolution and for any number of teeth (the energy
+    equivalence of sequentially linear analysis). One root per distinct ``limit``.
+
+    Parameters
+    ----------
+    limit
+        Elastic limits ``F_t / k`` (mean diameters), each below ``crack_opening``.
+    crack_opening, teeth
+        :class:`lemsim.params.FractureParams` ``crack_opening`` (mean diameters) and
+        ``teeth`` (>= 2).
+    """
+    values, where = np.unique(limit, return_inverse=True)
+    ends = np.empty(values.size)
+    target = 0.5 * crack_opening
+    for n, lim in enumerate(values):
+        hi = 2.0 * crack_opening
+        while sawtooth_dissipation(lim, hi, teeth) < target:
+            hi *= 2.0
+        ends[n] = brentq(lambda e, lim=lim: sawtooth_dissipation(lim, e, teeth) - target,
+                         crack_opening, hi, xtol=1e-15 * hi, rtol=1e-14)  # fmt: skip
+    return ends[where.reshape(np.shape(limit))]
+
+
 @dataclass(frozen=True)
 class _Setup:
     """What a fracture run holds fixed.
@@ -272,7 +366,10 @@ class _Setup:
     eps, band, damped
         Proximal regularization, contact hysteresis band (length), Armijo line search.
     f_t, f_c
-        Tensile and compressive thresholds per bond (forces, magnitudes).
+        Tensile and compressive thresholds per bond (forces, magnitudes), intact.
+    teeth, tooth_end
+        The saw-tooth law (:func:`teeth_of`; 1 is elastic-brittle) and, per bond, the end
+        of its teeth's line (:func:`equivalent_end`; the crack opening where unused).
     weights, average_over
         :func:`lemsim.averaging.averaging_weights`, or None for the local criterion; which
         bonds the average counts (``FractureParams.average_over``).
@@ -292,6 +389,8 @@ class _Setup:
     damped: bool
     f_t: np.ndarray
     f_c: np.ndarray
+    teeth: int
+    tooth_end: np.ndarray
     weights: sp.csr_matrix | None
     average_over: str
     floor: float
@@ -304,7 +403,8 @@ class _State:
     ``u`` displacements (flat), ``d = B u`` elongations, ``full = B^T (keff d)`` nodal
     forces and ``res`` their relative out-of-balance on the free dofs; ``closed`` the closed
     contacts, ``keff`` the bond stiffnesses in use (0 for broken bonds and open contacts),
-    ``broken`` the broken bonds.
+    ``stiffness`` those of the bond law (``k``, a tooth's secant, 0 for broken bonds; open
+    contacts keep ``k``), ``tooth`` the teeth stepped down, ``broken`` the broken bonds.
     """
 
     u: np.ndarray
@@ -313,6 +413,8 @@ class _State:
     res: float
     closed: np.ndarray
     keff: np.ndarray
+    stiffness: np.ndarray
+    tooth: np.ndarray
     broken: np.ndarray
 
 
@@ -339,6 +441,13 @@ def _set_up(
     # sample's: a sample that has (nearly) come apart has next to nothing left to balance,
     # and its fragments' round-off would otherwise never meet a relative tolerance.
     floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[system.constrained]))
+    f_t = t_cls[cls] * unit
+    tooth_end = np.full(k.size, fparams.crack_opening)
+    if fparams.teeth > 1:
+        softens = ~unilateral
+        _check_crack_opening(fparams.crack_opening, f_t / k, softens, cls, lattice.spacing)
+        tooth_end[softens] = equivalent_end((f_t / k)[softens], fparams.crack_opening,
+                                            fparams.teeth)  # fmt: skip
     setup = _Setup(
         system=system,
         params=params,
@@ -350,8 +459,10 @@ def _set_up(
         eps=params.regularization * float(k.min()),
         band=HYSTERESIS * params.strain * lattice.spacing,
         damped=params.line_search == "armijo",
-        f_t=t_cls[cls] * unit,
+        f_t=f_t,
         f_c=c_cls[cls] * unit,
+        teeth=fparams.teeth,
+        tooth_end=tooth_end,
         weights=weights,
         average_over=fparams.average_over,
         floor=floor,
@@ -367,9 +478,24 @@ def _set_up(
     d = system.B @ u
     full = system.BT @ (keff * d)
     state = _State(u=u, d=d, full=full, res=_out_of_balance(setup, full)[1], closed=closed,
-                   keff=keff, broken=np.zeros(k.size, dtype=bool))  # fmt: skip
+                   keff=keff, stiffness=k.copy(), tooth=np.zeros(k.size, dtype=np.int16),
+                   broken=np.zeros(k.size, dtype=bool))  # fmt: skip
     state, _, _ = _settle(setup, lowrank, state, np.zeros(0, dtype=np.int64), np.zeros(0), 0)
     return setup, intact, lowrank, state
+
+
+def _check_crack_opening(
+    crack_opening: float, limit: np.ndarray, softens: np.ndarray, cls: np.ndarray, spacing: float
+) -> None:
+    """Refuse a crack opening at or below a softening bond's elastic limit ``F_t / k``."""
+    worst = int(np.argmax(np.where(softens, limit, -np.inf)))
+    if softens[worst] and limit[worst] >= crack_opening:
+        raise ValueError(
+            f"crack_opening: expected a length above the elastic limit F_t / k of every bond "
+            f"that softens, up to {limit[worst]:.4g} mean diameters here "
+            f"({BOND_NAMES[cls[worst]]} bonds at the spacing {spacing:.4g}), got "
+            f"{crack_opening!r} (raise it, or refine the lattice)"
+        )
 
 
 def _out_of_balance(setup: _Setup, full: np.ndarray) -> tuple[np.ndarray, float]:
@@ -399,7 +525,7 @@ def _settle(
     k, keff, broken = setup.k, state.keff, state.broken
     u, d, full, res = state.u, state.d, state.full, state.res
     changed = 0
-    alive = np.where(broken, 0.0, k)
+    alive = state.stiffness
     uni = setup.unilateral & ~broken
     live = setup.contacts[~broken[setup.contacts]]  # closed is False off these (invariant)
     closed = state.closed.copy()
@@ -474,10 +600,14 @@ def _next_break(setup: _Setup, state: _State) -> tuple[int, float, float]:
 
     The load factor is the smallest multiple of the unit strain at which an intact bond's
     force, as the criterion sees it (its own, or averaged over the critical distance:
-    :mod:`lemsim.averaging`), reaches its threshold; ``inf`` where no intact bond is
-    loaded.
+    :mod:`lemsim.averaging`), reaches its threshold (the tensile one of its tooth);
+    ``inf`` where no intact bond is loaded.
     """
     n = state.keff * state.d
+    f_t = setup.f_t
+    if setup.teeth > 1:
+        live = np.minimum(state.tooth, setup.teeth - 1)  # broken bonds are skipped below
+        f_t, _ = teeth_of(setup.k, setup.f_t, live, setup.teeth, setup.tooth_end)
     if setup.weights is None:
         seen = n
     elif setup.average_over == "intact":
@@ -486,7 +616,7 @@ def _next_break(setup: _Setup, state: _State) -> tuple[int, float, float]:
         would = setup.k * state.d
         would = np.where(setup.unilateral, np.minimum(would, 0.0), would)
         seen = averaged(setup.weights, np.where(state.broken, would, n))
-    ratio = np.maximum(seen / setup.f_t, -seen / setup.f_c)
+    ratio = np.maximum(seen / f_t, -seen / setup.f_c)
     ratio[state.broken] = 0.0
     b = int(np.argmax(ratio))
     lam = 1.0 / ratio[b] if ratio[b] > 0.0 else np.inf
@@ -508,18 +638,29 @@ def _disconnected(setup: _Setup, state: _State, n0: float) -> bool:
 
 
 def _break(
-    setup: _Setup, lowrank: LowRankSolver, state: _State, b: int, event: int
+    setup: _Setup, lowrank: LowRankSolver, state: _State, b: int, compressive: bool, event: int
 ) -> tuple[_State, int, int]:
-    """Break bond ``b`` for good and restore the equilibrium (see :func:`_settle`).
+    """Step bond ``b`` down a tooth, or break it for good, and restore the equilibrium.
 
-    ``event`` counts the events so far, this one included (for error messages).
+    A compressive break, or the last tooth's, is for good (see :func:`teeth_of` and
+    :func:`_settle`). ``event`` counts the events so far, this one included (for error
+    messages).
     """
     keff, closed, broken = state.keff, state.closed.copy(), state.broken.copy()
-    dk_b = -keff[b]
-    keff[b] = 0.0
-    closed[b] = False
-    broken[b] = True
-    state = replace(state, closed=closed, broken=broken)
+    stiffness, tooth = state.stiffness.copy(), state.tooth.copy()
+    if compressive or tooth[b] + 1 >= setup.teeth:
+        new_k = 0.0
+        tooth[b] = setup.teeth
+        closed[b] = False
+        broken[b] = True
+    else:
+        tooth[b] += 1
+        new_k = float(teeth_of(setup.k[b], setup.f_t[b], tooth[b], setup.teeth,
+                               setup.tooth_end[b])[1])  # fmt: skip
+    dk_b = new_k - keff[b]
+    keff[b] = new_k
+    stiffness[b] = new_k
+    state = replace(state, closed=closed, broken=broken, stiffness=stiffness, tooth=tooth)
     return _settle(setup, lowrank, state, np.array([b]), np.array([dk_b]), event)
 
 
@@ -528,7 +669,7 @@ def fracture(
     params: SolveParams,
     fparams: FractureParams,
     name: str = "lattice",
-    callback: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+    callback: Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
 ) -> FractureResult:
     """Break the bonds of ``lattice`` one at a time under a monotonic load (see module).
 
@@ -545,7 +686,8 @@ def fracture(
         Names the sample in error messages.
     callback
         Called after each event's equilibrium as ``callback(event, bond_force, broken,
-        elongation)`` (forces and elongations at the unit strain).
+        elongation, stiffness)`` (forces and elongations at the unit strain; ``stiffness``
+        the bond law's: ``k``, a tooth's secant stiffness, 0 for broken bonds).
 
     Returns
     -------
@@ -593,12 +735,14 @@ def fracture(
             status = "max_events"
             break
         event = len(rows)
-        break_event[b] = event
-        state, its, changed = _break(setup, lowrank, state, b, event + 1)
+        state, its, changed = _break(setup, lowrank, state, b, seen < 0.0, event + 1)
+        if state.broken[b]:
+            break_event[b] = event
         rows.append((lam, lam * sign * params.strain, stress, np.nan, seen, changed, its,
-                     state.res))  # fmt: skip
+                     state.res, b, state.tooth[b]))  # fmt: skip
         if callback is not None:
-            callback(event, state.keff * state.d, state.broken.copy(), state.d.copy())
+            callback(event, state.keff * state.d, state.broken.copy(), state.d.copy(),
+                     state.stiffness.copy())  # fmt: skip
         if event % 100 == 0:
             log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d",
                      setup.what, event, lam * sign * params.strain, stress, peak,
@@ -618,23 +762,24 @@ def _result(
     lattice: Lattice,
 ) -> FractureResult:
     """The run's log as a :class:`FractureResult`."""
-    table = np.array(rows, dtype=float).reshape(-1, 8)
-    bonds = np.flatnonzero(break_event >= 0)
-    bonds = bonds[np.argsort(break_event[bonds])]
+    table = np.array(rows, dtype=float).reshape(-1, 10)
+    bonds = table[:, 8].astype(np.int64)
     return FractureResult(
         load_factor=table[:, 0],
         strain=table[:, 1],
         stress=table[:, 2],
         stress_after=table[:, 3],
-        bond=bonds.astype(np.int64),
+        bond=bonds,
         bond_class=lattice.bond_class[bonds],
         compressive=table[:, 4] < 0,
+        tooth=table[:, 9].astype(np.int64),
         force=table[:, 4] * table[:, 0],
         contacts_changed=table[:, 5].astype(np.int64),
         newton_iterations=table[:, 6].astype(np.int64),
         residual=table[:, 7],
         broken=state.broken,
         break_event=break_event,
+        bond_tooth=state.tooth.astype(np.int64),
         bond_force=state.keff * state.d,
         intact=intact,
         effective_modulus=f0 / lattice.width / (setup.sign * setup.params.strain),
@@ -649,7 +794,7 @@ def to_dataset(
 ) -> xr.Dataset:
     """The ``fracture`` file: the lattice's variables, the event log and the summary.
 
-    Dims ``event`` (one per broken bond, in order) and ``bond_class`` (p, m, pm, pp) join
+    Dims ``event`` (one per break or tooth, in order) and ``bond_class`` (p, m, pm, pp) join
     the lattice's ``node``, ``bond`` and ``particle``.
     """
     ds = lattice_base(lattice_ds)
@@ -676,7 +821,9 @@ def to_dataset(
             "event_stress_after": (ev, result.stress_after, {**stress, "long_name":
                                    "macroscopic stress at the same strain once the bond broke"}),
             "event_bond": (ev, result.bond.astype(np.int32), {**one, "long_name":
-                           "index of the broken bond"}),
+                           "index of the bond that broke or stepped down a tooth"}),
+            "event_tooth": (ev, result.tooth.astype(np.int16), {**one, "long_name":
+                            "teeth the bond has stepped down after the event (teeth: broken)"}),
             "event_class": (ev, result.bond_class.astype(np.int8), {
                 **one, "flag_values": np.arange(len(BOND_NAMES), dtype=np.int8),
                 "flag_meanings": " ".join(BOND_NAMES), "long_name": "class of the broken bond"}),
@@ -697,6 +844,8 @@ def to_dataset(
                 "flag_meanings": "intact broken", "long_name": "bond broken by the end"}),
             "bond_break_event": ("bond", result.break_event.astype(np.int32), {
                 **one, "long_name": "event that broke the bond, -1 if intact"}),
+            "bond_tooth": ("bond", result.bond_tooth.astype(np.int16), {**one, "long_name":
+                           "teeth the bond has stepped down by the end (teeth: broken)"}),
             "broken_fraction": ("bond_class", fraction, {**one, "long_name":
                                 "fraction of the bonds of each class broken by the end"}),
             "broken_count": ("bond_class", broken.astype(np.int32), {**one, "long_name":
@@ -734,7 +883,7 @@ def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
             "effective_modulus"]  # fmt: skip
     out = ds[keep].reset_coords(drop=False)
     out["n_events"] = ((), np.int32(ds.attrs["n_events"]), {"units": "1",
-                       "long_name": "broken bonds"})  # fmt: skip
+                       "long_name": "events: breaks and teeth"})  # fmt: skip
     out["rho_m_obtained"] = ((), float(ds.attrs["rho_m"]), {"units": "1",
                              "long_name": "matrix fraction of the lattice"})  # fmt: skip
     out["strength_over_modulus"] = ((), float(ds["peak_stress"]) / float(

@@ -533,8 +533,10 @@ class FractureParams:
     they describe the same material at every resolution: a matrix bond with
     ``tension_m = 1e-3`` breaks at an elongation of ``1e-3 a``. A bond breaks for good when
     its tension exceeds ``tension_<class>`` or its compression exceeds
-    ``compression_<class>``. Contact bonds (``pp``) carry no tension under the unilateral
-    contact law, so ``tension_pp`` only acts under ``contact_law: bilateral``.
+    ``compression_<class>``, unless ``teeth > 1``: then a bond that reaches its tensile
+    threshold softens along a saw-tooth (below) and breaks for good at its last tooth.
+    Contact bonds (``pp``) carry no tension under the unilateral contact law, so
+    ``tension_pp`` only acts under ``contact_law: bilateral``.
 
     The defaults follow a concrete-like ordering: the matrix is weaker than the grains
     (5x), the interface weaker than the matrix (half), compression strengths ten times the
@@ -570,6 +572,22 @@ class FractureParams:
         stress the sample carries at the largest strain reached so far with the bonds
         left (displacement control: a local cascade that the sample survives does not end
         the run; runs are longer).
+    teeth
+        Teeth of the sequentially linear saw-tooth bond law in tension, >= 1. 1 is the
+        elastic-brittle law (a bond breaks at its first threshold). With ``n > 1`` a bond
+        that reaches its tensile threshold ``F_t`` is not removed: its tooth ``i`` (``1 ..
+        n - 1``) has the threshold ``F_t (1 - i / n)`` and the secant stiffness that puts
+        it on a straight softening line from ``(F_t / k, F_t)`` down to zero force (force
+        against elongation); reaching the threshold of tooth ``n - 1`` breaks it for good.
+        Compressive breaks stay brittle (:func:`lemsim.fracture.teeth_of`).
+    crack_opening
+        The crack opening ``w_c`` of the linear softening law that the teeth stand for, in
+        mean diameters, the same for every class and at every resolution: each bond
+        dissipates ``F_t w_c / 2`` down its teeth at fixed elongation (proportional to the
+        spacing: a fracture energy per unit crack length), the teeth's line being stretched
+        past ``w_c`` until it does (:func:`lemsim.fracture.equivalent_end`). Must exceed
+        every softening bond's elastic limit ``F_t / k`` (checked against the lattice); 0
+        (unused) when ``teeth = 1``.
     """
 
     tension_p: float = 5e-3
@@ -586,6 +604,8 @@ class FractureParams:
     critical_distance: float = 0.0
     average_over: str = "intact"
     softening: str = "next_break"
+    teeth: int = 1
+    crack_opening: float = 0.0
 
     #: The allowed values of the string fields (the CLI's choices too).
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
@@ -601,13 +621,18 @@ class FractureParams:
                 _require(_is_real(value) and value > 0.0, name, "a number > 0", value)
         _require(_is_real(self.stop_fraction) and 0.0 <= self.stop_fraction < 1.0,
                  "stop_fraction", "a number in [0, 1)", self.stop_fraction)  # fmt: skip
-        for name in ("max_events", "refactor_period"):
+        for name in ("max_events", "refactor_period", "teeth"):
             value = getattr(self, name)
             _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
                      name, "an integer >= 1", value)  # fmt: skip
         _require(_is_real(self.critical_distance) and self.critical_distance >= 0.0,
                  "critical_distance", "a length >= 0 in mean diameters",
                  self.critical_distance)  # fmt: skip
+        _require(_is_real(self.crack_opening) and self.crack_opening >= 0.0, "crack_opening",
+                 "a length >= 0 in mean diameters", self.crack_opening)  # fmt: skip
+        _require(self.teeth == 1 or self.crack_opening > 0.0, "crack_opening",
+                 f"a length > 0 in mean diameters with teeth = {self.teeth}",
+                 self.crack_opening)  # fmt: skip
         _require_choices(self)
 
     def thresholds(self) -> tuple[np.ndarray, np.ndarray]:

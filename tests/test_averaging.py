@@ -157,7 +157,7 @@ def test_each_event_breaks_the_bond_a_dense_average_of_the_last_equilibrium_pick
     k = params.class_stiffness()[cls]
     picks, counted = [], []
 
-    def check(event, force, broken, elongation):
+    def check(event, force, broken, elongation, stiffness):
         if average_over == "intact":
             alive = ~broken
             mean = (w @ (force * alive)) / (w @ alive)

@@ -330,6 +330,15 @@ def _others():
         ds["bond_broken"].values[k] = 1
         return "'bond_broken'"
 
+    def fracture_tooth(ds):
+        ds["event_tooth"].values[0] = int(ds.attrs["teeth"]) + 1
+        return "'event_tooth'"
+
+    def fracture_bond_tooth(ds):
+        k = int(np.flatnonzero(ds["bond_tooth"].values == 0)[0])
+        ds["bond_tooth"].values[k] = 1
+        return "'bond_tooth'"
+
     def fracture_threshold(ds):
         ds.attrs["tension_pm"] = 0.0
         return "'tension_pm'"
@@ -395,6 +404,7 @@ def _others():
         ("run", "run", contact_order),
         ("fracture", "fracture", fracture_status), ("fracture", "fracture", fracture_events),
         ("fracture", "fracture", fracture_class), ("fracture", "fracture", fracture_broken),
+        ("fracture", "fracture", fracture_tooth), ("fracture", "fracture", fracture_bond_tooth),
         ("fracture", "fracture", fracture_threshold),
         ("dem", "dem", dem_method), ("dem", "dem", contact_order),
         ("summary", "study", study_loading), ("summary", "study", study_bins),

@@ -10,8 +10,17 @@ import scipy.sparse.linalg as spla
 from test_solver import homogeneous_lattice
 
 from lemsim import cli
-from lemsim.fracture import LowRankSolver, fracture
-from lemsim.lattice import BOND_M, BOND_P, BOND_PM, LatticeParams, build_lattice
+from lemsim.fracture import LowRankSolver, equivalent_end, fracture, sawtooth_dissipation
+from lemsim.lattice import (
+    BOND_M,
+    BOND_P,
+    BOND_PM,
+    MATRIX,
+    Lattice,
+    LatticeParams,
+    SampleParticles,
+    build_lattice,
+)
 from lemsim.linear import Factorization, SolverError
 from lemsim.packing import make_packing
 from lemsim.params import FractureParams, PackingParams, SolveParams
@@ -76,8 +85,10 @@ def test_first_event_of_a_homogeneous_lattice_is_the_analytic_one(loading):
     assert modulus == pytest.approx(2 * k / math.sqrt(3), rel=0.01)
 
 
+@pytest.mark.parametrize("teeth", [1, 4])
 @pytest.mark.parametrize("loading", ["tension", "compression"])
-def test_every_tenth_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_05, loading):
+def test_every_tenth_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_05, loading,
+                                                                       teeth):  # fmt: skip
     lat = lattice_05
     # Tight tolerances on both sides: bond forces of a damaged sample resolve soft parts (a
     # grain on a thin bridge) only as well as the out-of-balance force is reduced.
@@ -85,26 +96,121 @@ def test_every_tenth_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_0
     k = params.class_stiffness()[lat.bond_class]
     checked: list[tuple[int, float, float]] = []
 
-    def check(event: int, force: np.ndarray, broken: np.ndarray, elongation: np.ndarray) -> None:
+    def check(event, force, broken, elongation, stiffness) -> None:
+        assert np.array_equal(stiffness == 0.0, broken)
+        assert np.all(stiffness <= k)
         if event % 10 != 9:
             return
-        fresh = solve(lat, params, bond_stiffness=np.where(broken, 0.0, k))
+        fresh = solve(lat, params, bond_stiffness=stiffness)
         scale = np.abs(fresh.bond_force).max()
         checked.append((event, float(np.abs(force - fresh.bond_force).max() / scale),
                         fresh.f_top / lat.width))  # fmt: skip
 
-    fp = FractureParams(refactor_period=16, max_events=120)
+    fp = FractureParams(refactor_period=16, max_events=120, teeth=teeth, crack_opening=5e-4)
     result = fracture(lat, params, fp, callback=check)
     assert result.bond.size >= 30 and len(checked) >= 3
     assert result.factorizations > 2  # the refactorizations and the low-rank path both ran
+    # Softened bonds widen the stiffness contrasts, and the forces' round-off with them.
+    bound = 1e-8 if teeth == 1 else 3e-8
     for event, error, sigma in checked:
-        assert error <= 1e-8, f"event {event}: bond forces off by {error:.2e}"
+        assert error <= bound, f"event {event}: bond forces off by {error:.2e}"
         after = result.stress_after[event] / result.load_factor[event]
-        assert after == pytest.approx(sigma, rel=1e-8, abs=1e-12 * abs(result.stress[0]))
+        assert after == pytest.approx(sigma, rel=bound, abs=1e-12 * abs(result.stress[0]))
     assert np.all(result.residual <= params.tolerance)
-    # The log: each bond breaks once, at its threshold, and the load factor is the smallest.
-    assert np.unique(result.bond).size == result.bond.size
-    assert np.array_equal(np.flatnonzero(result.break_event >= 0), np.sort(result.bond))
+    # The log: each event meets a threshold, a tensile one that of the bond's tooth; a bond
+    # steps down its teeth in order and breaks at most once, for good at its last tooth or
+    # at a compressive break.
+    t_cls, c_cls = fp.thresholds()
+    unit = params.k_m * lat.spacing
+    tensile = ~result.compressive
+    step = np.ones(result.bond.size, dtype=bool)
+    for b in np.unique(result.bond):
+        mine = np.flatnonzero(result.bond == b)
+        teeth_seen = result.tooth[mine]
+        last_final = teeth_seen[-1] == teeth
+        expected = np.arange(1, mine.size + 1)
+        if last_final and result.compressive[mine[-1]]:
+            expected[-1] = teeth  # a compressive break is for good from any tooth
+        assert np.array_equal(teeth_seen, expected), (b, teeth_seen)
+        step[mine[-1]] = not last_final
+        assert bool(result.broken[b]) == last_final
+    before = np.array([np.sum(result.bond[:e] == b) for e, b in enumerate(result.bond)])
+    cls = result.bond_class
+    threshold = np.where(tensile, t_cls[cls] * unit * (1.0 - before / teeth),
+                         -c_cls[cls] * unit)  # fmt: skip
+    np.testing.assert_allclose(result.force, threshold, rtol=1e-9)
+    assert np.array_equal(np.flatnonzero(result.broken), np.flatnonzero(result.break_event >= 0))
+    assert np.array_equal(result.bond[result.break_event[result.broken]],
+                          np.flatnonzero(result.broken))  # fmt: skip
+    if teeth == 1:
+        assert np.unique(result.bond).size == result.bond.size
+    else:
+        assert step.any()  # some bonds stepped down a tooth and carried on
+
+
+def chain(spacing: float) -> Lattice:
+    """Three nodes on a vertical line: a matrix bond (bottom) in series with a grain bond."""
+    n = 3
+    return Lattice(
+        nx=1, ny=n, spacing=spacing, width=1.0, height=2 * spacing, node_x=np.zeros(n),
+        node_y=spacing * np.arange(n), node_phase=np.full(n, MATRIX, dtype=np.int8),
+        node_particle=np.full(n, -1), node_bridge=np.full((n, 2), -1),
+        node_d1=np.full(n, np.nan), node_d2=np.full(n, np.nan), bond_i=np.array([0, 1]),
+        bond_j=np.array([1, 2]), bond_class=np.array([BOND_M, BOND_P], dtype=np.int8),
+        particles=SampleParticles(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int)),
+        rho_m=1.0, pore_fraction=1.0,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("teeth", [2, 5])
+def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(teeth):
+    # A matrix bond (stiffness k_m = 1, threshold F_t) in series with a grain bond of
+    # stiffness k_p that never breaks, clamped between the platens. The matrix bond steps
+    # down its teeth one event each: at event i its force is F_i = F_t (1 - i / n) and its
+    # elongation delta_i on the line from (F_t / k_m, F_t) to (e, 0), e the end that makes
+    # the teeth dissipate F_t w_c / 2 at fixed elongation; the chain then carries F_i and
+    # is stretched by delta_i + F_i / k_p. With a grain bond 1e4 times stiffer the chain
+    # holds the matrix bond's elongation nearly fixed, and the energy the log releases
+    # (each event's drop of F L / 2 at the lift L) is the linear-softening area F_t w_c / 2.
+    a, w_c, t_m = 0.1, 1e-3, 1e-3
+    f_t, limit = t_m * a, t_m * a  # k_m = 1
+    end = float(equivalent_end(np.array([limit]), w_c, teeth)[0])
+    assert sawtooth_dissipation(limit, end, teeth) == pytest.approx(0.5 * w_c, rel=1e-12)
+    assert end > w_c  # the teeth cut corners: their line must reach past w_c
+    lat = chain(a)
+    fp = FractureParams(tension_m=t_m, tension_p=5e-3, stop_fraction=0.0, teeth=teeth,
+                        crack_opening=w_c)  # fmt: skip
+    for kp, energy_rtol in [(1.0, None), (1e4, 3e-4)]:
+        params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=kp,
+                             platens="clamped", tolerance=1e-9)  # fmt: skip
+        r = fracture(lat, params, fp)
+        assert r.status == "disconnected"
+        assert np.array_equal(r.bond, np.zeros(teeth)) and np.array_equal(
+            r.tooth, np.arange(1, teeth + 1)
+        )
+        assert np.array_equal(r.broken, [True, False]) and np.array_equal(r.bond_tooth, [teeth, 0])
+        left = 1.0 - np.arange(teeth) / teeth
+        force = f_t * left
+        delta = end - left * (end - limit)
+        np.testing.assert_allclose(r.stress, force / lat.width, rtol=1e-7)
+        np.testing.assert_allclose(r.strain, (delta + force / kp) / (2 * a), rtol=1e-7)
+        lift = r.strain * 2 * a
+        released = float(np.sum(0.5 * lift * (r.stress - r.stress_after) * lat.width))
+        if energy_rtol is not None:
+            assert released == pytest.approx(0.5 * f_t * w_c, rel=energy_rtol)
+    # The brittle law on the same stiff chain releases only the elastic energy.
+    r = fracture(lat, params, dataclasses.replace(fp, teeth=1))
+    assert r.bond.size == 1 and r.tooth[0] == 1
+    released = float(0.5 * r.strain[0] * 2 * a * (r.stress[0] - r.stress_after[0]))
+    assert released == pytest.approx(0.5 * f_t * limit, rel=3e-4)
+
+
+def test_a_crack_opening_below_a_bonds_elastic_limit_is_refused(lattice_05):
+    # At 8 nodes per diameter a matrix bond with tension_m = 1e-3 gives up at an
+    # elongation of 1e-3 a = 1.25e-4 mean diameters: a softening line cannot end before.
+    fp = FractureParams(teeth=3, crack_opening=1e-4, max_events=1)
+    with pytest.raises(ValueError, match=r"crack_opening: .*up to 0\.000125 .*\(m bonds"):
+        fracture(lattice_05, SolveParams(), fp)
 
 
 def test_breaking_stops_with_a_clear_status_when_the_sample_disconnects(lattice_05):
@@ -218,6 +324,10 @@ def test_fracture_is_deterministic(lattice_05):
         ({"refactor_period": 2.5}, "refactor_period"),
         ({"softening": "peak"}, "softening"),
         ({"average_over": "broken"}, "average_over"),
+        ({"teeth": 0}, "teeth"),
+        ({"teeth": 2.0}, "teeth"),
+        ({"crack_opening": -1e-3}, "crack_opening"),
+        ({"teeth": 3}, "crack_opening"),
     ],
 )
 def test_bad_fracture_parameters_name_the_parameter(kwargs, name):

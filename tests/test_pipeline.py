@@ -256,7 +256,8 @@ def test_full_grid_plans(tmp_path):
         counts[part] = (gaps * len(g["seeds"]) * len(g["nodes_per_diameter"]) * len(g["rho_m"])
                         * len(g.get("loadings", conv["loadings"])))  # fmt: skip
         counts[part + "_runs"] = (counts[part] * len(kps) * len(g.get("tension_pm", [0]))
-                                  * len(g.get("critical_distance", [0])))  # fmt: skip
+                                  * len(g.get("critical_distance", [0]))
+                                  * len(g.get("teeth", [1])))  # fmt: skip
     assert f"convergence_summarize {counts['stress_runs']}" in out
     assert f"convergence_solve {counts['stress_runs'] + counts['dem_runs']}" in out
     assert f"convergence_fracture {counts['fracture_runs']}" in out
@@ -292,6 +293,7 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
         assert (e > 0).all()
         fr = cfg["fracture"]
         assert ds["critical_distance"].values.tolist() == fr["critical_distance"]
+        assert ds["teeth"].values.tolist() == fr["teeth"]
         peak = ds["fracture_peak_stress"].sel(
             nodes_per_diameter=fr["nodes_per_diameter"], rho_m=[f"{r:g}" for r in fr["rho_m"]],
             tension_pm=fr["tension_pm"], loading=fr["loadings"],

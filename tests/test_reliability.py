@@ -47,6 +47,7 @@ def _outputs(workdir):
             if p.suffix == ".nc"}  # fmt: skip
 
 
+@pytest.mark.xdist_group("resume")
 def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path, ci_grid):
     # The reference: the shared CI grid, run to the end on 2 cores in another directory.
     # Here, one core, the stress study: kill the run once the first packing is written,

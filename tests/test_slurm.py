@@ -43,7 +43,8 @@ def profile_run(workdir, *targets):
     )  # fmt: skip
 
 
-def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, ci_grid,
+@pytest.mark.xdist_group("slurm")
+def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, request,
                                                                      test_cluster):  # fmt: skip
     workdir = tmp_path / "cluster_run"
     start = time.monotonic()
@@ -60,6 +61,9 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, ci
                             text=True, check=True).stdout.split("\n")  # fmt: skip
     completed = {line.split()[0] for line in states if line.endswith("COMPLETED")}
     assert submitted <= completed, submitted - completed
+    # The local run to compare with, asked for only now: under xdist another worker builds
+    # it while the cluster runs (tests/conftest.py).
+    ci_grid = request.getfixturevalue("ci_grid")
     files = result_files(workdir)
     assert set(files) <= set(result_files(ci_grid)) and len(files) > 40
     assert "results/study.nc" in map(str, files)

@@ -135,9 +135,17 @@ def convergence_distances():
     return part.get("critical_distance", [config["fracture"].get("critical_distance", 0.0)])
 
 
+def convergence_teeth():
+    """The bond laws (teeth) of the convergence study's fracture part."""
+    part = config.get("convergence", {}).get("fracture", {})
+    return part.get("teeth", [config["fracture"].get("teeth", 1)])
+
+
 def convergence_fracture_options(wildcards):
-    """lemsim fracture options of a convergence run: its critical distance from the path."""
-    return fracture_option_string(wildcards, {"critical_distance": wildcards.cd})
+    """lemsim fracture options of a convergence run: its critical distance and teeth from
+    the path."""
+    return fracture_option_string(wildcards, {"critical_distance": wildcards.cd,
+                                              "teeth": wildcards.teeth})  # fmt: skip
 
 
 def fracture_files(pattern, seeds=None):
@@ -290,9 +298,10 @@ def convergence_files(kind):
     kps = part["kp_over_km"] if isinstance(part["kp_over_km"], list) else [part["kp_over_km"]]
     kps = [fmt(k) for k in kps]
     if kind == "fracture":
-        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}.nc",
+        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}_t{teeth}.nc",
                              kp=kps, pm=[fmt(p) for p in part["tension_pm"]],
-                             cd=[fmt(c) for c in convergence_distances()], **grid))  # fmt: skip
+                             cd=[fmt(c) for c in convergence_distances()],
+                             teeth=convergence_teeth(), **grid))  # fmt: skip
     if kind == "dem":
         return sorted(expand("results/convergence/g{gap}/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc",
                              kp=kps, **grid))  # fmt: skip
@@ -342,9 +351,10 @@ def check_convergence():
             except ValueError as exc:
                 raise WorkflowError(f"config convergence.{part}: {exc}") from None
         if part == "fracture":
-            for pm, cd in itertools.product(grid["tension_pm"], convergence_distances()):
+            for pm, cd, teeth in itertools.product(grid["tension_pm"], convergence_distances(),
+                                                   convergence_teeth()):  # fmt: skip
                 try:
-                    fracture_params(pm, critical_distance=float(cd))
+                    fracture_params(pm, critical_distance=float(cd), teeth=teeth)
                 except ValueError as exc:
                     raise WorkflowError(f"config convergence.fracture: {exc}") from None
 

@@ -5,6 +5,7 @@
 wildcard_constraints:
     gap=r"[0-9.e+-]+",
     cd=r"[0-9.e+-]+",
+    teeth=r"[0-9]+",
     observable=r"[a-z_]+",
 
 
@@ -54,15 +55,15 @@ use rule fracture as convergence_fracture with:
     input:
         CONV_LATTICE,
     output:
-        "results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}.nc",
+        "results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}_t{teeth}.nc",
     log:
-        "logs/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}_l{cd}.log",
+        "logs/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}_l{cd}_t{teeth}.log",
     benchmark:
-        "results/benchmarks/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}_l{cd}.tsv"
+        "results/benchmarks/convergence/fracture/g{gap}_n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}_l{cd}_t{teeth}.tsv"
     params:
         options=convergence_fracture_options,
     message:
-        "Convergence: fracture of n{wildcards.n} s{wildcards.seed} nd{wildcards.nd} rho_m {wildcards.rho} contact_gap {wildcards.gap}, {wildcards.loading}, interface {wildcards.pm}, critical distance {wildcards.cd}"
+        "Convergence: fracture of n{wildcards.n} s{wildcards.seed} nd{wildcards.nd} rho_m {wildcards.rho} contact_gap {wildcards.gap}, {wildcards.loading}, interface {wildcards.pm}, critical distance {wildcards.cd}, teeth {wildcards.teeth}"
 
 
 use rule dem as convergence_dem with:

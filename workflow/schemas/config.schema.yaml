@@ -298,6 +298,16 @@ properties:
         type: string
         enum: [next_break, held_strain]
         default: next_break
+      teeth:
+        description: Teeth of the saw-tooth bond law in tension; 1 is elastic-brittle (a bond breaks at its threshold), n > 1 steps a bond down n - 1 teeth of a linear softening line before it breaks (docs/model.md, "Objective fracture").
+        type: integer
+        minimum: 1
+        default: 1
+      crack_opening:
+        description: Elongation, in mean diameters, at which the saw-tooth law's softening line reaches zero force (each bond dissipates F_t crack_opening / 2, at every resolution); above every softening bond's elastic limit, required with teeth > 1.
+        type: number
+        minimum: 0
+        default: 0.0
   study:
     description: Aggregation of the stress-study runs into results/study.nc and the figures.
     type: object
@@ -502,6 +512,12 @@ $defs:
         minItems: 1
         uniqueItems: true
         items: {type: number, minimum: 0}
+      teeth:
+        description: Teeth of the fracture part's bond law (1 elastic-brittle, more a saw-tooth with fracture.crack_opening); fracture.teeth when absent.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 1}
       loadings:
         description: Loadings of this part; the section's loadings when absent.
         type: array
