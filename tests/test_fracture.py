@@ -205,6 +205,31 @@ def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(t
     assert released == pytest.approx(0.5 * f_t * limit, rel=3e-4)
 
 
+@pytest.mark.slow
+def test_with_the_sawtooth_law_the_tensile_strength_holds_under_refinement():
+    # 40-disk samples (seeds 1-3), rho_m 0.12, k_p 25 k_m, contact zones of 0.05 d,
+    # tension to half the peak, from 12 to 16 nodes per diameter. The local elastic-brittle
+    # criterion sees the bridges' edge singularities at the scale of a spacing, and the
+    # seed-mean strength falls by 13 % here (7 %, 10 % a step on the 100-disk convergence
+    # samples); five teeth with a crack opening of 3e-4 d give every bond the same
+    # fracture energy per unit crack length, and the strength moves by 3 %.
+    def mean_strength(nd: int, teeth: int) -> float:
+        peaks = []
+        for seed in (1, 2, 3):
+            p = make_packing(PackingParams(n_particles=40, seed=seed))
+            lat = build_lattice(p.x, p.radius, p.box, LatticeParams(
+                nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05))  # fmt: skip
+            fp = FractureParams(tension_pm=5e-4, stop_fraction=0.5, teeth=teeth,
+                                crack_opening=3e-4 if teeth > 1 else 0.0)  # fmt: skip
+            peaks.append(fracture(lat, SolveParams(loading="tension"), fp).peak_stress)
+        return float(np.mean(peaks))
+
+    brittle = mean_strength(16, 1) / mean_strength(12, 1) - 1.0
+    sawtooth = mean_strength(16, 5) / mean_strength(12, 5) - 1.0
+    assert abs(sawtooth) < 0.05, sawtooth
+    assert abs(brittle) > 0.08, brittle
+
+
 def test_a_crack_opening_below_a_bonds_elastic_limit_is_refused(lattice_05):
     # At 8 nodes per diameter a matrix bond with tension_m = 1e-3 gives up at an
     # elongation of 1e-3 a = 1.25e-4 mean diameters: a softening line cannot end before.
