@@ -5,11 +5,11 @@ from snakerun import CI_CONFIG, snakemake
 from lemsim.packing import make_packing
 from lemsim.params import PackingParams
 
-#: The tests that take longest, each run on one xdist worker (``--dist loadgroup``,
-#: pyproject.toml) and handed out first: the shared CI grid's readers, the SLURM run, the
-#: kill-and-resume run. The SLURM test asks for the grid only once its own run is done, so
-#: the other worker builds the grid meanwhile.
-FIRST = ("ci_grid", "slurm", "resume")
+#: The tests that take longest, each group run on one xdist worker (``--dist loadgroup``,
+#: pyproject.toml) and handed out first: the shared CI grid's readers, then the cluster
+#: and kill-and-resume runs, which ask for the grid only once their own runs are done, so
+#: that the other worker builds it meanwhile.
+FIRST = ("ci_grid", "cluster")
 _GROUP = pytest.StashKey[str | None]()
 
 

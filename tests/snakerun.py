@@ -50,6 +50,20 @@ def result_files(workdir, paper_only=False):
     return sorted(files)
 
 
+#: One lattice of the CI grid and its stress runs, as targets: a packing, a lattice, four
+#: solves (two loadings, k_p/k_m 1 and 25) and their four summaries, 10 jobs of the kinds
+#: that make up the grid; what the cluster and kill-and-resume tests run, to compare with
+#: the shared CI grid file by file.
+ONE_LATTICE = [f"results/summaries/n200_s1/nd10_rho_m0.05/{loading}_kp{kp}.nc"
+               for loading in ("tension", "compression") for kp in (1, 25)]  # fmt: skip
+#: The files those targets make (under results/).
+ONE_LATTICE_FILES = sorted(
+    [Path("results/packings/n200_s1.nc"), Path("results/lattices/n200_s1/nd10_rho_m0.05.nc"),
+     *(Path(t) for t in ONE_LATTICE),
+     *(Path(t.replace("summaries", "runs")) for t in ONE_LATTICE)]
+)  # fmt: skip
+
+
 def unavailable(reason):
     """Skip a test whose tool is not installed here, saying so; in CI, fail instead.
 

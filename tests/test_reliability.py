@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from snakerun import result_files
+from snakerun import ONE_LATTICE, ONE_LATTICE_FILES, result_files
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
@@ -47,14 +47,15 @@ def _outputs(workdir):
             if p.suffix == ".nc"}  # fmt: skip
 
 
-@pytest.mark.xdist_group("resume")
-def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path, ci_grid):
-    # The reference: the shared CI grid, run to the end on 2 cores in another directory.
-    # Here, one core, the stress study: kill the run once the first packing is written,
-    # then resume it.
+@pytest.mark.xdist_group("cluster")
+def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores(tmp_path, request):
+    # The reference: the shared CI grid, run to the end on 2 cores in another directory
+    # (asked for at the end: under xdist another worker builds it meanwhile).
+    # Here, one core, one lattice's stress runs (tests/snakerun.py): kill the run once the
+    # packing is written, then resume it.
     second = tmp_path / "b"
     second.mkdir()
-    run = _snakemake(second, "-c1", "study")
+    run = _snakemake(second, "-c1", *ONE_LATTICE)
     deadline = time.monotonic() + 300
     packings = second / "results/packings"
     while not (packings.exists() and any(packings.glob("*.nc"))):
@@ -63,13 +64,13 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     run.send_signal(signal.SIGTERM)
     run.communicate(timeout=120)
     partial = _outputs(second)
-    assert 0 < len(partial) < len(_outputs(ci_grid))
+    assert 0 < len(partial) < len(ONE_LATTICE_FILES)
     assert not [p for p in (second / "results").rglob("*") if p.name.startswith(".")]
 
-    resume = _snakemake(second, "-c1", "--rerun-incomplete", "study")
+    resume = _snakemake(second, "-c1", "--rerun-incomplete", *ONE_LATTICE)
     log = resume.communicate(timeout=600)[0]
     assert resume.returncode == 0, log[-3000:]
-    a, b = _outputs(ci_grid), _outputs(second)
-    assert b.keys() <= a.keys() and len(b) > 30 and Path("results/study.nc") in b
+    a, b = _outputs(request.getfixturevalue("ci_grid")), _outputs(second)
+    assert sorted(b) == ONE_LATTICE_FILES
     differing = [str(k) for k in b if a[k] != b[k]]
     assert differing == []

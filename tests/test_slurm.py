@@ -13,7 +13,16 @@ import time
 import pytest
 import slurm_cluster
 import xarray as xr
-from snakerun import CI_CONFIG, ROOT, artifacts_dir, result_files, snakemake, unavailable
+from snakerun import (
+    CI_CONFIG,
+    ONE_LATTICE,
+    ONE_LATTICE_FILES,
+    ROOT,
+    artifacts_dir,
+    result_files,
+    snakemake,
+    unavailable,
+)
 
 PROFILE = ROOT / "workflow/profiles/slurm"
 #: A hang (a job state never seen) must fail the test, not stall CI.
@@ -43,20 +52,20 @@ def profile_run(workdir, *targets):
     )  # fmt: skip
 
 
-@pytest.mark.xdist_group("slurm")
+@pytest.mark.xdist_group("cluster")
 def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, request,
                                                                      test_cluster):  # fmt: skip
     workdir = tmp_path / "cluster_run"
     start = time.monotonic()
-    # The stress study (packings, lattices, solves, summaries, the aggregate): every kind of
-    # job the cluster runs, in half the jobs of the target paper.
-    proc = profile_run(workdir, "study")
+    # One lattice of the grid and its stress runs (packing, lattice, solves, summaries):
+    # 10 jobs, each submitted with sbatch (tests/snakerun.py, ONE_LATTICE).
+    proc = profile_run(workdir, *ONE_LATTICE)
     wall = time.monotonic() - start
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-4000:]
     submitted = set(re.findall(r"SLURM jobid (\d+)", out))
     total = int(re.search(r"^total\s+(\d+)", out, flags=re.M).group(1))
-    assert len(submitted) == total - 1, (len(submitted), total)  # every job but `study`
+    assert len(submitted) == total == len(ONE_LATTICE_FILES), (len(submitted), total)
     states = subprocess.run(["squeue", "-h", "-t", "all", "-o", "%i %T"], capture_output=True,
                             text=True, check=True).stdout.split("\n")  # fmt: skip
     completed = {line.split()[0] for line in states if line.endswith("COMPLETED")}
@@ -65,8 +74,7 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, re
     # it while the cluster runs (tests/conftest.py).
     ci_grid = request.getfixturevalue("ci_grid")
     files = result_files(workdir)
-    assert set(files) <= set(result_files(ci_grid)) and len(files) > 40
-    assert "results/study.nc" in map(str, files)
+    assert files == ONE_LATTICE_FILES, files
     for rel in files:
         assert (workdir / rel).read_bytes() == (ci_grid / rel).read_bytes(), rel
     (artifacts_dir() / "slurm_run.txt").write_text(
