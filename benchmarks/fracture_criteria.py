@@ -7,6 +7,9 @@ held-strain rule in compression (thousands of events a run), for the pipeline's 
     MKL_NUM_THREADS=1 python benchmarks/fracture_criteria.py --jobs 2 \\
         --nd 10 14 20 --seeds 1 2 3 --out /tmp/criteria.json
 
+(``--criteria sawtooth`` for the saw-tooth law alone: 52 min of CPU at 10 / 14 / 20 here, 26
+min wall with two jobs.)
+
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
 packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
 other thresholds at their defaults, to 30 % of the peak. For each resolution, seed and
