@@ -8,7 +8,8 @@ held-strain rule in compression (thousands of events a run), for the pipeline's 
         --nd 10 14 20 --seeds 1 2 3 --out /tmp/criteria.json
 
 (``--criteria sawtooth`` for the saw-tooth law alone: 52 min of CPU at 10 / 14 / 20 here, 26
-min wall with two jobs.)
+min wall with two jobs; ``--criteria sawtooth --loadings compression --softening next_break
+--nd 20 28``: 31 min wall with two jobs.)
 
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
 packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
@@ -18,7 +19,9 @@ intact bonds or over all bonds (``FractureParams.average_over``), and the saw-to
 with the local criterion (``FractureParams.teeth``, ``crack_opening``), each under the two
 stopping rules (``FractureParams.softening``). Both rules follow the same events (only the
 end of the log differs), so each criterion runs once with ``held_strain`` and the
-``next_break`` run is read off as the prefix before its first stop.
+``next_break`` run is read off as the prefix before its first stop; ``--softening
+next_break`` runs that rule alone, the cheaper run at fine spacings (it records no
+``held_strain`` figures).
 
 Per run it records the strength (the peak of the log), the strain at the peak, the events
 to the peak and in all, and the secant modulus (stress after the break over its strain,
@@ -61,12 +64,12 @@ def next_break_end(stress: np.ndarray, stop: float) -> int:
     return int(below[0]) if below.size else stress.size
 
 
-def one(task: tuple[int, int, str, str, int]) -> dict:
-    seed, nd, loading, criterion, max_events = task
+def one(task: tuple[int, int, str, str, int, str]) -> dict:
+    seed, nd, loading, criterion, max_events, softening = task
     packing = make_packing(PackingParams(n_particles=100, seed=seed))
     grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05)
     lat = build_lattice(packing.x, packing.radius, packing.box, grid)
-    fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, softening="held_strain",
+    fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, softening=softening,
                         max_events=max_events, **CRITERIA[criterion])  # fmt: skip
     params = SolveParams(loading=loading, kp_over_km=25.0)
     start = time.perf_counter()
@@ -83,8 +86,10 @@ def one(task: tuple[int, int, str, str, int]) -> dict:
     # The held-strain rule can end a log before the next-break rule would (the stress at
     # the held strain is below the fraction, the next break's above): then the next-break
     # figures are of a log cut short, and say so.
-    out["next_break_cut_short"] = bool(n == r.stress.size and r.status == "softened")
-    for rule, stop in (("held_strain", r.stress.size), ("next_break", n)):
+    out["next_break_cut_short"] = bool(n == r.stress.size and r.status == "softened"
+                                       and softening == "held_strain")  # fmt: skip
+    rules = {"held_strain": r.stress.size, "next_break": n}
+    for rule, stop in rules.items() if softening == "held_strain" else [("next_break", n)]:
         s = np.abs(r.stress[:stop])
         peak = int(np.argmax(s))
         out[rule] = {"strength": float(s[peak]), "strain": float(abs(r.strain[peak])),
@@ -103,7 +108,7 @@ def table(rows: list[dict], rule: str, loading: str, nds: list[int]) -> str:
              "|---|---|---|---|---|"]  # fmt: skip
     for criterion in CRITERIA:
         got = [[r[rule] for r in rows if r["criterion"] == criterion and r["nd"] == nd
-                and r["loading"] == loading and "error" not in r] for nd in nds]  # fmt: skip
+                and r["loading"] == loading and rule in r] for nd in nds]  # fmt: skip
         if not all(got):
             continue
         mean = [np.mean([g["strength"] for g in x]) * 1e4 for x in got]
@@ -124,6 +129,12 @@ def main() -> None:
     ap.add_argument("--loadings", nargs="+", default=["tension", "compression"])
     ap.add_argument("--criteria", nargs="+", default=list(CRITERIA), choices=list(CRITERIA))
     ap.add_argument("--max-events", type=int, default=100_000)
+    ap.add_argument(
+        "--softening",
+        default="held_strain",
+        choices=["held_strain", "next_break"],
+        help="the runs' stopping rule (held_strain also reads next_break off)",
+    )
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", help="JSON file of every run (read back with --table-only)")
     ap.add_argument("--table-only", action="store_true", help="tables from --out, no runs")
@@ -132,8 +143,8 @@ def main() -> None:
         with open(args.out) as f:
             rows = json.load(f)
     else:
-        tasks = [(s, nd, ld, c, args.max_events) for nd in args.nd for ld in args.loadings
-                 for c in args.criteria for s in args.seeds]  # fmt: skip
+        tasks = [(s, nd, ld, c, args.max_events, args.softening) for nd in args.nd
+                 for ld in args.loadings for c in args.criteria for s in args.seeds]  # fmt: skip
         start = time.perf_counter()
         with ProcessPoolExecutor(args.jobs) as pool:
             rows = list(pool.map(one, tasks))
@@ -148,7 +159,7 @@ def main() -> None:
         if "error" in r:
             print(f"failed: {r['criterion']} {r['loading']} seed {r['seed']} nd {r['nd']}: "
                   f"{r['error']}")  # fmt: skip
-    for rule in ("next_break", "held_strain"):
+    for rule in [r for r in ("next_break", "held_strain") if any(r in row for row in rows)]:
         for loading in args.loadings:
             print("\n" + table(rows, rule, loading, nds) + "\n")
 

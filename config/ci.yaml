@@ -45,6 +45,7 @@ fracture:
   kp_over_km: 25
   tension_pm: [2.5e-4, 1.0e-3]
   stop_fraction: 0.5
+  teeth: 5
   crack_opening: 3.0e-4
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
@@ -103,4 +104,3 @@ gravel:
     height: 6.0
     tension_pm: 1.0e-3
     stop_fraction: 0.5
-    critical_distance: 0.2

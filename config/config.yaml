@@ -16,7 +16,7 @@ packing:
       seeds: [1]
 # Resolutions and model from the convergence study (docs/reproduction.md, "Resolution
 # convergence"): contact zones of 1/20 diameter; 28 nodes per diameter for the stress grid,
-# 20 for the DEM comparison and for the fracture grid (with a critical distance of 0.2).
+# 20 for the DEM comparison and for the fracture grid (with the saw-tooth bond law).
 lattice:
   contact_gap: 0.05
   fracture:
@@ -49,10 +49,11 @@ fracture:
   kp_over_km: 25
   tension_pm: [2.5e-4, 5.0e-4, 1.0e-3]
   stop_fraction: 0.3
-  critical_distance: 0.2
-  # The saw-tooth bond law (teeth > 1; docs/model.md, "Objective fracture") ends its
-  # softening line at this crack opening (mean diameters); the grid stays elastic-brittle.
-  teeth: 1
+  # The local criterion with the saw-tooth bond law in tension (docs/model.md, "Objective
+  # fracture"): 5 teeth down a softening line that ends at this crack opening (mean
+  # diameters), so that every bond dissipates tension x crack_opening / 2 at any spacing.
+  critical_distance: 0.0
+  teeth: 5
   crack_opening: 3.0e-4
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}

@@ -31,8 +31,8 @@ gravel:
     height: null
   solve:
     kp_over_km: 25
-  # Fracture of a 10 x 10 corner (about 130 grains; width x height from the bottom left),
-  # at the fracture grid's 20 nodes per diameter and critical distance.
+  # Fracture of a 10 x 10 corner (about 100 grains; width x height from the bottom left),
+  # at the fracture grid's 20 nodes per diameter and bond law (the fracture section's).
   fracture:
     nodes_per_diameter: 20
     rho_m: 0.12
@@ -40,4 +40,3 @@ gravel:
     height: 10.0
     tension_pm: 1.0e-3
     stop_fraction: 0.3
-    critical_distance: 0.2

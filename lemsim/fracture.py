@@ -873,11 +873,19 @@ def to_dataset(
     return ds
 
 
+#: Attributes a fracture study's runs share (the model and the criterion, not a grid dim):
+#: the study records them, and refuses runs that differ in one.
+STUDY_MODEL_ATTRS = ("nodes_per_diameter", "contact_gap", "kp_over_km", "contact_law",
+                     "critical_distance", "average_over", "softening", "stop_fraction",
+                     "teeth", "crack_opening")  # fmt: skip
+
+
 def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
     """One fracture run's scalars with length-1 grid dims, for :func:`aggregate`.
 
     Grid dims: ``rho_m`` (as requested, a string like the stress study's), ``tension_pm``
-    (the interface strength), ``loading`` and ``seed``.
+    (the interface strength), ``loading`` and ``seed``. The attributes are the run's
+    :data:`STUDY_MODEL_ATTRS` that it records.
     """
     keep = ["broken_fraction", "broken_count", "peak_stress", "peak_strain",
             "effective_modulus"]  # fmt: skip
@@ -892,13 +900,39 @@ def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
     grid = {"rho_m": [rho_m], "tension_pm": [float(ds.attrs["tension_pm"])],
             "loading": [str(ds.attrs["loading"])], "seed": [int(seed)]}  # fmt: skip
     out = out.expand_dims(grid)
-    out.attrs = {}
+    out.attrs = {k: _plain(ds.attrs[k]) for k in STUDY_MODEL_ATTRS if k in ds.attrs}
+    if out.attrs.get("teeth", 1) == 1:  # no softening line: the crack opening is unused
+        out.attrs.pop("crack_opening", None)
+    if out.attrs.get("critical_distance", 0.0) == 0.0:  # no average: nothing to average over
+        out.attrs.pop("average_over", None)
     return out
 
 
+def _plain(value: object) -> object:
+    """A numpy scalar as the Python number it holds (other values as they are)."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
 def aggregate(summaries: list[xr.Dataset]) -> xr.Dataset:
-    """The fracture study: the summaries combined over their grid dims."""
+    """The fracture study: the summaries combined over their grid dims.
+
+    Its attributes are the model attributes the summaries share.
+
+    Raises
+    ------
+    ValueError
+        If two summaries differ in one of :data:`STUDY_MODEL_ATTRS` (runs of different
+        models or criteria would be mixed in one cell of the grid's dims).
+    """
+    attrs = dict(summaries[0].attrs) if summaries else {}
+    for i, s in enumerate(summaries[1:], start=2):
+        differ = [k for k in sorted(set(attrs) | set(s.attrs)) if attrs.get(k) != s.attrs.get(k)]
+        if differ:
+            what = ", ".join(f"{k!r} ({attrs.get(k)!r} against {s.attrs.get(k)!r})" for k in differ)
+            raise ValueError(f"fracture runs 1 and {i} differ in {what}; a fracture study "
+                             "holds the runs of one model")  # fmt: skip
     ds = xr.combine_by_coords(summaries, combine_attrs="drop")
+    ds.attrs.update(attrs)
     ds["rho_m"].attrs.update(long_name="matrix fraction as requested", units="1")
     ds["tension_pm"].attrs.update(long_name="interface tensile threshold", units="k_m a")
     return ds

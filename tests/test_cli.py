@@ -406,3 +406,33 @@ def test_active_set_cycling_is_a_one_line_error_naming_the_lattice(tmp_path, cap
     assert not out.exists()
     assert main([*argv, "--out", str(out)]) == 0
     assert out.exists()
+
+
+def test_fracture_summary_records_the_model_and_refuses_runs_of_two(tmp_path, capsys,
+                                                                    lattice_file):  # fmt: skip
+    """The study carries its runs' bond law and criterion; runs that differ in one would
+    share a cell of its grid, so it refuses them, naming the attribute, and writes nothing."""
+    import xarray as xr
+
+    runs = {}
+    for name, extra in (("brittle", []), ("saw", ["--teeth", "3", "--crack-opening", "2e-3"])):
+        for loading in ("tension", "compression"):
+            out = tmp_path / f"{name}_{loading}.nc"
+            argv = ["fracture", "-q", str(lattice_file), "--loading", loading,
+                    "--max-events", "12", *extra, "--out", str(out)]  # fmt: skip
+            assert main(argv) == 0
+            runs[name, loading] = str(out)
+    study = tmp_path / "study.nc"
+    argv = ["fracture-summary", runs["saw", "tension"], runs["saw", "compression"]]
+    assert main([*argv, "--out", str(study)]) == 0
+    with xr.open_dataset(study) as ds:
+        assert ds.attrs["teeth"] == 3 and ds.attrs["crack_opening"] == 2e-3
+        assert ds.attrs["critical_distance"] == 0.0 and ds.attrs["softening"] == "next_break"
+        assert ds.attrs["nodes_per_diameter"] == 6
+    mixed = tmp_path / "mixed.nc"
+    argv = ["fracture-summary", runs["brittle", "tension"], runs["saw", "compression"]]
+    assert main([*argv, "--out", str(mixed)]) == 2
+    err = capsys.readouterr().err
+    assert "'teeth' (1 against 3)" in err and "'crack_opening' (None against 0.002)" in err
+    assert "one model" in err
+    assert not mixed.exists()
