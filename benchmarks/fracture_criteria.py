@@ -88,8 +88,10 @@ def one(task: tuple[int, int, str, str, int, str]) -> dict:
     # figures are of a log cut short, and say so.
     out["next_break_cut_short"] = bool(n == r.stress.size and r.status == "softened"
                                        and softening == "held_strain")  # fmt: skip
-    rules = {"held_strain": r.stress.size, "next_break": n}
-    for rule, stop in rules.items() if softening == "held_strain" else [("next_break", n)]:
+    rules = {"next_break": n}
+    if softening == "held_strain":
+        rules["held_strain"] = r.stress.size
+    for rule, stop in rules.items():
         s = np.abs(r.stress[:stop])
         peak = int(np.argmax(s))
         out[rule] = {"strength": float(s[peak]), "strain": float(abs(r.strain[peak])),

@@ -143,11 +143,15 @@ def _check_fracture(workdir, cfg):
                         assert ds.attrs["max_event_residual"] <= ds.attrs["tolerance"]
                         sign = 1 if loading == "tension" else -1
                         assert sign * float(ds["peak_stress"]) > 0
-                        # One event per tooth; a bond breaks at its last (teeth = 1: at once).
-                        assert ds.attrs["teeth"] == fr.get("teeth", 1)
-                        final = ds["event_tooth"].values == ds.attrs["teeth"]
+                        # One event per tooth; a bond breaks at its last (teeth = 1: at once),
+                        # after teeth - 1 of its own in tension, or crushed at any tooth.
+                        teeth = ds.attrs["teeth"]
+                        assert teeth == fr.get("teeth", 1)
+                        final = ds["event_tooth"].values == teeth
                         assert int(final.sum()) == int(ds["bond_broken"].sum())
-                        assert ds.sizes["event"] >= final.sum()
+                        crushed = final & (ds["event_mode"].values == 1)
+                        pulled = final & ~crushed
+                        assert ds.sizes["event"] >= teeth * pulled.sum() + crushed.sum()
                         peaks[seed, rho, loading, pm] = float(ds["peak_stress"])
                     crack = workdir / f"results/figures/cracks/{name}.png"
                     assert crack.stat().st_size > 1000
