@@ -9,7 +9,14 @@ held-strain rule in compression (thousands of events a run), for the pipeline's 
 
 (``--criteria sawtooth`` for the saw-tooth law alone: 52 min of CPU at 10 / 14 / 20 here, 26
 min wall with two jobs; ``--criteria sawtooth --loadings compression --softening next_break
---nd 20 28``: 31 min wall with two jobs.)
+--nd 20 28``: 31 min wall with two jobs; the ductility ladder, ``--criteria sawtooth
+--crack-openings 1.5e-4 4.2e-4 6e-4 --nd 20 --softening next_break``: 24 runs, 100 min
+wall with two jobs beside a third run, and ``--criteria --crack-openings 2.143e-4 --nd 28
+--softening next_break``, 6 runs, 91 min wall in one job.)
+
+``--crack-openings`` adds the saw-tooth law at each of those crack openings (criteria named
+``sawtooth w=...``), the ladder at a fixed spacing that tells a dependence on w_c from one on
+the spacing; an empty ``--criteria`` runs those alone. Each run's line is printed as it ends.
 
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
 packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
@@ -64,13 +71,13 @@ def next_break_end(stress: np.ndarray, stop: float) -> int:
     return int(below[0]) if below.size else stress.size
 
 
-def one(task: tuple[int, int, str, str, int, str]) -> dict:
-    seed, nd, loading, criterion, max_events, softening = task
+def one(task: tuple[int, int, str, str, int, str, dict]) -> dict:
+    seed, nd, loading, criterion, max_events, softening, model = task
     packing = make_packing(PackingParams(n_particles=100, seed=seed))
     grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05)
     lat = build_lattice(packing.x, packing.radius, packing.box, grid)
     fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, softening=softening,
-                        max_events=max_events, **CRITERIA[criterion])  # fmt: skip
+                        max_events=max_events, **model)  # fmt: skip
     params = SolveParams(loading=loading, kp_over_km=25.0)
     start = time.perf_counter()
     try:
@@ -108,17 +115,20 @@ def table(rows: list[dict], rule: str, loading: str, nds: list[int]) -> str:
              "",
              "| criterion | strength | change per step | events to the peak | secant at the end |",
              "|---|---|---|---|---|"]  # fmt: skip
-    for criterion in CRITERIA:
+    for criterion in dict.fromkeys(r["criterion"] for r in rows):
         got = [[r[rule] for r in rows if r["criterion"] == criterion and r["nd"] == nd
                 and r["loading"] == loading and rule in r] for nd in nds]  # fmt: skip
-        if not all(got):
+        if not any(got):
             continue
-        mean = [np.mean([g["strength"] for g in x]) * 1e4 for x in got]
-        std = [np.std([g["strength"] for g in x]) * 1e4 for x in got]
-        steps = [f"{100 * (b / a - 1):+.0f} %" for a, b in zip(mean, mean[1:], strict=False)]
-        events = [f"{np.mean([g['peak_event'] for g in x]):.0f}" for x in got]
-        secant = [f"{np.mean([g['secant_at_end'] for g in x]):.2f}" for x in got]
-        lines.append(f"| {criterion} | " + " / ".join(f"{m:.2f} ± {s:.2f}" for m, s in
+        # A resolution a criterion was not run at is a dash; steps join the runs on each side.
+        mean = [np.mean([g["strength"] for g in x]) * 1e4 if x else np.nan for x in got]
+        std = [np.std([g["strength"] for g in x]) * 1e4 if x else np.nan for x in got]
+        steps = [f"{100 * (b / a - 1):+.1f} %" for a, b in zip(mean, mean[1:], strict=False)
+                 if np.isfinite(a) and np.isfinite(b)]  # fmt: skip
+        events = [f"{np.mean([g['peak_event'] for g in x]):.0f}" if x else "—" for x in got]
+        secant = [f"{np.mean([g['secant_at_end'] for g in x]):.2f}" if x else "—" for x in got]
+        lines.append(f"| {criterion} | " + " / ".join(
+                     f"{m:.2f} ± {s:.2f}" if np.isfinite(m) else "—" for m, s in
                      zip(mean, std, strict=True)) + f" | {', '.join(steps)} | "
                      + " / ".join(events) + " | " + " / ".join(secant) + " |")  # fmt: skip
     return "\n".join(lines)
@@ -129,7 +139,15 @@ def main() -> None:
     ap.add_argument("--nd", type=int, nargs="+", default=[10, 14, 20])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--loadings", nargs="+", default=["tension", "compression"])
-    ap.add_argument("--criteria", nargs="+", default=list(CRITERIA), choices=list(CRITERIA))
+    ap.add_argument("--criteria", nargs="*", default=list(CRITERIA), choices=list(CRITERIA))
+    ap.add_argument(
+        "--crack-openings",
+        type=float,
+        nargs="+",
+        default=[],
+        help="also the saw-tooth law with each of these crack openings (d̄): criteria "
+        "'sawtooth w=...' (the ductility ladder at a fixed spacing)",
+    )
     ap.add_argument("--max-events", type=int, default=100_000)
     ap.add_argument(
         "--softening",
@@ -145,11 +163,20 @@ def main() -> None:
         with open(args.out) as f:
             rows = json.load(f)
     else:
-        tasks = [(s, nd, ld, c, args.max_events, args.softening) for nd in args.nd
-                 for ld in args.loadings for c in args.criteria for s in args.seeds]  # fmt: skip
+        models = {c: CRITERIA[c] for c in args.criteria}
+        for w in args.crack_openings:
+            models[f"sawtooth w={w:g}"] = {**CRITERIA["sawtooth"], "crack_opening": w}
+        tasks = [(s, nd, ld, c, args.max_events, args.softening, m)
+                 for nd in args.nd for ld in args.loadings
+                 for c, m in models.items() for s in args.seeds]  # fmt: skip
         start = time.perf_counter()
         with ProcessPoolExecutor(args.jobs) as pool:
-            rows = list(pool.map(one, tasks))
+            rows = []
+            for row in pool.map(one, tasks):  # in task order, each as it comes
+                rows.append(row)
+                got = row.get(args.softening, {}).get("strength", float("nan"))
+                print(f"[{len(rows)}/{len(tasks)}] {row['criterion']} {row['loading']} seed "
+                      f"{row['seed']} nd {row['nd']}: strength {got:.4g}", flush=True)  # fmt: skip
         print(f"{len(rows)} runs in {time.perf_counter() - start:.0f} s, {args.jobs} jobs, "
               f"{platform.node()}, {time.strftime('%Y-%m-%d')}, "
               f"MKL_NUM_THREADS={os.environ.get('MKL_NUM_THREADS')}")  # fmt: skip

@@ -335,8 +335,21 @@ def _show(value: object) -> str:
     return str(value.tolist()) if value.ndim else repr(value.item())
 
 
+def plain(value: object) -> object:
+    """A netCDF attribute's value as plain Python.
+
+    A numpy scalar becomes the number it holds, an array a (nested) list; anything else is
+    returned as it is.
+    """
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
+
+
 def _r(value: object) -> str:
-    return repr(value.item() if isinstance(value, np.generic) else value)
+    return repr(plain(value))
 
 
 def _first(mask: np.ndarray) -> tuple[int, ...] | int:
@@ -407,13 +420,7 @@ def _params(f: _File, cls: type, none: str = "") -> None:
 
 def _construct(f: _File, cls: type, kwargs: dict) -> None:
     """Build ``cls`` from attribute values; its own validation names the bad one."""
-    clean = {}
-    for key, value in kwargs.items():
-        if isinstance(value, np.generic):
-            value = value.item()
-        elif isinstance(value, np.ndarray):
-            value = value.tolist()
-        clean[key] = value
+    clean = {key: plain(value) for key, value in kwargs.items()}
     try:
         cls(**clean)
     except (ValueError, TypeError) as exc:

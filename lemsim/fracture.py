@@ -61,6 +61,7 @@ import xarray as xr
 from scipy.optimize import brentq
 
 from lemsim.averaging import averaged, averaging_weights
+from lemsim.contract import plain
 from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
 from lemsim.linear import EXACT_ORDER, Factorization, SolverError
 from lemsim.params import FractureParams, SolveParams
@@ -900,17 +901,12 @@ def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
     grid = {"rho_m": [rho_m], "tension_pm": [float(ds.attrs["tension_pm"])],
             "loading": [str(ds.attrs["loading"])], "seed": [int(seed)]}  # fmt: skip
     out = out.expand_dims(grid)
-    out.attrs = {k: _plain(ds.attrs[k]) for k in STUDY_MODEL_ATTRS if k in ds.attrs}
+    out.attrs = {k: plain(ds.attrs[k]) for k in STUDY_MODEL_ATTRS if k in ds.attrs}
     if out.attrs.get("teeth", 1) == 1:  # no softening line: the crack opening is unused
         out.attrs.pop("crack_opening", None)
     if out.attrs.get("critical_distance", 0.0) == 0.0:  # no average: nothing to average over
         out.attrs.pop("average_over", None)
     return out
-
-
-def _plain(value: object) -> object:
-    """A numpy scalar as the Python number it holds (other values as they are)."""
-    return value.item() if isinstance(value, np.generic) else value
 
 
 def aggregate(summaries: list[xr.Dataset]) -> xr.Dataset:
