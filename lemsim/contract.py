@@ -330,11 +330,6 @@ class _File:
             self.fail(what, text, _show(got[k]), k)
 
 
-def _show(value: object) -> str:
-    value = np.asarray(value)
-    return str(value.tolist()) if value.ndim else repr(value.item())
-
-
 def plain(value: object) -> object:
     """A netCDF attribute's value as plain Python.
 
@@ -350,6 +345,10 @@ def plain(value: object) -> object:
 
 def _r(value: object) -> str:
     return repr(plain(value))
+
+
+def _show(value: object) -> str:
+    return _r(np.asarray(value))
 
 
 def _first(mask: np.ndarray) -> tuple[int, ...] | int:
