@@ -16,7 +16,15 @@ wall with two jobs beside a third run, and ``--criteria --crack-openings 2.143e-
 
 ``--crack-openings`` adds the saw-tooth law at each of those crack openings (criteria named
 ``sawtooth w=...``), the ladder at a fixed spacing that tells a dependence on w_c from one on
-the spacing; an empty ``--criteria`` runs those alone. Each run's line is printed as it ends.
+the spacing; ``--crack-strains`` the law at each of those crack strains w_c / a (``sawtooth
+e=...``: a fixed ductility, the pipeline's law); ``--teeth`` the number of teeth of both (a
+criterion per value, ``... n=N``); an empty ``--criteria`` runs those alone. ``--n-particles``
+changes the samples' size. Each run's line is printed as it ends. The fixed-ductility ladder
+(docs/model.md, "The pipeline's law: a fixed ductility"): ``--criteria --crack-strains 6e-3
+--nd 10 14 --softening next_break``, 12 runs, 717 s wall with two jobs; the teeth:
+``--criteria --crack-strains 6e-3 --teeth 10 20 --nd 10 --softening next_break``, 698 s;
+the sample size: ``--n-particles 400 --nd 10 --loadings tension --criteria local
+--crack-openings 3e-4 1.2e-3 --softening next_break``, 1431 s.
 
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
 packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
@@ -71,9 +79,9 @@ def next_break_end(stress: np.ndarray, stop: float) -> int:
     return int(below[0]) if below.size else stress.size
 
 
-def one(task: tuple[int, int, str, str, int, str, dict]) -> dict:
-    seed, nd, loading, criterion, max_events, softening, model = task
-    packing = make_packing(PackingParams(n_particles=100, seed=seed))
+def one(task: tuple[int, int, str, str, int, str, dict, int]) -> dict:
+    seed, nd, loading, criterion, max_events, softening, model, n_particles = task
+    packing = make_packing(PackingParams(n_particles=n_particles, seed=seed))
     grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05)
     lat = build_lattice(packing.x, packing.radius, packing.box, grid)
     fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, softening=softening,
@@ -148,6 +156,23 @@ def main() -> None:
         help="also the saw-tooth law with each of these crack openings (d̄): criteria "
         "'sawtooth w=...' (the ductility ladder at a fixed spacing)",
     )
+    ap.add_argument(
+        "--crack-strains",
+        type=float,
+        nargs="+",
+        default=[],
+        help="also the saw-tooth law with each of these crack strains (w_c / a): criteria "
+        "'sawtooth e=...' (a fixed ductility at every spacing)",
+    )
+    ap.add_argument(
+        "--teeth",
+        type=int,
+        nargs="+",
+        default=[5],
+        help="teeth of the --crack-openings and --crack-strains laws, each a criterion "
+        "(named '... n=N' unless only the default 5)",
+    )
+    ap.add_argument("--n-particles", type=int, default=100, help="disks in each packing")
     ap.add_argument("--max-events", type=int, default=100_000)
     ap.add_argument(
         "--softening",
@@ -164,9 +189,13 @@ def main() -> None:
             rows = json.load(f)
     else:
         models = {c: CRITERIA[c] for c in args.criteria}
-        for w in args.crack_openings:
-            models[f"sawtooth w={w:g}"] = {**CRITERIA["sawtooth"], "crack_opening": w}
-        tasks = [(s, nd, ld, c, args.max_events, args.softening, m)
+        for n in args.teeth:
+            tag = "" if args.teeth == [5] else f" n={n}"
+            for w in args.crack_openings:
+                models[f"sawtooth w={w:g}{tag}"] = {"teeth": n, "crack_opening": w}
+            for e in args.crack_strains:
+                models[f"sawtooth e={e:g}{tag}"] = {"teeth": n, "crack_strain": e}
+        tasks = [(s, nd, ld, c, args.max_events, args.softening, m, args.n_particles)
                  for nd in args.nd for ld in args.loadings
                  for c, m in models.items() for s in args.seeds]  # fmt: skip
         start = time.perf_counter()

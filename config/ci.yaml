@@ -46,7 +46,7 @@ fracture:
   tension_pm: [2.5e-4, 1.0e-3]
   stop_fraction: 0.5
   teeth: 5
-  crack_opening: 3.0e-4
+  crack_strain: 6.0e-3
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
 convergence:

@@ -50,11 +50,13 @@ fracture:
   tension_pm: [2.5e-4, 5.0e-4, 1.0e-3]
   stop_fraction: 0.3
   # The local criterion with the saw-tooth bond law in tension (docs/model.md, "Objective
-  # fracture"): 5 teeth down a softening line that ends at this crack opening (mean
-  # diameters), so that every bond dissipates tension x crack_opening / 2 at any spacing.
+  # fracture"): 5 teeth down a softening line that ends at a crack opening of crack_strain
+  # lattice spacings (3e-4 mean diameters at 20 nodes per diameter), the same ductility for
+  # every bond at every spacing: "The ductility ladder" shows the compressive strength set
+  # by that ratio alone.
   critical_distance: 0.0
   teeth: 5
-  crack_opening: 3.0e-4
+  crack_strain: 6.0e-3
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
 # The resolution-convergence study (snakemake convergence; docs/reproduction.md,

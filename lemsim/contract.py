@@ -403,7 +403,7 @@ def _check_var(f: _File, name: str, spec: Var) -> None:
                    _show(v[bad][0]), _first(bad))  # fmt: skip
 
 
-def _params(f: _File, cls: type, none: str = "") -> None:
+def _params(f: _File, cls: type, none: str = "") -> object:
     """Re-validate the parameter attributes through the dataclass that wrote them.
 
     ``none`` is the text the file holds for a parameter left at None (the default rule).
@@ -414,14 +414,14 @@ def _params(f: _File, cls: type, none: str = "") -> None:
             f.missing(f"attribute {field.name!r} (a parameter of {cls.__name__})")
         value = f.ds.attrs[field.name]
         kwargs[field.name] = None if none and isinstance(value, str) and value == none else value
-    _construct(f, cls, kwargs)
+    return _construct(f, cls, kwargs)
 
 
-def _construct(f: _File, cls: type, kwargs: dict) -> None:
+def _construct(f: _File, cls: type, kwargs: dict) -> object:
     """Build ``cls`` from attribute values; its own validation names the bad one."""
     clean = {key: plain(value) for key, value in kwargs.items()}
     try:
-        cls(**clean)
+        return cls(**clean)
     except (ValueError, TypeError) as exc:
         name, _, expected = str(exc).partition(": expected ")
         f.fail(f"attribute {name!r}", expected or str(exc))
@@ -603,7 +603,14 @@ def _run_consistency(f: _File) -> None:
 
 def _fracture_consistency(f: _File) -> None:
     _params(f, SolveParams, none="default")
-    _params(f, FractureParams)
+    fparams = _params(f, FractureParams)
+    if "crack_opening_used" in f.ds.attrs:  # the crack opening the saw-tooth law ran with
+        used = (fparams.crack_opening_at(f.number("spacing", positive=True))
+                if fparams.teeth > 1 else 0.0)  # fmt: skip
+        got = f.number("crack_opening_used")
+        if abs(got - used) > 1e-12 * abs(used):
+            f.fail("attribute 'crack_opening_used'", f"{used!r} (the crack opening, or "
+                   "crack_strain times the spacing, with teeth > 1; else 0)", _r(got))  # fmt: skip
     status = f.ds.attrs.get("status")
     if status not in FRACTURE_STATUS:
         f.fail("attribute 'status'", " or ".join(FRACTURE_STATUS), _r(status))

@@ -11,7 +11,9 @@ lattice resolutions n_d (spacing a = 1 / n_d) and, for each contact-zone variant
 - **fracture** (from fracture runs): strength and strain at the peak (magnitudes), events,
   broken fraction per bond class and the fraction of grains the cracks debonded, on
   ``(contact_gap, nodes_per_diameter, critical_distance, teeth, rho_m, tension_pm,
-  loading, seed)`` with ``fracture_`` names (``teeth``: the bond law, 1 brittle);
+  loading, seed)`` with ``fracture_`` names (``teeth``: the bond law, 1 brittle; the
+  saw-tooth runs share one crack law, recorded as the attributes ``fracture_crack_opening``
+  and ``fracture_crack_strain``);
 - **dem** (from lattice-versus-DEM comparisons): the Kolmogorov-Smirnov distances of f_n,
   f_t and f_t/f_n, the exponential tail rate beta (``tail_beta``) of each method's f_n
   pdf and its fraction of pairs in tension, on ``(contact_gap, nodes_per_diameter,
@@ -65,6 +67,9 @@ ATTRS = {
 #: The smallest convergence order whose extrapolation is reported: on three points a slower
 #: apparent order cannot be told from a divergence, and its limit lies far off.
 MIN_ORDER = 0.5
+#: The saw-tooth law's crack parameters (lemsim.params.FractureParams): the fracture runs
+#: with teeth > 1 share them, and convergence.nc records them as ``fracture_`` attributes.
+SAWTOOTH_LAW = ("crack_opening", "crack_strain")
 
 
 def _resolution_dims(ds: xr.Dataset, attrs: dict, path: str) -> xr.Dataset:
@@ -116,7 +121,26 @@ def fracture_entry(run: xr.Dataset, path: str = "fracture run") -> xr.Dataset:
                          "lemsim?)")  # fmt: skip
     s = s.expand_dims(critical_distance=[float(run.attrs["critical_distance"])],
                       teeth=[int(run.attrs.get("teeth", 1))])  # fmt: skip
+    s.attrs = {k: v for k, v in s.attrs.items() if k in SAWTOOTH_LAW}
     return _resolution_dims(s, run.attrs, path)
+
+
+def _sawtooth_law(entries: list[xr.Dataset]) -> dict[str, float]:
+    """The crack law the saw-tooth entries share, as ``fracture_`` attributes.
+
+    Raises ``ValueError`` if they differ: a ladder of one law at a fixed crack opening
+    and another at a fixed crack strain would not measure a convergence.
+    """
+    laws = {tuple(float(e.attrs.get(k, 0.0)) for k in SAWTOOTH_LAW) for e in entries
+            if any(k in e.attrs for k in SAWTOOTH_LAW)}  # fmt: skip
+    if len(laws) > 1:
+        given = "; ".join(", ".join(f"{k} {v!r}" for k, v in zip(SAWTOOTH_LAW, law, strict=True))
+                          for law in sorted(laws))  # fmt: skip
+        raise ValueError(f"convergence: the saw-tooth fracture runs differ in their crack law "
+                         f"({given}): expected one across the ladder")  # fmt: skip
+    return (
+        {f"fracture_{k}": v for k, v in zip(SAWTOOTH_LAW, laws.pop(), strict=True)} if laws else {}
+    )
 
 
 def dem_entry(comparison: xr.Dataset, path: str = "comparison") -> xr.Dataset:
@@ -190,6 +214,7 @@ def assemble(
     The entries are combined by coordinates; each observable gets its seed mean and
     standard deviation, last relative change and extrapolated limit (module docstring).
     """
+    law = _sawtooth_law(fracture)
     parts = []
     for entries in (stress, fracture, dem):
         if entries:
@@ -235,4 +260,5 @@ def assemble(
         )
     if "teeth" in ds.coords:
         ds["teeth"].attrs.update(units="1", long_name="teeth of the bond law (1: brittle)")
+    ds.attrs.update(law)
     return ds

@@ -443,12 +443,12 @@ def _set_up(
     # and its fragments' round-off would otherwise never meet a relative tolerance.
     floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[system.constrained]))
     f_t = t_cls[cls] * unit
-    tooth_end = np.full(k.size, fparams.crack_opening)
+    w_c = fparams.crack_opening_at(lattice.spacing)
+    tooth_end = np.full(k.size, w_c)
     if fparams.teeth > 1:
         softens = ~unilateral
-        _check_crack_opening(fparams.crack_opening, f_t / k, softens, cls, lattice.spacing)
-        tooth_end[softens] = equivalent_end((f_t / k)[softens], fparams.crack_opening,
-                                            fparams.teeth)  # fmt: skip
+        _check_crack_opening(fparams, w_c, f_t / k, softens, cls, lattice.spacing)
+        tooth_end[softens] = equivalent_end((f_t / k)[softens], w_c, fparams.teeth)
     setup = _Setup(
         system=system,
         params=params,
@@ -486,17 +486,33 @@ def _set_up(
 
 
 def _check_crack_opening(
-    crack_opening: float, limit: np.ndarray, softens: np.ndarray, cls: np.ndarray, spacing: float
+    fparams: FractureParams,
+    w_c: float,
+    limit: np.ndarray,
+    softens: np.ndarray,
+    cls: np.ndarray,
+    spacing: float,
 ) -> None:
-    """Refuse a crack opening at or below a softening bond's elastic limit ``F_t / k``."""
+    """Refuse a crack opening ``w_c`` at or below a softening bond's elastic limit ``F_t / k``.
+
+    The message names the parameter that set ``w_c``: ``crack_opening`` or ``crack_strain``.
+    """
     worst = int(np.argmax(np.where(softens, limit, -np.inf)))
-    if softens[worst] and limit[worst] >= crack_opening:
+    if not (softens[worst] and limit[worst] >= w_c):
+        return
+    where = f"{BOND_NAMES[cls[worst]]} bonds at the spacing {spacing:.4g}"
+    if fparams.crack_opening > 0.0:
         raise ValueError(
             f"crack_opening: expected a length above the elastic limit F_t / k of every bond "
-            f"that softens, up to {limit[worst]:.4g} mean diameters here "
-            f"({BOND_NAMES[cls[worst]]} bonds at the spacing {spacing:.4g}), got "
-            f"{crack_opening!r} (raise it, or refine the lattice)"
+            f"that softens, up to {limit[worst]:.4g} mean diameters here ({where}), got "
+            f"{fparams.crack_opening!r} (raise it, or refine the lattice)"
         )
+    raise ValueError(
+        f"crack_strain: expected a multiple of the spacing above the elastic strain "
+        f"F_t / (k a) of every bond that softens, up to {limit[worst] / spacing:.4g} here "
+        f"({where}), got {fparams.crack_strain!r} (raise it: the elastic strain does not "
+        f"change with the spacing)"
+    )
 
 
 def _out_of_balance(setup: _Setup, full: np.ndarray) -> tuple[np.ndarray, float]:
@@ -859,10 +875,14 @@ def to_dataset(
                                   "initial modulus F_top / (W strain) of the intact sample"}),
         }
     )  # fmt: skip
+    # The crack opening the teeth ran with (mean diameters; 0 for the brittle law).
+    spacing = float(lattice_ds.attrs["spacing"])
+    used = fparams.crack_opening_at(spacing) if fparams.teeth > 1 else 0.0
     ds.attrs.update(
         {
             **params.as_attrs(),
             **fparams.as_attrs(),
+            "crack_opening_used": used,
             "status": result.status,
             "n_events": int(result.bond.size),
             "peak_event": result.peak_event,
@@ -878,7 +898,7 @@ def to_dataset(
 #: the study records them, and refuses runs that differ in one.
 STUDY_MODEL_ATTRS = ("nodes_per_diameter", "contact_gap", "kp_over_km", "contact_law",
                      "critical_distance", "average_over", "softening", "stop_fraction",
-                     "teeth", "crack_opening")  # fmt: skip
+                     "teeth", "crack_opening", "crack_strain")  # fmt: skip
 
 
 def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
@@ -904,6 +924,7 @@ def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
     out.attrs = {k: plain(ds.attrs[k]) for k in STUDY_MODEL_ATTRS if k in ds.attrs}
     if out.attrs.get("teeth", 1) == 1:  # no softening line: the crack opening is unused
         out.attrs.pop("crack_opening", None)
+        out.attrs.pop("crack_strain", None)
     if out.attrs.get("critical_distance", 0.0) == 0.0:  # no average: nothing to average over
         out.attrs.pop("average_over", None)
     return out

@@ -587,7 +587,15 @@ class FractureParams:
         spacing: a fracture energy per unit crack length), the teeth's line being stretched
         past ``w_c`` until it does (:func:`lemsim.fracture.equivalent_end`). Must exceed
         every softening bond's elastic limit ``F_t / k`` (checked against the lattice); 0
-        (unused) when ``teeth = 1``.
+        (unused) when ``teeth = 1``, or when ``crack_strain`` gives ``w_c`` instead.
+    crack_strain
+        The crack opening as a multiple of the lattice spacing ``a`` (dimensionless: the
+        elongation over the bond's length at which its softening line reaches zero force),
+        ``w_c = crack_strain * a``: every bond then has the same ductility ``w_c / (F_t / k)``
+        at every resolution, and dissipates ``F_t w_c / 2 ∝ a^2`` (a fracture energy per
+        unit crack length that falls like ``a``; docs/model.md, "The ductility ladder").
+        0 (unused) when ``teeth = 1`` or when ``crack_opening`` is given; with ``teeth > 1``
+        exactly one of the two is > 0 (:meth:`crack_opening_at`).
     """
 
     tension_p: float = 5e-3
@@ -606,6 +614,7 @@ class FractureParams:
     softening: str = "next_break"
     teeth: int = 1
     crack_opening: float = 0.0
+    crack_strain: float = 0.0
 
     #: The allowed values of the string fields (the CLI's choices too).
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
@@ -630,10 +639,24 @@ class FractureParams:
                  self.critical_distance)  # fmt: skip
         _require(_is_real(self.crack_opening) and self.crack_opening >= 0.0, "crack_opening",
                  "a length >= 0 in mean diameters", self.crack_opening)  # fmt: skip
-        _require(self.teeth == 1 or self.crack_opening > 0.0, "crack_opening",
-                 f"a length > 0 in mean diameters with teeth = {self.teeth}",
-                 self.crack_opening)  # fmt: skip
+        _require(_is_real(self.crack_strain) and self.crack_strain >= 0.0, "crack_strain",
+                 "a number >= 0 (a multiple of the lattice spacing)",
+                 self.crack_strain)  # fmt: skip
+        _require(self.teeth == 1 or self.crack_opening > 0.0 or self.crack_strain > 0.0,
+                 "crack_opening", f"a length > 0 in mean diameters with teeth = "
+                 f"{self.teeth} (or crack_strain > 0)", self.crack_opening)  # fmt: skip
+        _require(not (self.crack_opening > 0.0 and self.crack_strain > 0.0), "crack_strain",
+                 f"0 when crack_opening is given ({self.crack_opening!r}): one of the two "
+                 "sets the crack opening", self.crack_strain)  # fmt: skip
         _require_choices(self)
+
+    def crack_opening_at(self, spacing: float) -> float:
+        """The crack opening ``w_c`` at the lattice spacing ``spacing``, in mean diameters.
+
+        ``crack_opening`` when it is given, else ``crack_strain * spacing`` (0 when neither
+        is: the elastic-brittle law needs none).
+        """
+        return self.crack_opening if self.crack_opening > 0.0 else self.crack_strain * spacing
 
     def thresholds(self) -> tuple[np.ndarray, np.ndarray]:
         """Tensile and compressive thresholds per class (p, m, pm, pp), in k_m a."""

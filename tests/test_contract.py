@@ -339,6 +339,10 @@ def _others():
         ds["bond_tooth"].values[k] = 1
         return "'bond_tooth'"
 
+    def fracture_opening(ds):
+        ds.attrs["crack_opening_used"] = 2.0 * float(ds.attrs["crack_opening_used"])
+        return "'crack_opening_used'"
+
     def fracture_threshold(ds):
         ds.attrs["tension_pm"] = 0.0
         return "'tension_pm'"
@@ -405,7 +409,7 @@ def _others():
         ("fracture", "fracture", fracture_status), ("fracture", "fracture", fracture_events),
         ("fracture", "fracture", fracture_class), ("fracture", "fracture", fracture_broken),
         ("fracture", "fracture", fracture_tooth), ("fracture", "fracture", fracture_bond_tooth),
-        ("fracture", "fracture", fracture_threshold),
+        ("fracture", "fracture", fracture_threshold), ("fracture", "fracture", fracture_opening),
         ("dem", "dem", dem_method), ("dem", "dem", contact_order),
         ("summary", "study", study_loading), ("summary", "study", study_bins),
         ("study", "study", study_loading), ("study", "study", study_kp),

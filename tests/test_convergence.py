@@ -91,6 +91,32 @@ def test_assemble_gives_seed_statistics_changes_and_limits_on_the_ladder():
     assert float(ds["sigma_yy_width_last_change"].max()) == 0.0
 
 
+def _fracture(nd, teeth, **law):
+    """A fracture entry of one seed, the saw-tooth's crack law as its attributes."""
+    coords = {"contact_gap": [0.05], "nodes_per_diameter": [nd], "critical_distance": [0.0],
+              "teeth": [teeth], "rho_m": ["0.12"], "tension_pm": [5e-4],
+              "loading": ["tension"], "seed": [1]}  # fmt: skip
+    value = np.full((1,) * len(coords), 1e-4 * (2.0 - 1.0 / nd))
+    return xr.Dataset({"fracture_peak_stress": (tuple(coords), value)}, coords=coords, attrs=law)
+
+
+def test_assemble_records_the_sawtooth_crack_law_and_refuses_two():
+    strain = {"crack_opening": 0.0, "crack_strain": 6e-3}
+    entries = [_fracture(nd, 5, **strain) for nd in (10, 14, 20)]
+    entries += [_fracture(nd, 1) for nd in (10, 14, 20)]  # brittle: no crack law
+    ds = lconv.assemble([], entries, [])
+    validate(ds, "convergence", "convergence.nc")
+    assert ds.attrs["fracture_crack_strain"] == 6e-3 and ds.attrs["fracture_crack_opening"] == 0
+    assert "fracture_crack_strain" not in lconv.assemble([], entries[3:], []).attrs
+    entries[1] = _fracture(14, 5, crack_opening=3e-4, crack_strain=0.0)
+    with pytest.raises(
+        ValueError,
+        match=r"differ in their crack law \(crack_opening 0\.0, "
+        r"crack_strain 0\.006; crack_opening 0\.0003, crack_strain 0\.0\)",
+    ):
+        lconv.assemble([], entries, [])
+
+
 def test_assemble_refuses_one_resolution_and_files_without_the_ladder():
     one = [lconv.stress_entry(_summary(10, 0.0, 1, 1.0, 0.8))]
     with pytest.raises(ValueError, match="at least 2 resolutions"):

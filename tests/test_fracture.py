@@ -205,6 +205,35 @@ def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(t
     assert released == pytest.approx(0.5 * f_t * limit, rel=3e-4)
 
 
+def test_a_crack_strain_gives_every_spacing_the_same_bond_response():
+    # crack_strain sets w_c = crack_strain * a. On the chain of one matrix bond (length a,
+    # threshold F_t = t_m k_m a) the teeth's elongations are then all proportional to a:
+    # the strain at each event and the bond force over the spacing are the same at a and
+    # a / 2, and each run dissipates F_t w_c / 2 (proportional to a^2). With a fixed
+    # crack_opening instead, the strains at the teeth differ between the two spacings.
+    teeth, eps, t_m = 4, 8e-3, 1e-3
+    fp = FractureParams(tension_m=t_m, tension_p=5e-3, stop_fraction=0.0, teeth=teeth,
+                        crack_strain=eps)  # fmt: skip
+    params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=1e4,
+                         platens="clamped", tolerance=1e-9)  # fmt: skip
+    runs = {a: fracture(chain(a), params, fp) for a in (0.1, 0.05)}
+    for a, r in runs.items():
+        assert fp.crack_opening_at(a) == eps * a
+        lift = r.strain * 2 * a
+        released = float(np.sum(0.5 * lift * (r.stress - r.stress_after)))  # width 1
+        assert released == pytest.approx(0.5 * t_m * a * eps * a, rel=3e-4)
+    coarse, fine = runs[0.1], runs[0.05]
+    assert np.array_equal(coarse.tooth, fine.tooth)
+    np.testing.assert_allclose(fine.strain, coarse.strain, rtol=1e-9)
+    np.testing.assert_allclose(fine.stress / 0.05, coarse.stress / 0.1, rtol=1e-9)
+    fixed = dataclasses.replace(fp, crack_strain=0.0, crack_opening=eps * 0.1)
+    other = fracture(chain(0.05), params, fixed)
+    assert np.all(np.abs(other.strain[1:] / coarse.strain[1:] - 1.0) > 0.5)
+    # The crack_strain run and a crack_opening of eps * a on the same lattice are one run.
+    same = fracture(chain(0.1), params, fixed)
+    assert np.array_equal(same.strain, coarse.strain)
+
+
 @pytest.mark.slow
 def test_with_the_sawtooth_law_the_tensile_strength_holds_under_refinement():
     # 40-disk samples (seeds 1-3), rho_m 0.12, k_p 25 k_m, contact zones of 0.05 d,
@@ -235,6 +264,13 @@ def test_a_crack_opening_below_a_bonds_elastic_limit_is_refused(lattice_05):
     # elongation of 1e-3 a = 1.25e-4 mean diameters: a softening line cannot end before.
     fp = FractureParams(teeth=3, crack_opening=1e-4, max_events=1)
     with pytest.raises(ValueError, match=r"crack_opening: .*up to 0\.000125 .*\(m bonds"):
+        fracture(lattice_05, SolveParams(), fp)
+
+
+def test_a_crack_strain_below_a_bonds_elastic_strain_is_refused(lattice_05):
+    # The matrix bonds' elastic strain is tension_m / k_m = 1e-3 at every spacing.
+    fp = FractureParams(teeth=3, crack_strain=8e-4, max_events=1)
+    with pytest.raises(ValueError, match=r"crack_strain: .*up to 0\.001 .*\(m bonds.*got 0\.0008"):
         fracture(lattice_05, SolveParams(), fp)
 
 
@@ -353,6 +389,9 @@ def test_fracture_is_deterministic(lattice_05):
         ({"teeth": 2.0}, "teeth"),
         ({"crack_opening": -1e-3}, "crack_opening"),
         ({"teeth": 3}, "crack_opening"),
+        ({"crack_strain": -1e-3}, "crack_strain"),
+        ({"crack_strain": float("nan")}, "crack_strain"),
+        ({"teeth": 3, "crack_opening": 3e-4, "crack_strain": 6e-3}, "crack_strain"),
     ],
 )
 def test_bad_fracture_parameters_name_the_parameter(kwargs, name):

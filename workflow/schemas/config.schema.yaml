@@ -304,7 +304,12 @@ properties:
         minimum: 1
         default: 1
       crack_opening:
-        description: Elongation, in mean diameters, at which the saw-tooth law's softening line reaches zero force (each bond dissipates F_t crack_opening / 2, at every resolution); above every softening bond's elastic limit, required with teeth > 1.
+        description: Elongation, in mean diameters, at which the saw-tooth law's softening line reaches zero force (each bond dissipates F_t crack_opening / 2, at every resolution); above every softening bond's elastic limit. With teeth > 1, this or crack_strain (not both) is required.
+        type: number
+        minimum: 0
+        default: 0.0
+      crack_strain:
+        description: The crack opening as a multiple of the lattice spacing (crack_opening = crack_strain x spacing), the same ductility for every bond at every resolution (docs/model.md, "The ductility ladder"); above every softening bond's elastic strain F_t / (k a). With teeth > 1, this or crack_opening (not both) is required.
         type: number
         minimum: 0
         default: 0.0
