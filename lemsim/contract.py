@@ -605,8 +605,7 @@ def _fracture_consistency(f: _File) -> None:
     _params(f, SolveParams, none="default")
     fparams = _params(f, FractureParams)
     if "crack_opening_used" in f.ds.attrs:  # the crack opening the saw-tooth law ran with
-        used = (fparams.crack_opening_at(f.number("spacing", positive=True))
-                if fparams.teeth > 1 else 0.0)  # fmt: skip
+        used = fparams.crack_opening_at(f.number("spacing", positive=True))
         got = f.number("crack_opening_used")
         if abs(got - used) > 1e-12 * abs(used):
             f.fail("attribute 'crack_opening_used'", f"{used!r} (the crack opening, or "

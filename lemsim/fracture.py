@@ -447,7 +447,7 @@ def _set_up(
     tooth_end = np.full(k.size, w_c)
     if fparams.teeth > 1:
         softens = ~unilateral
-        _check_crack_opening(fparams, w_c, f_t / k, softens, cls, lattice.spacing)
+        _check_crack_opening(fparams, f_t / k, softens, cls, lattice.spacing)
         tooth_end[softens] = equivalent_end((f_t / k)[softens], w_c, fparams.teeth)
     setup = _Setup(
         system=system,
@@ -487,7 +487,6 @@ def _set_up(
 
 def _check_crack_opening(
     fparams: FractureParams,
-    w_c: float,
     limit: np.ndarray,
     softens: np.ndarray,
     cls: np.ndarray,
@@ -497,6 +496,7 @@ def _check_crack_opening(
 
     The message names the parameter that set ``w_c``: ``crack_opening`` or ``crack_strain``.
     """
+    w_c = fparams.crack_opening_at(spacing)
     worst = int(np.argmax(np.where(softens, limit, -np.inf)))
     if not (softens[worst] and limit[worst] >= w_c):
         return
@@ -875,14 +875,11 @@ def to_dataset(
                                   "initial modulus F_top / (W strain) of the intact sample"}),
         }
     )  # fmt: skip
-    # The crack opening the teeth ran with (mean diameters; 0 for the brittle law).
-    spacing = float(lattice_ds.attrs["spacing"])
-    used = fparams.crack_opening_at(spacing) if fparams.teeth > 1 else 0.0
     ds.attrs.update(
         {
             **params.as_attrs(),
             **fparams.as_attrs(),
-            "crack_opening_used": used,
+            "crack_opening_used": fparams.crack_opening_at(float(lattice_ds.attrs["spacing"])),
             "status": result.status,
             "n_events": int(result.bond.size),
             "peak_event": result.peak_event,

@@ -651,11 +651,13 @@ class FractureParams:
         _require_choices(self)
 
     def crack_opening_at(self, spacing: float) -> float:
-        """The crack opening ``w_c`` at the lattice spacing ``spacing``, in mean diameters.
+        """The saw-tooth's crack opening ``w_c`` at the lattice spacing, in mean diameters.
 
-        ``crack_opening`` when it is given, else ``crack_strain * spacing`` (0 when neither
-        is: the elastic-brittle law needs none).
+        ``crack_opening`` when it is given, else ``crack_strain * spacing``; 0 for the
+        elastic-brittle law (``teeth = 1``), which has no softening line.
         """
+        if self.teeth == 1:
+            return 0.0
         return self.crack_opening if self.crack_opening > 0.0 else self.crack_strain * spacing
 
     def thresholds(self) -> tuple[np.ndarray, np.ndarray]:
