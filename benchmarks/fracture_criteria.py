@@ -46,6 +46,7 @@ over the intact modulus) at the peak and where the ``next_break`` rule would hav
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -172,6 +173,14 @@ def main() -> None:
         help="teeth of the --crack-openings and --crack-strains laws, each a criterion "
         "(named '... n=N' unless only the default 5)",
     )
+    ap.add_argument(
+        "--tooth-spacings",
+        nargs="+",
+        default=["uniform"],
+        choices=list(FractureParams.CHOICES["tooth_spacing"]),
+        help="where the teeth of the --crack-openings and --crack-strains laws lie, each a "
+        "criterion (named '... geometric' for geometric teeth)",
+    )
     ap.add_argument("--n-particles", type=int, default=100, help="disks in each packing")
     ap.add_argument("--max-events", type=int, default=100_000)
     ap.add_argument(
@@ -189,12 +198,14 @@ def main() -> None:
             rows = json.load(f)
     else:
         models = {c: CRITERIA[c] for c in args.criteria}
-        for n in args.teeth:
-            tag = "" if args.teeth == [5] else f" n={n}"
+        for n, where in itertools.product(args.teeth, args.tooth_spacings):
+            tag = ("" if args.teeth == [5] else f" n={n}") + (
+                "" if where == "uniform" else f" {where}")  # fmt: skip
+            law = {"teeth": n, "tooth_spacing": where}
             for w in args.crack_openings:
-                models[f"sawtooth w={w:g}{tag}"] = {"teeth": n, "crack_opening": w}
+                models[f"sawtooth w={w:g}{tag}"] = {**law, "crack_opening": w}
             for e in args.crack_strains:
-                models[f"sawtooth e={e:g}{tag}"] = {"teeth": n, "crack_strain": e}
+                models[f"sawtooth e={e:g}{tag}"] = {**law, "crack_strain": e}
         tasks = [(s, nd, ld, c, args.max_events, args.softening, m, args.n_particles)
                  for nd in args.nd for ld in args.loadings
                  for c, m in models.items() for s in args.seeds]  # fmt: skip

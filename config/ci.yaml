@@ -47,6 +47,7 @@ fracture:
   stop_fraction: 0.5
   teeth: 5
   crack_strain: 6.0e-3
+  tooth_spacing: geometric
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
 convergence:
@@ -65,8 +66,9 @@ convergence:
     rho_m: [0.12]
     kp_over_km: 25
     tension_pm: [1.0e-3]
-    critical_distance: [0.2]
-    teeth: [1, 3]
+    laws:  # the critical distance with the brittle law, the local criterion with 3 teeth
+      - {critical_distance: 0.2, teeth: 1}
+      - {critical_distance: 0.0, teeth: 3}
     loadings: [tension]
   dem:
     n_particles: 500

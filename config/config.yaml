@@ -53,10 +53,13 @@ fracture:
   # fracture"): 5 teeth down a softening line that ends at a crack opening of crack_strain
   # lattice spacings (3e-4 mean diameters at 20 nodes per diameter), the same ductility for
   # every bond at every spacing: "The ductility ladder" shows the compressive strength set
-  # by that ratio alone.
+  # by that ratio alone. The teeth lie at geometrically spaced elongations ("Where the
+  # teeth lie": 5 uniform teeth put the tensile strength 29 % under the many-teeth limit,
+  # 5 geometric ones 8 %, at two to three times the cost).
   critical_distance: 0.0
   teeth: 5
   crack_strain: 6.0e-3
+  tooth_spacing: geometric
 study:
   sigma_yy_bins: {lo: -2.0, hi: 8.0, count: 100}
 # The resolution-convergence study (snakemake convergence; docs/reproduction.md,
@@ -78,8 +81,10 @@ convergence:
     rho_m: [0.12]
     kp_over_km: 25
     tension_pm: [5.0e-4]
-    critical_distance: [0.0, 0.2]
-    teeth: [1, 5]
+    laws:  # the brittle law, local and at a critical distance; the saw-tooth, local
+      - {critical_distance: 0.0, teeth: 1}
+      - {critical_distance: 0.2, teeth: 1}
+      - {critical_distance: 0.0, teeth: 5}
     loadings: [tension, compression]
   dem:
     n_particles: 5000

@@ -12,8 +12,8 @@ lattice resolutions n_d (spacing a = 1 / n_d) and, for each contact-zone variant
   broken fraction per bond class and the fraction of grains the cracks debonded, on
   ``(contact_gap, nodes_per_diameter, critical_distance, teeth, rho_m, tension_pm,
   loading, seed)`` with ``fracture_`` names (``teeth``: the bond law, 1 brittle; the
-  saw-tooth runs share one crack law, recorded as the attributes ``fracture_crack_opening``
-  and ``fracture_crack_strain``);
+  saw-tooth runs share one crack law, recorded as the attributes ``fracture_crack_opening``,
+  ``fracture_crack_strain`` and ``fracture_tooth_spacing``);
 - **dem** (from lattice-versus-DEM comparisons): the Kolmogorov-Smirnov distances of f_n,
   f_t and f_t/f_n, the exponential tail rate beta (``tail_beta``) of each method's f_n
   pdf and its fraction of pairs in tension, on ``(contact_gap, nodes_per_diameter,
@@ -69,7 +69,10 @@ ATTRS = {
 MIN_ORDER = 0.5
 #: The saw-tooth law's crack parameters (lemsim.params.FractureParams): the fracture runs
 #: with teeth > 1 share them, and convergence.nc records them as ``fracture_`` attributes.
-SAWTOOTH_LAW = ("crack_opening", "crack_strain")
+SAWTOOTH_LAW = ("crack_opening", "crack_strain", "tooth_spacing")
+
+#: The value of each SAWTOOTH_LAW key in a run that does not record it (older files).
+_LAW_DEFAULTS = {"crack_opening": 0.0, "crack_strain": 0.0, "tooth_spacing": "uniform"}
 
 
 def _resolution_dims(ds: xr.Dataset, attrs: dict, path: str) -> xr.Dataset:
@@ -125,14 +128,17 @@ def fracture_entry(run: xr.Dataset, path: str = "fracture run") -> xr.Dataset:
     return _resolution_dims(s, run.attrs, path)
 
 
-def _sawtooth_law(entries: list[xr.Dataset]) -> dict[str, float]:
+def _sawtooth_law(entries: list[xr.Dataset]) -> dict[str, float | str]:
     """The crack law the saw-tooth entries share, as ``fracture_`` attributes.
 
     Raises ``ValueError`` if they differ: a ladder of one law at a fixed crack opening
     and another at a fixed crack strain would not measure a convergence.
     """
-    laws = {tuple(float(e.attrs.get(k, 0.0)) for k in SAWTOOTH_LAW) for e in entries
-            if any(k in e.attrs for k in SAWTOOTH_LAW)}  # fmt: skip
+
+    def law(attrs: dict) -> tuple[float | str, ...]:
+        return tuple(type(_LAW_DEFAULTS[k])(attrs.get(k, _LAW_DEFAULTS[k])) for k in SAWTOOTH_LAW)
+
+    laws = {law(e.attrs) for e in entries if any(k in e.attrs for k in SAWTOOTH_LAW)}
     if len(laws) > 1:
         given = "; ".join(", ".join(f"{k} {v!r}" for k, v in zip(SAWTOOTH_LAW, law, strict=True))
                           for law in sorted(laws))  # fmt: skip

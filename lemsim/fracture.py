@@ -272,17 +272,57 @@ class LowRankSolver:
         return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
 
 
+def tooth_reach(
+    limit: np.ndarray | float, end: np.ndarray | float, x: np.ndarray | float, spacing: str
+) -> np.ndarray:
+    """Elongation of a tooth's corner on the softening line from ``limit`` to ``end``.
+
+    ``x = i / teeth`` for tooth ``i``: ``limit + x (end - limit)`` for ``"uniform"`` teeth,
+    ``limit (end / limit)^x`` for ``"geometric"`` ones
+    (:attr:`lemsim.params.FractureParams.tooth_spacing`). Both give ``limit`` at ``x = 0``
+    and ``end`` at ``x = 1``; lengths in the unit of ``limit`` and ``end``.
+    """
+    if spacing == "uniform":
+        return end - (1.0 - x) * (end - limit)
+    if spacing == "geometric":
+        return limit * (end / limit) ** x
+    raise ValueError(f"tooth_spacing: expected uniform or geometric, got {spacing!r}")
+
+
+def _left(
+    limit: np.ndarray | float,
+    end: np.ndarray | float,
+    reach: np.ndarray | float,
+    x: np.ndarray | float,
+    spacing: str,
+) -> np.ndarray:
+    """The share of ``F_t`` at a tooth's corner, ``(end - reach) / (end - limit)``.
+
+    1 at tooth 0, also for bonds that never soften (whose ``end`` may equal ``limit``).
+    """
+    if spacing == "uniform":
+        return 1.0 - x
+    span = end - limit
+    return np.where(x == 0, 1.0, (end - reach) / np.where(span == 0, 1.0, span))
+
+
 def teeth_of(
-    k: np.ndarray, f_t: np.ndarray, tooth: np.ndarray, teeth: int, end: np.ndarray | float
+    k: np.ndarray,
+    f_t: np.ndarray,
+    tooth: np.ndarray,
+    teeth: int,
+    end: np.ndarray | float,
+    spacing: str = "uniform",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Tensile threshold and secant stiffness of bonds at a tooth of the saw-tooth law.
 
     Tooth ``i`` (``0 ... teeth - 1``) of a bond of stiffness ``k`` and tensile threshold
-    ``F_t`` has the threshold ``F_i = F_t (1 - i / teeth)`` and the secant stiffness
-    ``F_i / delta_i`` that puts ``(delta_i, F_i)`` on the teeth's line, from the elastic
-    limit ``(F_t / k, F_t)`` to ``(end, 0)``:
-    ``delta_i = end - (1 - i / teeth) (end - F_t / k)``. Tooth 0 is the intact bond
-    (stiffness ``k`` exactly). ``end`` is :func:`equivalent_end` of the crack opening.
+    ``F_t`` has its corner ``(delta_i, F_i)`` on the teeth's line, from the elastic limit
+    ``(F_t / k, F_t)`` to ``(end, 0)``: ``delta_i`` is :func:`tooth_reach` at
+    ``x = i / teeth``, the threshold ``F_i = F_t (end - delta_i) / (end - F_t / k)``
+    (``F_t (1 - i / teeth)`` for uniform teeth) and the secant stiffness ``F_i / delta_i``.
+    Tooth 0 is the intact bond (stiffness ``k`` exactly). ``end`` is :func:`equivalent_end`
+    of the crack opening.
 
     Parameters
     ----------
@@ -293,20 +333,23 @@ def teeth_of(
     teeth, end
         The number of teeth, and the elongation where the teeth's line reaches zero force
         (mean diameters, above every ``F_t / k``).
+    spacing
+        :attr:`lemsim.params.FractureParams.tooth_spacing`.
 
     Returns
     -------
     threshold, secant
         Per bond, the force at which it steps down next, and its stiffness now.
     """
-    left = 1.0 - tooth / teeth
+    limit = f_t / k
+    reach = tooth_reach(limit, end, tooth / teeth, spacing)
+    left = _left(limit, end, reach, tooth / teeth, spacing)
     threshold = f_t * left
-    reach = end - left * (end - f_t / k)
     secant = np.where(tooth == 0, k, threshold / np.where(tooth == 0, 1.0, reach))
     return threshold, secant
 
 
-def sawtooth_dissipation(limit: float, end: float, teeth: int) -> float:
+def sawtooth_dissipation(limit: float, end: float, teeth: int, spacing: str = "uniform") -> float:
     """Energy one bond dissipates down its teeth at fixed elongation, per unit threshold.
 
     With the teeth of :func:`teeth_of` between ``(limit, 1)`` and ``(end, 0)`` (limit
@@ -314,14 +357,15 @@ def sawtooth_dissipation(limit: float, end: float, teeth: int) -> float:
     ``delta_i^2 (k_i - k_{i+1}) / 2``, the last to ``k_teeth = 0``. In units of ``F_t``
     times the length unit of ``limit`` and ``end``. ``teeth = 1``: ``limit / 2``.
     """
-    i = np.arange(teeth + 1)
-    left = 1.0 - i / teeth
-    delta = end - left * (end - limit)
-    secant = left / delta
+    x = np.arange(teeth + 1) / teeth
+    delta = tooth_reach(limit, end, x, spacing)
+    secant = _left(limit, end, delta, x, spacing) / delta
     return float(0.5 * np.sum(delta[:-1] ** 2 * (secant[:-1] - secant[1:])))
 
 
-def equivalent_end(limit: np.ndarray, crack_opening: float, teeth: int) -> np.ndarray:
+def equivalent_end(
+    limit: np.ndarray, crack_opening: float, teeth: int, spacing: str = "uniform"
+) -> np.ndarray:
     """Where the teeth's line must end for each bond to dissipate ``F_t crack_opening / 2``.
 
     The teeth of a line ending at the crack opening ``w_c`` dissipate less than the area
@@ -335,19 +379,22 @@ def equivalent_end(limit: np.ndarray, crack_opening: float, teeth: int) -> np.nd
     ----------
     limit
         Elastic limits ``F_t / k`` (mean diameters), each below ``crack_opening``.
-    crack_opening, teeth
-        :class:`lemsim.params.FractureParams` ``crack_opening`` (mean diameters) and
-        ``teeth`` (>= 2).
+    crack_opening, teeth, spacing
+        :class:`lemsim.params.FractureParams` ``crack_opening`` (mean diameters),
+        ``teeth`` (>= 2) and ``tooth_spacing``.
     """
     values, where = np.unique(limit, return_inverse=True)
     ends = np.empty(values.size)
     target = 0.5 * crack_opening
+
+    def gap(e: float, lim: float) -> float:
+        return sawtooth_dissipation(lim, e, teeth, spacing) - target
+
     for n, lim in enumerate(values):
         hi = 2.0 * crack_opening
-        while sawtooth_dissipation(lim, hi, teeth) < target:
+        while gap(hi, lim) < 0.0:
             hi *= 2.0
-        ends[n] = brentq(lambda e, lim=lim: sawtooth_dissipation(lim, e, teeth) - target,
-                         crack_opening, hi, xtol=1e-15 * hi, rtol=1e-14)  # fmt: skip
+        ends[n] = brentq(gap, crack_opening, hi, args=(lim,), xtol=1e-15 * hi, rtol=1e-14)
     return ends[where.reshape(np.shape(limit))]
 
 
@@ -368,9 +415,10 @@ class _Setup:
         Proximal regularization, contact hysteresis band (length), Armijo line search.
     f_t, f_c
         Tensile and compressive thresholds per bond (forces, magnitudes), intact.
-    teeth, tooth_end
-        The saw-tooth law (:func:`teeth_of`; 1 is elastic-brittle) and, per bond, the end
-        of its teeth's line (:func:`equivalent_end`; the crack opening where unused).
+    teeth, tooth_spacing, tooth_end
+        The saw-tooth law (:func:`teeth_of`; 1 is elastic-brittle), where its teeth lie,
+        and, per bond, the end of its teeth's line (:func:`equivalent_end`; the crack
+        opening where unused).
     weights, average_over
         :func:`lemsim.averaging.averaging_weights`, or None for the local criterion; which
         bonds the average counts (``FractureParams.average_over``).
@@ -391,6 +439,7 @@ class _Setup:
     f_t: np.ndarray
     f_c: np.ndarray
     teeth: int
+    tooth_spacing: str
     tooth_end: np.ndarray
     weights: sp.csr_matrix | None
     average_over: str
@@ -448,7 +497,8 @@ def _set_up(
     if fparams.teeth > 1:
         softens = ~unilateral
         _check_crack_opening(fparams, f_t / k, softens, cls, lattice.spacing)
-        tooth_end[softens] = equivalent_end((f_t / k)[softens], w_c, fparams.teeth)
+        tooth_end[softens] = equivalent_end((f_t / k)[softens], w_c, fparams.teeth,
+                                          fparams.tooth_spacing)  # fmt: skip
     setup = _Setup(
         system=system,
         params=params,
@@ -463,6 +513,7 @@ def _set_up(
         f_t=f_t,
         f_c=c_cls[cls] * unit,
         teeth=fparams.teeth,
+        tooth_spacing=fparams.tooth_spacing,
         tooth_end=tooth_end,
         weights=weights,
         average_over=fparams.average_over,
@@ -624,7 +675,8 @@ def _next_break(setup: _Setup, state: _State) -> tuple[int, float, float]:
     f_t = setup.f_t
     if setup.teeth > 1:
         live = np.minimum(state.tooth, setup.teeth - 1)  # broken bonds are skipped below
-        f_t, _ = teeth_of(setup.k, setup.f_t, live, setup.teeth, setup.tooth_end)
+        f_t, _ = teeth_of(setup.k, setup.f_t, live, setup.teeth, setup.tooth_end,
+                          setup.tooth_spacing)  # fmt: skip
     if setup.weights is None:
         seen = n
     elif setup.average_over == "intact":
@@ -673,7 +725,7 @@ def _break(
     else:
         tooth[b] += 1
         new_k = float(teeth_of(setup.k[b], setup.f_t[b], tooth[b], setup.teeth,
-                               setup.tooth_end[b])[1])  # fmt: skip
+                               setup.tooth_end[b], setup.tooth_spacing)[1])  # fmt: skip
     dk_b = new_k - keff[b]
     keff[b] = new_k
     stiffness[b] = new_k
@@ -895,7 +947,7 @@ def to_dataset(
 #: the study records them, and refuses runs that differ in one.
 STUDY_MODEL_ATTRS = ("nodes_per_diameter", "contact_gap", "kp_over_km", "contact_law",
                      "critical_distance", "average_over", "softening", "stop_fraction",
-                     "teeth", "crack_opening", "crack_strain")  # fmt: skip
+                     "teeth", "crack_opening", "crack_strain", "tooth_spacing")  # fmt: skip
 
 
 def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
@@ -922,6 +974,7 @@ def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
     if out.attrs.get("teeth", 1) == 1:  # no softening line: the crack opening is unused
         out.attrs.pop("crack_opening", None)
         out.attrs.pop("crack_strain", None)
+        out.attrs.pop("tooth_spacing", None)
     if out.attrs.get("critical_distance", 0.0) == 0.0:  # no average: nothing to average over
         out.attrs.pop("average_over", None)
     return out

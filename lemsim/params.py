@@ -579,7 +579,18 @@ class FractureParams:
         n - 1``) has the threshold ``F_t (1 - i / n)`` and the secant stiffness that puts
         it on a straight softening line from ``(F_t / k, F_t)`` down to zero force (force
         against elongation); reaching the threshold of tooth ``n - 1`` breaks it for good.
-        Compressive breaks stay brittle (:func:`lemsim.fracture.teeth_of`).
+        Compressive breaks stay brittle (:func:`lemsim.fracture.teeth_of`). Where on the
+        line the teeth lie is ``tooth_spacing``.
+    tooth_spacing
+        Where the teeth's corners ``(delta_i, F_i)`` lie on the softening line, tooth ``i``
+        of ``n`` (``x = i / n``; ``delta_t = F_t / k``, ``delta_e`` the line's end):
+        ``"uniform"``, equally spaced, ``delta_i = delta_t + x (delta_e - delta_t)`` (the
+        thresholds above); ``"geometric"``, in geometric progression,
+        ``delta_i = delta_t (delta_e / delta_t)^x``, each threshold on the line. A step
+        down at ``delta_i`` keeps ``F_{i+1} delta_i / delta_{i+1}`` of the force: under
+        uniform teeth the first step of a ductile bond is nearly brittle (5 teeth at a
+        ductility ``w_c / delta_t = 23``: it keeps 9 % of ``F_t``), under geometric ones
+        every step keeps about the same share (45 % there). docs/model.md, "Where the teeth lie".
     crack_opening
         The crack opening ``w_c`` of the linear softening law that the teeth stand for, in
         mean diameters, the same for every class and at every resolution: each bond
@@ -615,11 +626,13 @@ class FractureParams:
     teeth: int = 1
     crack_opening: float = 0.0
     crack_strain: float = 0.0
+    tooth_spacing: str = "uniform"
 
     #: The allowed values of the string fields (the CLI's choices too).
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
         "average_over": ("intact", "all"),
         "softening": ("next_break", "held_strain"),
+        "tooth_spacing": ("uniform", "geometric"),
     }
 
     def __post_init__(self) -> None:

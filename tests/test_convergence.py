@@ -107,12 +107,17 @@ def test_assemble_records_the_sawtooth_crack_law_and_refuses_two():
     ds = lconv.assemble([], entries, [])
     validate(ds, "convergence", "convergence.nc")
     assert ds.attrs["fracture_crack_strain"] == 6e-3 and ds.attrs["fracture_crack_opening"] == 0
+    assert ds.attrs["fracture_tooth_spacing"] == "uniform"  # older runs do not record it
     assert "fracture_crack_strain" not in lconv.assemble([], entries[3:], []).attrs
+    geometric = [_fracture(nd, 5, **strain, tooth_spacing="geometric") for nd in (10, 14, 20)]
+    assert lconv.assemble([], geometric, []).attrs["fracture_tooth_spacing"] == "geometric"
+    with pytest.raises(ValueError, match=r"tooth_spacing 'geometric'; .*tooth_spacing 'uniform'"):
+        lconv.assemble([], [*geometric[:2], entries[2]], [])
     entries[1] = _fracture(14, 5, crack_opening=3e-4, crack_strain=0.0)
     with pytest.raises(
         ValueError,
         match=r"differ in their crack law \(crack_opening 0\.0, "
-        r"crack_strain 0\.006; crack_opening 0\.0003, crack_strain 0\.0\)",
+        r"crack_strain 0\.006, tooth_spacing 'uniform'; crack_opening 0\.0003, crack_strain 0\.0",
     ):
         lconv.assemble([], entries, [])
 

@@ -162,24 +162,26 @@ def chain(spacing: float) -> Lattice:
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("teeth", [2, 5])
-def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(teeth):
+@pytest.mark.parametrize(("teeth", "spacing"), [(2, "uniform"), (5, "uniform"), (5, "geometric")])
+def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(teeth, spacing):
     # A matrix bond (stiffness k_m = 1, threshold F_t) in series with a grain bond of
     # stiffness k_p that never breaks, clamped between the platens. The matrix bond steps
     # down its teeth one event each: at event i its force is F_i = F_t (1 - i / n) and its
     # elongation delta_i on the line from (F_t / k_m, F_t) to (e, 0), e the end that makes
     # the teeth dissipate F_t w_c / 2 at fixed elongation; the chain then carries F_i and
-    # is stretched by delta_i + F_i / k_p. With a grain bond 1e4 times stiffer the chain
+    # is stretched by delta_i + F_i / k_p. Geometric teeth put delta_i at
+    # (F_t / k_m) (e k_m / F_t)^(i / n) on the same line, F_i = F_t (e - delta_i) / (e - F_t / k_m).
+    # With a grain bond 1e4 times stiffer the chain
     # holds the matrix bond's elongation nearly fixed, and the energy the log releases
     # (each event's drop of F L / 2 at the lift L) is the linear-softening area F_t w_c / 2.
     a, w_c, t_m = 0.1, 1e-3, 1e-3
     f_t, limit = t_m * a, t_m * a  # k_m = 1
-    end = float(equivalent_end(np.array([limit]), w_c, teeth)[0])
-    assert sawtooth_dissipation(limit, end, teeth) == pytest.approx(0.5 * w_c, rel=1e-12)
+    end = float(equivalent_end(np.array([limit]), w_c, teeth, spacing)[0])
+    assert sawtooth_dissipation(limit, end, teeth, spacing) == pytest.approx(0.5 * w_c, rel=1e-12)
     assert end > w_c  # the teeth cut corners: their line must reach past w_c
     lat = chain(a)
     fp = FractureParams(tension_m=t_m, tension_p=5e-3, stop_fraction=0.0, teeth=teeth,
-                        crack_opening=w_c)  # fmt: skip
+                        crack_opening=w_c, tooth_spacing=spacing)  # fmt: skip
     for kp, energy_rtol in [(1.0, None), (1e4, 3e-4)]:
         params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=kp,
                              platens="clamped", tolerance=1e-9)  # fmt: skip
@@ -189,9 +191,12 @@ def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(t
             r.tooth, np.arange(1, teeth + 1)
         )
         assert np.array_equal(r.broken, [True, False]) and np.array_equal(r.bond_tooth, [teeth, 0])
-        left = 1.0 - np.arange(teeth) / teeth
-        force = f_t * left
-        delta = end - left * (end - limit)
+        x = np.arange(teeth) / teeth
+        if spacing == "uniform":
+            delta = limit + x * (end - limit)
+        else:
+            delta = limit * (end / limit) ** x
+        force = f_t * (end - delta) / (end - limit)
         np.testing.assert_allclose(r.stress, force / lat.width, rtol=1e-7)
         np.testing.assert_allclose(r.strain, (delta + force / kp) / (2 * a), rtol=1e-7)
         lift = r.strain * 2 * a
@@ -203,6 +208,30 @@ def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(t
     assert r.bond.size == 1 and r.tooth[0] == 1
     released = float(0.5 * r.strain[0] * 2 * a * (r.stress[0] - r.stress_after[0]))
     assert released == pytest.approx(0.5 * f_t * limit, rel=3e-4)
+
+
+def test_geometric_teeth_keep_a_ductile_bond_from_a_brittle_first_step():
+    # On the stiff chain (the matrix bond's elongation held nearly fixed at each event), a
+    # step down at delta_i keeps the share F_{i+1} delta_i / (delta_{i+1} F_i) of the force.
+    # At the ductility w_c / (F_t / k) = 23 of the pipeline's interface bonds, 5 uniform
+    # teeth keep 9 % of F_t at their first step (a nearly brittle break, then the bond
+    # must stretch 5x to take the force back); geometric teeth keep 40-45 % at each of
+    # their first three steps. The energy each bond dissipates is the same.
+    a, t_m = 0.1, 1e-3
+    params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=1e4,
+                         platens="clamped", tolerance=1e-9)  # fmt: skip
+    shares = {}
+    for spacing in ("uniform", "geometric"):
+        fp = FractureParams(tension_m=t_m, tension_p=5e-3, stop_fraction=0.0, teeth=5,
+                            crack_strain=23 * t_m, tooth_spacing=spacing)  # fmt: skip
+        r = fracture(chain(a), params, fp)
+        assert r.bond.size == 5 and r.status == "disconnected"
+        shares[spacing] = r.stress_after / r.stress
+        released = float(np.sum(0.5 * r.strain * 2 * a * (r.stress - r.stress_after)))
+        assert released == pytest.approx(0.5 * t_m * a * 23 * t_m * a, rel=3e-4)
+    assert shares["uniform"][0] == pytest.approx(0.09, abs=0.01)
+    assert np.all((shares["geometric"][:3] > 0.38) & (shares["geometric"][:3] < 0.47))
+    assert max(shares["uniform"][-1], shares["geometric"][-1]) < 1e-9  # the last one breaks it
 
 
 def test_a_crack_strain_gives_every_spacing_the_same_bond_response():
@@ -392,6 +421,7 @@ def test_fracture_is_deterministic(lattice_05):
         ({"crack_strain": -1e-3}, "crack_strain"),
         ({"crack_strain": float("nan")}, "crack_strain"),
         ({"teeth": 3, "crack_opening": 3e-4, "crack_strain": 6e-3}, "crack_strain"),
+        ({"tooth_spacing": "log"}, "tooth_spacing"),
     ],
 )
 def test_bad_fracture_parameters_name_the_parameter(kwargs, name):

@@ -263,9 +263,8 @@ def test_full_grid_plans(tmp_path):
         kps = g["kp_over_km"] if isinstance(g["kp_over_km"], list) else [g["kp_over_km"]]
         counts[part] = (gaps * len(g["seeds"]) * len(g["nodes_per_diameter"]) * len(g["rho_m"])
                         * len(g.get("loadings", conv["loadings"])))  # fmt: skip
-        counts[part + "_runs"] = (counts[part] * len(kps) * len(g.get("tension_pm", [0]))
-                                  * len(g.get("critical_distance", [0]))
-                                  * len(g.get("teeth", [1])))  # fmt: skip
+        laws = len(g.get("laws", [{}]))
+        counts[part + "_runs"] = counts[part] * len(kps) * len(g.get("tension_pm", [0])) * laws
     assert f"convergence_summarize {counts['stress_runs']}" in out
     assert f"convergence_solve {counts['stress_runs'] + counts['dem_runs']}" in out
     assert f"convergence_fracture {counts['fracture_runs']}" in out
@@ -300,14 +299,18 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
         # Tension positive and compression negative moduli are both F_top / (W eps) > 0.
         assert (e > 0).all()
         fr = cfg["fracture"]
-        assert ds["critical_distance"].values.tolist() == fr["critical_distance"]
-        assert ds["teeth"].values.tolist() == fr["teeth"]
+        laws = [(law["critical_distance"], law["teeth"]) for law in fr["laws"]]
+        assert ds["critical_distance"].values.tolist() == sorted({cd for cd, _ in laws})
+        assert ds["teeth"].values.tolist() == sorted({t for _, t in laws})
         peak = ds["fracture_peak_stress"].sel(
             nodes_per_diameter=fr["nodes_per_diameter"], rho_m=[f"{r:g}" for r in fr["rho_m"]],
             tension_pm=fr["tension_pm"], loading=fr["loadings"],
         )  # fmt: skip
-        assert np.isfinite(peak).all()
-        assert (peak > 0).all()  # magnitudes
+        for cd, teeth in laws:  # the laws listed, and no other pair of the two
+            assert np.isfinite(peak.sel(critical_distance=cd, teeth=teeth)).all()
+            assert (peak.sel(critical_distance=cd, teeth=teeth) > 0).all()  # magnitudes
+        assert int(np.isfinite(peak).sum()) == len(laws) * peak[{"critical_distance": 0,
+                                                                 "teeth": 0}].size  # fmt: skip
         assert np.isfinite(ds["dem_ks_f_n"]).any()
         change = ds["effective_modulus_last_change"].sel(
             {k: grid[k] for k in ("rho_m", "kp_over_km")}
@@ -424,6 +427,24 @@ def test_lint_is_clean(tmp_path):
                 }
             },
             "loadings",
+        ),
+        (
+            {
+                "convergence": {
+                    "contact_gap": [0.0],
+                    "loadings": ["tension"],
+                    "fracture": {
+                        "n_particles": 50,
+                        "seeds": [1],
+                        "nodes_per_diameter": [10, 20],
+                        "rho_m": [0.05],
+                        "kp_over_km": 25,
+                        "tension_pm": [1e-3],
+                        "laws": [{"teeth": 1}, {"critical_distance": 0.0, "teeth": 1}],
+                    },
+                }
+            },
+            "distinct",
         ),
     ],
 )

@@ -129,16 +129,13 @@ def fracture_options(wildcards):
     return fracture_option_string(wildcards, {})
 
 
-def convergence_distances():
-    """The critical distances of the convergence study's fracture part."""
+def convergence_laws():
+    """The (critical distance, teeth) pairs of the convergence study's fracture part (its
+    list laws; each value, and the list, defaulting to the fracture section's)."""
     part = config.get("convergence", {}).get("fracture", {})
-    return part.get("critical_distance", [config["fracture"].get("critical_distance", 0.0)])
-
-
-def convergence_teeth():
-    """The bond laws (teeth) of the convergence study's fracture part."""
-    part = config.get("convergence", {}).get("fracture", {})
-    return part.get("teeth", [config["fracture"].get("teeth", 1)])
+    own = (config["fracture"].get("critical_distance", 0.0), config["fracture"].get("teeth", 1))
+    return [(law.get("critical_distance", own[0]), law.get("teeth", own[1]))
+            for law in part.get("laws", [{}])]  # fmt: skip
 
 
 def convergence_fracture_options(wildcards):
@@ -298,10 +295,10 @@ def convergence_files(kind):
     kps = part["kp_over_km"] if isinstance(part["kp_over_km"], list) else [part["kp_over_km"]]
     kps = [fmt(k) for k in kps]
     if kind == "fracture":
-        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_l{cd}_t{teeth}.nc",
-                             kp=kps, pm=[fmt(p) for p in part["tension_pm"]],
-                             cd=[fmt(c) for c in convergence_distances()],
-                             teeth=convergence_teeth(), **grid))  # fmt: skip
+        laws = [f"l{fmt(cd)}_t{teeth}" for cd, teeth in convergence_laws()]
+        return sorted(expand("results/convergence/g{gap}/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}_{law}.nc",
+                             kp=kps, pm=[fmt(p) for p in part["tension_pm"]], law=laws,
+                             **grid))  # fmt: skip
     if kind == "dem":
         return sorted(expand("results/convergence/g{gap}/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc",
                              kp=kps, **grid))  # fmt: skip
@@ -351,8 +348,11 @@ def check_convergence():
             except ValueError as exc:
                 raise WorkflowError(f"config convergence.{part}: {exc}") from None
         if part == "fracture":
-            for pm, cd, teeth in itertools.product(grid["tension_pm"], convergence_distances(),
-                                                   convergence_teeth()):  # fmt: skip
+            laws = convergence_laws()
+            if len(set(laws)) < len(laws):
+                raise WorkflowError(f"config convergence.fracture.laws: expected distinct "
+                                    f"(critical_distance, teeth) pairs, got {laws}")  # fmt: skip
+            for pm, (cd, teeth) in itertools.product(grid["tension_pm"], laws):
                 try:
                     fracture_params(pm, critical_distance=float(cd), teeth=teeth)
                 except ValueError as exc:

@@ -313,6 +313,11 @@ properties:
         type: number
         minimum: 0
         default: 0.0
+      tooth_spacing:
+        description: Where the saw-tooth's corners lie on its softening line, "uniform" (equally spaced in elongation and force) or "geometric" (elongations in geometric progression from the elastic limit to the line's end, so that every step down keeps about the same share of the bond's force; docs/model.md, "Where the teeth lie").
+        type: string
+        enum: [uniform, geometric]
+        default: uniform
   study:
     description: Aggregation of the stress-study runs into results/study.nc and the figures.
     type: object
@@ -511,18 +516,16 @@ $defs:
         minItems: 1
         uniqueItems: true
         items: {type: number, exclusiveMinimum: 0}
-      critical_distance:
-        description: Critical distances of the fracture part's criterion (mean diameters); fracture.critical_distance when absent.
+      laws:
+        description: The fracture part's bond laws, each a critical_distance (mean diameters) with its teeth (1 elastic-brittle, more the saw-tooth with the fracture section's crack_opening or crack_strain and tooth_spacing), either defaulting to the fracture section's; the fracture section's one law when absent. Distinct pairs.
         type: array
         minItems: 1
-        uniqueItems: true
-        items: {type: number, minimum: 0}
-      teeth:
-        description: Teeth of the fracture part's bond law (1 elastic-brittle, more a saw-tooth with fracture.crack_opening); fracture.teeth when absent.
-        type: array
-        minItems: 1
-        uniqueItems: true
-        items: {type: integer, minimum: 1}
+        items:
+          type: object
+          additionalProperties: false
+          properties:
+            critical_distance: {type: number, minimum: 0}
+            teeth: {type: integer, minimum: 1}
       loadings:
         description: Loadings of this part; the section's loadings when absent.
         type: array
