@@ -24,7 +24,11 @@ changes the samples' size. Each run's line is printed as it ends. The fixed-duct
 --nd 10 14 --softening next_break``, 12 runs, 717 s wall with two jobs; the teeth:
 ``--criteria --crack-strains 6e-3 --teeth 10 20 --nd 10 --softening next_break``, 698 s;
 the sample size: ``--n-particles 400 --nd 10 --loadings tension --criteria local
---crack-openings 3e-4 1.2e-3 --softening next_break``, 1431 s.
+--crack-openings 3e-4 1.2e-3 --softening next_break``, 1431 s. Where the teeth lie
+(docs/model.md, "Where the teeth lie"): ``--criteria --crack-strains 6e-3 --teeth 5 10 20
+--tooth-spacings uniform geometric --nd 10 --softening next_break``, 36 runs, 2645 s wall
+with two jobs, and ``--criteria --crack-strains 6e-3 --tooth-spacings geometric --nd 14
+--softening next_break``, 6 runs, 814 s in one job.
 
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
 packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
