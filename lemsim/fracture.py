@@ -272,38 +272,26 @@ class LowRankSolver:
         return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
 
 
-def tooth_reach(
+def tooth_corner(
     limit: np.ndarray | float, end: np.ndarray | float, x: np.ndarray | float, spacing: str
-) -> np.ndarray:
-    """Elongation of a tooth's corner on the softening line from ``limit`` to ``end``.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Elongation of a tooth's corner on the softening line, and its share of ``F_t``.
 
-    ``x = i / teeth`` for tooth ``i``: ``limit + x (end - limit)`` for ``"uniform"`` teeth,
-    ``limit (end / limit)^x`` for ``"geometric"`` ones
-    (:attr:`lemsim.params.FractureParams.tooth_spacing`). Both give ``limit`` at ``x = 0``
-    and ``end`` at ``x = 1``; lengths in the unit of ``limit`` and ``end``.
+    The line runs from ``(limit, 1)`` to ``(end, 0)`` (forces per ``F_t``); ``x = i /
+    teeth`` for tooth ``i``. The corner's elongation is ``limit + x (end - limit)`` for
+    ``"uniform"`` teeth and ``limit (end / limit)^x`` for ``"geometric"`` ones
+    (:attr:`lemsim.params.FractureParams.tooth_spacing`): both ``limit`` at ``x = 0`` and
+    ``end`` at ``x = 1``, lengths in the unit of ``limit`` and ``end``. Its share is
+    ``(end - delta) / (end - limit)``: ``1 - x`` for uniform teeth, and 1 at tooth 0
+    (also for bonds that never soften, whose ``end`` may equal ``limit``).
     """
     if spacing == "uniform":
-        return end - (1.0 - x) * (end - limit)
-    if spacing == "geometric":
-        return limit * (end / limit) ** x
-    raise ValueError(f"tooth_spacing: expected uniform or geometric, got {spacing!r}")
-
-
-def _left(
-    limit: np.ndarray | float,
-    end: np.ndarray | float,
-    reach: np.ndarray | float,
-    x: np.ndarray | float,
-    spacing: str,
-) -> np.ndarray:
-    """The share of ``F_t`` at a tooth's corner, ``(end - reach) / (end - limit)``.
-
-    1 at tooth 0, also for bonds that never soften (whose ``end`` may equal ``limit``).
-    """
-    if spacing == "uniform":
-        return 1.0 - x
+        return end - (1.0 - x) * (end - limit), 1.0 - x
+    if spacing != "geometric":
+        raise ValueError(f"tooth_spacing: expected uniform or geometric, got {spacing!r}")
+    delta = limit * (end / limit) ** x
     span = end - limit
-    return np.where(x == 0, 1.0, (end - reach) / np.where(span == 0, 1.0, span))
+    return delta, np.where(x == 0, 1.0, (end - delta) / np.where(span == 0, 1.0, span))
 
 
 def teeth_of(
@@ -318,7 +306,7 @@ def teeth_of(
 
     Tooth ``i`` (``0 ... teeth - 1``) of a bond of stiffness ``k`` and tensile threshold
     ``F_t`` has its corner ``(delta_i, F_i)`` on the teeth's line, from the elastic limit
-    ``(F_t / k, F_t)`` to ``(end, 0)``: ``delta_i`` is :func:`tooth_reach` at
+    ``(F_t / k, F_t)`` to ``(end, 0)``: ``delta_i`` is :func:`tooth_corner`'s at
     ``x = i / teeth``, the threshold ``F_i = F_t (end - delta_i) / (end - F_t / k)``
     (``F_t (1 - i / teeth)`` for uniform teeth) and the secant stiffness ``F_i / delta_i``.
     Tooth 0 is the intact bond (stiffness ``k`` exactly). ``end`` is :func:`equivalent_end`
@@ -341,9 +329,7 @@ def teeth_of(
     threshold, secant
         Per bond, the force at which it steps down next, and its stiffness now.
     """
-    limit = f_t / k
-    reach = tooth_reach(limit, end, tooth / teeth, spacing)
-    left = _left(limit, end, reach, tooth / teeth, spacing)
+    reach, left = tooth_corner(f_t / k, end, tooth / teeth, spacing)
     threshold = f_t * left
     secant = np.where(tooth == 0, k, threshold / np.where(tooth == 0, 1.0, reach))
     return threshold, secant
@@ -358,8 +344,8 @@ def sawtooth_dissipation(limit: float, end: float, teeth: int, spacing: str = "u
     times the length unit of ``limit`` and ``end``. ``teeth = 1``: ``limit / 2``.
     """
     x = np.arange(teeth + 1) / teeth
-    delta = tooth_reach(limit, end, x, spacing)
-    secant = _left(limit, end, delta, x, spacing) / delta
+    delta, left = tooth_corner(limit, end, x, spacing)
+    secant = left / delta
     return float(0.5 * np.sum(delta[:-1] ** 2 * (secant[:-1] - secant[1:])))
 
 

@@ -339,6 +339,13 @@ def test_lint_is_clean(tmp_path):
     assert "Congratulations" in proc.stdout + proc.stderr
 
 
+def _convergence_fracture(**extra: object) -> dict:
+    """A config of a small convergence fracture part, with ``extra`` keys in that part."""
+    part = {"n_particles": 50, "seeds": [1], "nodes_per_diameter": [10, 20], "rho_m": [0.05],
+            "kp_over_km": 25, "tension_pm": [1e-3], **extra}  # fmt: skip
+    return {"convergence": {"contact_gap": [0.0], "loadings": ["tension"], "fracture": part}}
+
+
 @pytest.mark.parametrize(
     ("config", "key"),
     [
@@ -410,40 +417,9 @@ def test_lint_is_clean(tmp_path):
             "kp_over_km",
         ),
         ({"convergence": {"contact_gap": [1.5], "loadings": ["tension"]}}, "contact_gap"),
+        (_convergence_fracture(loadings=["shear"]), "loadings"),
         (
-            {
-                "convergence": {
-                    "contact_gap": [0.0],
-                    "loadings": ["tension"],
-                    "fracture": {
-                        "n_particles": 50,
-                        "seeds": [1],
-                        "nodes_per_diameter": [10, 20],
-                        "rho_m": [0.05],
-                        "kp_over_km": 25,
-                        "tension_pm": [1e-3],
-                        "loadings": ["shear"],
-                    },
-                }
-            },
-            "loadings",
-        ),
-        (
-            {
-                "convergence": {
-                    "contact_gap": [0.0],
-                    "loadings": ["tension"],
-                    "fracture": {
-                        "n_particles": 50,
-                        "seeds": [1],
-                        "nodes_per_diameter": [10, 20],
-                        "rho_m": [0.05],
-                        "kp_over_km": 25,
-                        "tension_pm": [1e-3],
-                        "laws": [{"teeth": 1}, {"critical_distance": 0.0, "teeth": 1}],
-                    },
-                }
-            },
+            _convergence_fracture(laws=[{"teeth": 1}, {"critical_distance": 0.0, "teeth": 1}]),
             "distinct",
         ),
     ],
