@@ -27,11 +27,14 @@ where the last three points are monotone with shrinking steps, the limit of the 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import xarray as xr
 
 from lemsim import fracture as lfracture
 from lemsim.lattice import BOND_PM
+from lemsim.params import FractureParams
 
 #: The stress observables: name -> (summary variable, node class, moment) or the scalar.
 STRESS = {
@@ -71,8 +74,10 @@ MIN_ORDER = 0.5
 #: with teeth > 1 share them, and convergence.nc records them as ``fracture_`` attributes.
 SAWTOOTH_LAW = ("crack_opening", "crack_strain", "tooth_spacing")
 
-#: The value of each SAWTOOTH_LAW key in a run that does not record it (older files).
-_LAW_DEFAULTS = {"crack_opening": 0.0, "crack_strain": 0.0, "tooth_spacing": "uniform"}
+#: The value of each SAWTOOTH_LAW key in a run that does not record it (older files): the
+#: FractureParams default.
+_LAW_DEFAULTS = {f.name: f.default for f in dataclasses.fields(FractureParams)
+                 if f.name in SAWTOOTH_LAW}  # fmt: skip
 
 
 def _resolution_dims(ds: xr.Dataset, attrs: dict, path: str) -> xr.Dataset:

@@ -288,7 +288,8 @@ def tooth_corner(
     if spacing == "uniform":
         return end - (1.0 - x) * (end - limit), 1.0 - x
     if spacing != "geometric":
-        raise ValueError(f"tooth_spacing: expected uniform or geometric, got {spacing!r}")
+        allowed = " or ".join(FractureParams.CHOICES["tooth_spacing"])
+        raise ValueError(f"tooth_spacing: expected {allowed}, got {spacing!r}")
     delta = limit * (end / limit) ** x
     span = end - limit
     return delta, np.where(x == 0, 1.0, (end - delta) / np.where(span == 0, 1.0, span))
