@@ -18,8 +18,9 @@ index, never with a traceback or a silently wrong result. The checks, in order:
    and arrays against each other: nodes on the triangular lattice of the spacing, bonds
    joining neighbours and no void node, bond classes agreeing with the node phases and
    particles, bridges on matrix nodes only, the scalars of a run agreeing with each other.
-   A run file holds no geometry (:mod:`lemsim.run`): its bond count must be that of the
-   lattice its phases and rows give, and its bond-class counts those of the rebuilt bonds.
+   Run and fracture files hold no geometry (:mod:`lemsim.run`): their bond count must be
+   that of the lattice their phases and rows give, and their bond-class counts those of the
+   rebuilt bonds.
 
 Each rule has a name (``Rule.name``) that the tests list one by one, corrupting a real file
 in the way the rule guards against.
@@ -511,10 +512,15 @@ def _particle_ids(f: _File) -> None:
                part)  # fmt: skip
 
 
-def _run_counts(f: _File) -> None:
+def _rebuilt_classes(f: _File) -> np.ndarray:
+    """The bond classes of a file without geometry, from its phases, particles and rows."""
     phase, part = f.values("node_phase"), f.values("node_particle")
     bi, bj = solid_bonds(int(f.ds.attrs["nx"]), int(f.ds.attrs["ny"]), phase)
-    _counts(f, bond_classes(phase, part, bi, bj))
+    return bond_classes(phase, part, bi, bj)
+
+
+def _run_counts(f: _File) -> None:
+    _counts(f, _rebuilt_classes(f))
 
 
 def _lattice_counts(f: _File) -> None:
@@ -617,7 +623,7 @@ def _fracture_consistency(f: _File) -> None:
     if "n_events" in f.ds.attrs and f.number("n_events", integer=True) != n_event:
         f.fail("attribute 'n_events'", f"the event count {n_event}", f.ds.attrs["n_events"])
     event_bond = f.values("event_bond")
-    cls = f.values("bond_class")[event_bond]
+    cls = _rebuilt_classes(f)[event_bond]
     f.mismatch("variable 'event_class' (the class of the bond event_bond)", cls,
                f.values("event_class") != cls, f.values("event_class"))  # fmt: skip
     # The saw-tooth law (attribute teeth): an event steps a bond down a tooth; its last one,
@@ -729,6 +735,14 @@ _LATTICE_RULES = (
     Rule("classes", _lattice_classes),
     Rule("counts", _lattice_counts),
 )
+#: The same for the files that hold no geometry (run and fracture files, lemsim.run): their
+#: bonds are the lattice's, rebuilt from the phases and rows.
+_RUN_LATTICE_RULES = (
+    Rule("lattice rows", _lattice_rows),
+    Rule("bonds", _run_bonds),
+    Rule("classes", _particle_ids),
+    Rule("counts", _run_counts),
+)
 
 
 @dataclass(frozen=True)
@@ -748,15 +762,12 @@ KINDS: dict[str, Kind] = {
                    "n_grains"), (Rule("grains", _grains_consistency),)),
     "lattice": Kind({**LATTICE_VARS, "node_d2": _f("node", finite=False, optional=True)},
                     LATTICE_ATTRS, (*_LATTICE_RULES, Rule("parameters", _lattice_params))),
-    # No geometry in run files (lemsim.run): their bonds are the lattice's, rebuilt.
     "run": Kind({**{k: LATTICE_VARS[k] for k in RUN_LATTICE_VARS}, **RUN_VARS},
                 (*LATTICE_ATTRS, "loading", "kp_over_km", "contact_law"),
-                (Rule("lattice rows", _lattice_rows), Rule("bonds", _run_bonds),
-                 Rule("classes", _particle_ids), Rule("counts", _run_counts),
-                 Rule("run", _run_consistency))),
-    "fracture": Kind({**LATTICE_VARS, **FRACTURE_VARS}, (*LATTICE_ATTRS, "loading",
-                     "kp_over_km", "tension_pm", "status"),
-                     (*_LATTICE_RULES, Rule("fracture", _fracture_consistency))),
+                (*_RUN_LATTICE_RULES, Rule("run", _run_consistency))),
+    "fracture": Kind({**{k: LATTICE_VARS[k] for k in RUN_LATTICE_VARS}, **FRACTURE_VARS},
+                     (*LATTICE_ATTRS, "loading", "kp_over_km", "tension_pm", "status"),
+                     (*_RUN_LATTICE_RULES, Rule("fracture", _fracture_consistency))),
     "dem": Kind(DEM_VARS, ("loading", "k_n", "method"), (Rule("dem", _dem_consistency),)),
     "summary": Kind(SUMMARY_VARS, (), (Rule("study", _study_consistency),)),
     "study": Kind(STUDY_VARS, (), (Rule("study", _study_consistency),)),

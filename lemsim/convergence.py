@@ -35,6 +35,7 @@ import xarray as xr
 from lemsim import fracture as lfracture
 from lemsim.lattice import BOND_PM
 from lemsim.params import FractureParams
+from lemsim.run import geometry
 
 #: The stress observables: name -> (summary variable, node class, moment) or the scalar.
 STRESS = {
@@ -107,10 +108,10 @@ def debonded_grains(run: xr.Dataset) -> float:
     (``particle_source``: the periodic images of one disk are one grain), counted where
     they have lattice nodes.
     """
-    bi, bj = run["bond_i"].values, run["bond_j"].values
+    _, bi, bj, cls = geometry(run)
     part = run["node_particle"].values
     source = run["particle_source"].values
-    broken = (run["bond_broken"].values == 1) & (run["bond_class"].values == BOND_PM)
+    broken = (run["bond_broken"].values == 1) & (cls == BOND_PM)
     ends = np.concatenate([part[bi[broken]], part[bj[broken]]])
     hit = np.unique(source[ends[ends >= 0]])
     present = np.unique(source[part[part >= 0]])

@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree  # noqa: E402
 
 from lemsim import io as lio  # noqa: E402
 from lemsim.lattice import BOND_NAMES, node_positions  # noqa: E402
+from lemsim.run import geometry  # noqa: E402
 
 #: Colours of void, particle and matrix cells.
 PHASE_COLOURS = ("#ffffff", "#b0a18a", "#3b7dd8")
@@ -364,7 +365,8 @@ CLASS_COLOURS = ("#8e44ad", "#c0392b", "#e67e22", "#111111")
 def crack_figure(ds: xr.Dataset) -> plt.Figure:
     """Final crack map of a fracture run: broken bonds coloured by class over the phases."""
     phase = ds["node_phase"].values.astype(int)
-    x, y = ds["node_x"].values, ds["node_y"].values
+    pos, bond_i, bond_j, bond_class = geometry(ds)
+    x, y = pos[:, 0], pos[:, 1]
     image, extent = cell_image(x, y, phase, float(ds.attrs["spacing"]))
     w, h = float(ds.attrs["width"]), float(ds.attrs["height"])
     fig, ax = plt.subplots(figsize=(7.0, 7.0 * h / w + 0.6), dpi=150, layout="constrained")
@@ -373,8 +375,7 @@ def crack_figure(ds: xr.Dataset) -> plt.Figure:
               vmax=2.5, interpolation="nearest")  # fmt: skip
     _outlines(ax, ds, colour="#8a7d6a")
     broken = ds["bond_broken"].values.astype(bool)
-    i, j = ds["bond_i"].values[broken], ds["bond_j"].values[broken]
-    cls = ds["bond_class"].values[broken]
+    i, j, cls = bond_i[broken], bond_j[broken], bond_class[broken]
     for c, (name, colour) in enumerate(zip(BOND_NAMES, CLASS_COLOURS, strict=True)):
         on = cls == c
         if not on.any():

@@ -848,10 +848,12 @@ def _result(
 def to_dataset(
     lattice_ds: xr.Dataset, result: FractureResult, params: SolveParams, fparams: FractureParams
 ) -> xr.Dataset:
-    """The ``fracture`` file: the lattice's variables, the event log and the summary.
+    """The ``fracture`` file: the lattice's phases and particles, the event log, the summary.
 
-    Dims ``event`` (one per break or tooth, in order) and ``bond_class`` (p, m, pm, pp) join
-    the lattice's ``node``, ``bond`` and ``particle``.
+    Like a run file it holds no geometry (:func:`lemsim.run.lattice_base`): node positions,
+    bond ends and bond classes, in the order of the ``bond`` dimension, are rebuilt by
+    :func:`lemsim.run.geometry`. Dims ``event`` (one per break or tooth, in order) and
+    ``bond_class`` (p, m, pm, pp) join the lattice's ``node``, ``bond`` and ``particle``.
     """
     ds = lattice_base(lattice_ds)
     cls = lattice_ds["bond_class"].values

@@ -41,8 +41,9 @@ VOID, PARTICLE, MATRIX = 0, 1, 2
 PHASE_NAMES = ("void", "particle", "matrix")
 BOND_P, BOND_M, BOND_PM, BOND_PP = 0, 1, 2, 3
 BOND_NAMES = ("p", "m", "pm", "pp")
-#: The lattice variables a run file keeps (lemsim.run): what its readers use (phases for
-#: the stress distributions, particles for pair and grain quantities), no geometry.
+#: The lattice variables run and fracture files keep (lemsim.run): what their readers use
+#: (phases for the stress distributions and crack maps, particles for pair and grain
+#: quantities), no geometry.
 RUN_LATTICE_VARS = ("node_phase", "node_particle", "particle_x", "particle_y", "particle_radius",
                     "particle_source")  # fmt: skip
 

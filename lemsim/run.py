@@ -12,7 +12,8 @@ order of the ``bond`` dimension, are the lattice's nearest-neighbour pairs with 
 (:func:`lemsim.lattice.solid_bonds`), their classes given by the end nodes
 (:func:`lemsim.lattice.bond_classes`); :func:`geometry` rebuilds them, and the data contract
 checks that the bond count agrees. The lattice file itself is named, with its SHA-256, in
-the attributes ``input_file`` and ``input_sha256``.
+the attributes ``input_file`` and ``input_sha256``. Fracture files
+(:mod:`lemsim.fracture`) start from the same :func:`lattice_base`.
 """
 
 from __future__ import annotations
@@ -113,13 +114,13 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
 
 
 def lattice_base(lattice_ds: xr.Dataset) -> xr.Dataset:
-    """The lattice's variables and parameters that a file computed on it starts from.
+    """The lattice's variables and parameters that a run or fracture file starts from.
 
-    ``node_d2`` (NaN on particle nodes) describes the matrix placement, not the result, and
-    is left out; the lattice file's own provenance is dropped and its input (the packing)
-    kept as ``packing_file`` and ``packing_sha256``.
+    Only :data:`RUN_LATTICE_VARS` (node phases and particles), no geometry: :func:`geometry`
+    rebuilds it (module docstring). The lattice file's own provenance is dropped and its
+    input (the packing) kept as ``packing_file`` and ``packing_sha256``.
     """
-    ds = lattice_ds.drop_vars("node_d2", errors="ignore")
+    ds = lattice_ds[[name for name in RUN_LATTICE_VARS if name in lattice_ds]]
     ds.attrs = {k: v for k, v in lattice_ds.attrs.items() if k not in _PROVENANCE}
     for key in ("input_file", "input_sha256"):
         if key in ds.attrs:
@@ -133,8 +134,7 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
     node, bond, contact = "node", "bond", "contact"
     c = result.contacts
     flags = lstress.NODE_CLASSES
-    base = lattice_base(lattice_ds)
-    ds = base[[name for name in RUN_LATTICE_VARS if name in base]]
+    ds = lattice_base(lattice_ds)
     disp = {"units": "d_mean"}
     stress = {"units": STRESS_UNITS}
     force = {"units": FORCE_UNITS}
@@ -245,7 +245,7 @@ def grain_vars(g: lstress.GrainStress) -> dict:
 
 
 def geometry(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Node positions ``(n, 2)``, bond ends ``i``, ``j`` and bond classes of a run file.
+    """Node positions ``(n, 2)``, bond ends ``i``, ``j`` and bond classes of a run or fracture file.
 
     Rebuilt from the attributes ``nx``, ``ny``, ``spacing`` and the node phases and
     particles, exactly as :func:`lemsim.lattice.build_lattice` made them (module docstring).

@@ -235,11 +235,15 @@ def test_solve_writes_a_byte_identical_run_file_of_the_data_contract(tmp_path, l
         assert ds.sizes["contact"] > 0 and ds.attrs["virial_mismatch"] <= 1e-8
 
 
-def test_a_run_file_holds_no_geometry_and_rebuilds_the_lattices_exactly(tmp_path, lattice_file):
+@pytest.mark.parametrize("command", ["solve", "fracture"])
+def test_a_run_file_holds_no_geometry_and_rebuilds_the_lattices_exactly(tmp_path, lattice_file,
+                                                                        command):  # fmt: skip
+    """Run and fracture files alike: the lattice's geometry is rebuilt, never stored."""
     from lemsim.run import geometry
 
     out = tmp_path / "run.nc"
-    assert main(["solve", "-q", str(lattice_file), "--loading", "compression", "--out",
+    extra = ["--max-events", "12"] if command == "fracture" else []
+    assert main([command, "-q", str(lattice_file), "--loading", "compression", *extra, "--out",
                  str(out)]) == 0  # fmt: skip
     with xr.open_dataset(out) as run, xr.open_dataset(lattice_file) as lat:
         for name in ("node_x", "node_y", "node_bridge", "node_d2", "bond_i", "bond_j",

@@ -247,7 +247,7 @@ def _lattice_like(kind):
         ds.attrs["rho_m"] *= 1.1
         return "'rho_m'"
 
-    def run_bond_void(ds):  # run files hold no bond ends: a node made void drops bonds
+    def run_bond_void(ds):  # run and fracture files hold no bond ends: a void node drops bonds
         phase = ds["node_phase"].values
         node = int(np.flatnonzero(phase == 1)[len(np.flatnonzero(phase == 1)) // 2])
         phase[node] = 0
@@ -257,7 +257,7 @@ def _lattice_like(kind):
              "bonds": [bond_order, bond_neighbour, bond_void],
              "classes": [node_particle, node_bridge, bond_class],
              "counts": [count, rho_m]}  # fmt: skip
-    if kind == "run":
+    if kind in ("run", "fracture"):  # no geometry: the rules of the rebuilt bonds
         rules = {"lattice rows": [nx, width, spacing], "bonds": [run_bond_void],
                  "classes": [node_particle], "counts": [count, rho_m]}  # fmt: skip
     return [(kind, rule, f) for rule, cases in rules.items() for f in cases]
