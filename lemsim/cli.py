@@ -42,12 +42,17 @@ log = logging.getLogger("lemsim")
 
 
 def _param_help(cls: type) -> dict[str, str]:
-    """Descriptions of the fields from the numpydoc Parameters section of ``cls``."""
+    """Descriptions of the fields from the numpydoc Parameters section of ``cls``.
+
+    They are argparse help strings, which argparse %-formats: a docstring's ``%`` is
+    escaped (``5 % of`` would read as a ``% o`` conversion and break ``--help``).
+    """
     doc = inspect.getdoc(cls) or ""
     section = doc.split("Parameters\n----------\n", 1)[-1]
     helps: dict[str, str] = {}
     for match in re.finditer(r"^(\w+)\n((?:    .*\n?)+)", section, flags=re.M):
-        helps[match.group(1)] = " ".join(line.strip() for line in match.group(2).splitlines())
+        text = " ".join(line.strip() for line in match.group(2).splitlines())
+        helps[match.group(1)] = text.replace("%", "%%")
     return helps
 
 

@@ -1,5 +1,6 @@
 """The pack CLI: reproducible files, clear errors, no partial output."""
 
+import argparse
 import subprocess
 import sys
 
@@ -8,6 +9,25 @@ import pytest
 import xarray as xr
 
 from lemsim.cli import main
+
+
+def _commands():
+    from lemsim.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices
+
+
+@pytest.mark.parametrize("command", sorted(_commands()))
+def test_every_command_s_help_renders_every_option(capsys, command):
+    """argparse %-formats help strings: a stray % in a docstring breaks --help."""
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for action in _commands()[command]._actions:
+        for flag in action.option_strings:
+            assert flag in out, flag
 
 
 def run_pack(tmp_path, name, *args):
