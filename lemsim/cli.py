@@ -535,6 +535,16 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    _sample_commands(sub, common)
+    _run_commands(sub, common)
+    _study_commands(sub, common)
+    _figure_command(sub, common)
+    _info_command(sub, common)
+    return parser
+
+
+def _sample_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    """pack, discretize, segment: the samples and their lattices."""
     pack = sub.add_parser(
         "pack",
         parents=[common],
@@ -584,6 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     seg.add_argument("--out", required=True, help="output grain map netCDF file")
     seg.set_defaults(func=_cmd_segment)
 
+
+def _run_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    """solve, fracture, fracture-summary, dem, compare: the runs on a lattice."""
     solve = sub.add_parser(
         "solve",
         parents=[common],
@@ -641,6 +654,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", required=True, help="output comparison netCDF file")
     cmp_.set_defaults(func=_cmd_compare)
 
+
+def _study_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    """summarize, aggregate, convergence: runs collected into studies."""
     summ = sub.add_parser("summarize", parents=[common],
                           help="pdfs, moments and moduli of one run, for the study")  # fmt: skip
     summ.add_argument("run", help="run netCDF file (lemsim solve)")
@@ -679,6 +695,9 @@ def build_parser() -> argparse.ArgumentParser:
     conv.add_argument("--out", required=True, help="output convergence netCDF file")
     conv.set_defaults(func=_cmd_convergence)
 
+
+def _figure_command(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    """figure: every figure, from the files that hold its data."""
     fig = sub.add_parser("figure", parents=[common], help="draw a figure")
     fig.add_argument(
         "kind",
@@ -712,12 +731,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fig.set_defaults(func=_cmd_figure)
 
+
+def _info_command(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    """info: provenance and parameters of any lemsim file."""
     info = sub.add_parser(
         "info", parents=[common], help="provenance and parameters of a lemsim file"
     )
     info.add_argument("file", help="any netCDF file written by lemsim")
     info.set_defaults(func=_cmd_info)
-    return parser
 
 
 def _terminate(signum: int, frame: object) -> None:
