@@ -29,6 +29,7 @@ in the way the rule guards against.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -288,6 +289,18 @@ class _File:
     def values(self, name: str) -> np.ndarray:
         return self.ds[name].values
 
+    # A file without geometry (run, fracture): its bonds and their classes, rebuilt from the
+    # phases, particles and rows once for every rule that needs them.
+    @functools.cached_property
+    def rebuilt_bonds(self) -> tuple[np.ndarray, np.ndarray]:
+        nx, ny = int(self.ds.attrs["nx"]), int(self.ds.attrs["ny"])
+        return solid_bonds(nx, ny, self.values("node_phase"))
+
+    @functools.cached_property
+    def rebuilt_classes(self) -> np.ndarray:
+        phase, part = self.values("node_phase"), self.values("node_particle")
+        return bond_classes(phase, part, *self.rebuilt_bonds)
+
     def size(self, dim: str) -> int:
         return int(self.ds.sizes.get(dim, 0))
 
@@ -497,8 +510,7 @@ def _lattice_classes(f: _File) -> None:
 
 
 def _run_bonds(f: _File) -> None:
-    nx, ny = int(f.ds.attrs["nx"]), int(f.ds.attrs["ny"])
-    bi, _ = solid_bonds(nx, ny, f.values("node_phase"))
+    bi, _ = f.rebuilt_bonds
     if bi.size != f.size("bond"):
         f.fail("dimension 'bond'", f"{bi.size} (the lattice's bonds with no void end, from "
                "node_phase, nx and ny)", f.size("bond"))  # fmt: skip
@@ -512,15 +524,8 @@ def _particle_ids(f: _File) -> None:
                part)  # fmt: skip
 
 
-def _rebuilt_classes(f: _File) -> np.ndarray:
-    """The bond classes of a file without geometry, from its phases, particles and rows."""
-    phase, part = f.values("node_phase"), f.values("node_particle")
-    bi, bj = solid_bonds(int(f.ds.attrs["nx"]), int(f.ds.attrs["ny"]), phase)
-    return bond_classes(phase, part, bi, bj)
-
-
 def _run_counts(f: _File) -> None:
-    _counts(f, _rebuilt_classes(f))
+    _counts(f, f.rebuilt_classes)
 
 
 def _lattice_counts(f: _File) -> None:
@@ -623,7 +628,7 @@ def _fracture_consistency(f: _File) -> None:
     if "n_events" in f.ds.attrs and f.number("n_events", integer=True) != n_event:
         f.fail("attribute 'n_events'", f"the event count {n_event}", f.ds.attrs["n_events"])
     event_bond = f.values("event_bond")
-    cls = _rebuilt_classes(f)[event_bond]
+    cls = f.rebuilt_classes[event_bond]
     f.mismatch("variable 'event_class' (the class of the bond event_bond)", cls,
                f.values("event_class") != cls, f.values("event_class"))  # fmt: skip
     # The saw-tooth law (attribute teeth): an event steps a bond down a tooth; its last one,
