@@ -31,7 +31,8 @@ with two jobs, and ``--criteria --crack-strains 6e-3 --tooth-spacings geometric 
 --softening next_break``, 6 runs, 814 s in one job.
 
 The samples are the convergence study's fracture samples (``config/config.yaml``): 100-disk
-packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄, ``tension_pm`` 5e-4, the
+packings, ρ^m = 0.12, k_p = 25 k_m, contact zones of 0.05 d̄ (``--contact-gap``; 0 is the
+paper's matrix), ``tension_pm`` 5e-4, the
 other thresholds at their defaults, to 30 % of the peak. For each resolution, seed and
 loading it runs the local criterion, the critical distance ℓ = 0.2 d̄ averaged over the
 intact bonds or over all bonds (``FractureParams.average_over``), and the saw-tooth law
@@ -84,10 +85,10 @@ def next_break_end(stress: np.ndarray, stop: float) -> int:
     return int(below[0]) if below.size else stress.size
 
 
-def one(task: tuple[int, int, str, str, int, str, dict, int]) -> dict:
-    seed, nd, loading, criterion, max_events, softening, model, n_particles = task
+def one(task: tuple[int, int, str, str, int, str, dict, int, float]) -> dict:
+    seed, nd, loading, criterion, max_events, softening, model, n_particles, gap = task
     packing = make_packing(PackingParams(n_particles=n_particles, seed=seed))
-    grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=0.05)
+    grid = LatticeParams(nodes_per_diameter=nd, rho_m=0.12, contact_gap=gap)
     lat = build_lattice(packing.x, packing.radius, packing.box, grid)
     fp = FractureParams(tension_pm=5e-4, stop_fraction=STOP, softening=softening,
                         max_events=max_events, **model)  # fmt: skip
@@ -186,6 +187,12 @@ def main() -> None:
         "criterion (named '... geometric' for geometric teeth)",
     )
     ap.add_argument("--n-particles", type=int, default=100, help="disks in each packing")
+    ap.add_argument(
+        "--contact-gap",
+        type=float,
+        default=0.05,
+        help="lattice.contact_gap of the samples (0: the paper's matrix)",
+    )
     ap.add_argument("--max-events", type=int, default=100_000)
     ap.add_argument(
         "--softening",
@@ -210,7 +217,8 @@ def main() -> None:
                 models[f"sawtooth w={w:g}{tag}"] = {**law, "crack_opening": w}
             for e in args.crack_strains:
                 models[f"sawtooth e={e:g}{tag}"] = {**law, "crack_strain": e}
-        tasks = [(s, nd, ld, c, args.max_events, args.softening, m, args.n_particles)
+        tasks = [(s, nd, ld, c, args.max_events, args.softening, m, args.n_particles,
+                  args.contact_gap)
                  for nd in args.nd for ld in args.loadings
                  for c, m in models.items() for s in args.seeds]  # fmt: skip
         start = time.perf_counter()

@@ -129,7 +129,8 @@ def _cmd_segment(args: argparse.Namespace) -> None:
     if params.input == "photo":
         g = result.gray
         shown = np.round(255 * (g - g.min()) / (g.max() - g.min())).astype(np.uint8)
-    ds = grains.to_dataset(result.label, params.pixel_size, params.unit, image=shown, attrs={
+    ds = grains.to_dataset(result.label, params.pixel_size, params.unit, image=shown,
+                           source_label=result.source_label, attrs={
         **params.as_attrs(), "threshold_value": result.threshold,
         "n_merged": result.n_merged, "n_dropped": result.n_dropped,
         **(lio.input_attrs(args.image) if not args.image.startswith("skimage:")
@@ -196,7 +197,15 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
             sample["grain_diameter"].values, params,
             sample["grain_on_edge"].values if "grain_on_edge" in sample else None,
         )  # fmt: skip
-        origin = {"packing_seed": 0, "packing_n_particles": sample.sizes["grain"]}
+        # What maps a node back to its pixel: col = x / pixel_size_d_mean, row =
+        # image_rows - 1 - y / pixel_size_d_mean (the lattice starts at the image's
+        # bottom-left corner).
+        origin = {"packing_seed": 0, "packing_n_particles": sample.sizes["grain"],
+                  "pixel_size": float(sample.attrs["pixel_size"]),
+                  "pixel_unit": str(sample.attrs["unit"]),
+                  "pixel_size_d_mean": float(sample.attrs["pixel_size_d_mean"]),
+                  "image_rows": int(sample.sizes["row"]),
+                  "image_cols": int(sample.sizes["col"])}  # fmt: skip
     else:
         x = np.column_stack([sample["x"].values, sample["y"].values])
         lattice = llat.build_lattice(x, sample["radius"].values, box_w, params)

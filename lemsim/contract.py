@@ -227,6 +227,7 @@ GRAINS_VARS: dict[str, Var] = {
     "grain_aspect_ratio": _f("grain", lo=1.0 - 1e-9, optional=True),
     "grain_on_edge": _i("grain", codes=FLAG, optional=True),
     "grain_n_contacts": _i("grain", lo=0, optional=True),
+    "grain_source_label": _i("grain", lo=1, optional=True),
 }
 
 _STUDY_GRID = ("rho_m", "kp_over_km", "loading", "seed")
@@ -719,6 +720,14 @@ def _grains_consistency(f: _File) -> None:
     got = f.values("grain_area")
     f.mismatch("variable 'grain_area' (the grain's pixels times the pixel area)", area,
                ~np.isclose(got, area, rtol=1e-9, atol=0.0), got)  # fmt: skip
+    if "grain_source_label" in f.ds:  # renumbered in the order of the input's labels
+        source = f.values("grain_source_label")
+        f.mismatch(
+            "variable 'grain_source_label' (the input's labels, in increasing order)",
+            "above the previous grain's",
+            np.r_[False, np.diff(source) <= 0],
+            source,
+        )
     if "input" in f.ds.attrs:
         _params(f, SegmentParams)
 

@@ -117,11 +117,14 @@ def to_dataset(
     unit: str,
     image: np.ndarray | None = None,
     attrs: dict | None = None,
+    source_label: np.ndarray | None = None,
 ) -> xr.Dataset:
-    """The ``grains`` file of the data contract (DESIGN.md): labels, grains, scale.
+    """The ``grains`` file of the data contract: labels, grains, scale.
 
     With ``unit == "d_mean"`` the pixel size is in mean diameters already; otherwise the
-    mean diameter is :func:`mean_diameter_px` times the pixel size.
+    mean diameter is :func:`mean_diameter_px` times the pixel size. ``source_label``
+    (labels route): each grain's label in the user's image, written as
+    ``grain_source_label``.
     """
     stats = grain_stats(label)
     measured = mean_diameter_px(stats)
@@ -146,6 +149,12 @@ def to_dataset(
         "grain_n_contacts": ("grain", stats.n_contacts.astype(np.int32), {"units": "1",
                              "long_name": "grains sharing a pixel edge with it"}),
     }  # fmt: skip
+    if source_label is not None:
+        data["grain_source_label"] = (
+            "grain",
+            source_label.astype(np.int64),
+            {"units": "1", "long_name": "the grain's label in the input image"},
+        )
     if image is not None:
         data["image"] = (("row", "col"), image, {"units": "1", "long_name": "the segmented "
                          "image, gray"})  # fmt: skip

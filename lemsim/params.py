@@ -244,7 +244,9 @@ class SegmentParams:
     input
         ``"photo"`` (a grayscale or colour photograph, segmented), ``"mask"`` (a
         two-valued grain/pore image, grain = the higher value, split into grains) or
-        ``"labels"`` (an integer label image, 0 = pore, taken as it is).
+        ``"labels"`` (an integer label image, 0 = pore: its grains renumbered 1..N in the
+        order of their labels, each keeping its own label as ``grain_source_label``, and
+        merged or dropped under ``min_grain_area`` like the other routes' grains).
     smoothing
         Standard deviation of the Gaussian smoothing before the threshold, pixels, >= 0
         (photo).
@@ -258,7 +260,8 @@ class SegmentParams:
         pixels, >= 1 (photo and mask).
     min_grain_area
         Grains of fewer pixels merge into the neighbour they share the longest border with,
-        or become pore; holes in grains smaller than this are filled (photo), >= 1.
+        or become pore; holes in grains smaller than this are filled (photo), >= 1 (1:
+        every grain kept).
     """
 
     pixel_size: float | None = None

@@ -2,7 +2,9 @@
 
 Three routes give one integer label per pixel (0 = pore, grains 1..N, consecutive):
 
-- **labels**: the user's own label image, taken as it is (integer dtype required);
+- **labels**: the user's own label image (integer dtype required, 0 = pore), renumbered
+  1..N in the order of its label values; each grain keeps its label in the image as
+  ``source_label`` (the grains file's ``grain_source_label``);
 - **mask**: a two-valued grain/pore image (grain = the higher value), split into grains
   by the watershed below;
 - **photo**: a grayscale (or colour, turned gray) photograph or micrograph. It is smoothed
@@ -14,7 +16,8 @@ Three routes give one integer label per pixel (0 = pore, grains 1..N, consecutiv
 
 Then, on every route, grains of fewer than ``min_grain_area`` pixels merge into the grain
 they share the longest border with (4-neighbour pixel edges), or become pore where they
-touch no grain; the counts come out with the labels. Pixel ``(row, col)`` covers
+touch no grain; the counts come out with the labels. ``min_grain_area = 1`` keeps every
+grain as it is (labels renumbered only). Pixel ``(row, col)`` covers
 ``x in [col s, (col + 1) s]``, ``y in [(R - 1 - row) s, (R - row) s]`` for an image of
 ``R`` rows and a pixel size ``s``: row 0 is the top of the image, y points up.
 """
@@ -44,6 +47,9 @@ class Segmentation:
         Grains below ``min_grain_area`` merged into a neighbour, and turned into pore.
     gray
         The gray levels the photo and mask routes segmented (:func:`gray`); None for labels.
+    source_label
+        Labels route: grain ``g``'s label in the user's image (index ``g - 1``), that of
+        the grain a small one merged into; None on the other routes.
     """
 
     label: np.ndarray
@@ -51,6 +57,7 @@ class Segmentation:
     n_merged: int
     n_dropped: int
     gray: np.ndarray | None = None
+    source_label: np.ndarray | None = None
 
 
 #: Example photographs shipped with scikit-image, named ``skimage:NAME`` on the CLI.
@@ -232,5 +239,24 @@ def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Se
         raise ValueError(f"{name}: no grain of at least min_grain_area={params.min_grain_area} "
                          "pixels; lower min_grain_area or check the threshold")  # fmt: skip
     _require_grains_and_pores(out > 0, name, "after the small-grain pass")
+    source = source_labels(out, label) if params.input == "labels" else None
     return Segmentation(label=out, threshold=threshold, n_merged=n_merged, n_dropped=n_dropped,
-                        gray=values)  # fmt: skip
+                        gray=values, source_label=source)  # fmt: skip
+
+
+def source_labels(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """For each grain ``1..N`` of ``new``, the label of ``old`` covering most of its pixels.
+
+    After :func:`remove_small` a grain is one of the old grains, grown by the small ones
+    merged into it, so that label is the old grain's own.
+    """
+    n, m = int(new.max()), int(old.max()) + 1
+    inside = new.ravel() > 0
+    keys, counts = np.unique(new.ravel()[inside].astype(np.int64) * m + old.ravel()[inside],
+                             return_counts=True)  # fmt: skip
+    grain, label = keys // m, keys % m
+    order = np.lexsort((-counts, grain))  # per grain, the largest share first
+    first = np.r_[True, grain[order][1:] != grain[order][:-1]]
+    out = np.zeros(n, dtype=np.int64)
+    out[grain[order][first] - 1] = label[order][first]
+    return out

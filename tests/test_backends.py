@@ -54,22 +54,37 @@ def relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-@pytest.mark.parametrize(
-    ("disabled", "expected"),
-    [("", None), ("pardiso", "cholmod"), ("pardiso,cholmod", "superlu"), ("cholmod", None)],
-)
+#: What ``auto`` must pick with these backends disabled: on x86-64, where lemsim[fast]
+#: installs MKL (and CI requires it), PARDISO first; elsewhere CHOLMOD, then SuperLU.
+X86 = platform.machine() == "x86_64"
+AUTO = {"": "pardiso" if X86 else "cholmod", "pardiso": "cholmod",
+        "pardiso,cholmod": "superlu", "cholmod": "pardiso" if X86 else "superlu"}  # fmt: skip
+
+
+@pytest.mark.parametrize(("disabled", "expected"), list(AUTO.items()))
 def test_auto_takes_the_fastest_exact_backend_and_never_amg(monkeypatch, disabled, expected):
     monkeypatch.setenv("LEMSIM_DISABLE_BACKENDS", disabled)
-    if expected is None:
-        expected = (
-            "pardiso"
-            if linear._mkl() is not None
-            else ("cholmod" if "cholmod" not in disabled else "superlu")
-        )
     for n in (10, 300_001, 10**8):
         assert linear.choose_backend("auto", n) == expected
         assert linear.choose_backend("direct", n) == expected
     assert linear.choose_backend("amg", 10) == "amg"
+
+
+def test_the_pardiso_probe_says_whether_pypardiso_solves():
+    # In a fresh interpreter, without lemsim: PARDISO is there if pypardiso imports and
+    # solves a 2 x 2 system.
+    code = (
+        "import numpy as np, scipy.sparse as sp\n"
+        "try:\n"
+        "    import pypardiso\n"
+        "    x = pypardiso.spsolve(sp.csr_matrix([[2.0, 1.0], [1.0, 3.0]]), np.array([3.0, 4.0]))\n"
+        "    print(bool(np.allclose(x, [1.0, 1.0])))\n"
+        "except (ImportError, OSError):\n"
+        "    print(False)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)  # fmt: skip
+    assert linear.pardiso_available() == (proc.stdout.strip() == "True")
 
 
 def test_a_disabled_or_unknown_backend_is_refused_by_name(monkeypatch):

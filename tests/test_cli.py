@@ -7,6 +7,8 @@ import sys
 import numpy as np
 import pytest
 import xarray as xr
+from checks import check_png, run_file_balance, shared_pair_ks
+from scipy import stats
 
 from lemsim.cli import main
 
@@ -164,7 +166,18 @@ def test_phases_figure(tmp_path, packing_file):
     assert main(["discretize", "-q", str(packing_file), "--rho-m", "max", "--out", str(lat)]) == 0
     png = tmp_path / "phases.png"
     assert main(["figure", "phases", str(lat), "--out", str(png)]) == 0
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with xr.open_dataset(lat) as ds:
+        w, h = ds.attrs["width"], ds.attrs["height"]
+        phase = ds["node_phase"].values
+    img = check_png(png, (7.0, 7.0 * h / w + 0.6), 150)
+    # The map shows the file's phases: grain (tan) and matrix (blue) cells cover the
+    # picture in the proportion of their nodes (each node's cell has the same area).
+    rgb = np.round(img[..., :3] * 255).astype(int)
+    grain = np.all(rgb == (0xB0, 0xA1, 0x8A), axis=-1).sum()
+    matrix = np.all(rgb == (0x3B, 0x7D, 0xD8), axis=-1).sum()
+    assert grain > 0 and matrix > 0
+    expect = (phase == 2).sum() / (phase == 1).sum()
+    assert matrix / grain == pytest.approx(expect, rel=0.1)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["l.nc", "phases.png"]
 
 
@@ -246,7 +259,12 @@ def test_solve_writes_a_byte_identical_run_file_of_the_data_contract(tmp_path, l
             "active_set_iterations",
         ):
             assert "units" in ds[name].attrs and "long_name" in ds[name].attrs, name
-        assert float(ds["solver_residual"]) <= ds.attrs["tolerance"]
+        # The recorded residual is the file's bond forces' out-of-balance, within tolerance.
+        relative, top, bottom = run_file_balance(ds)
+        assert relative <= ds.attrs["tolerance"]
+        assert float(ds["solver_residual"]) == pytest.approx(relative, rel=1e-3)
+        assert top == pytest.approx(ds.attrs["f_top"], rel=1e-8)
+        assert bottom == pytest.approx(-ds.attrs["f_top"], rel=1e-8)
         assert int(ds["active_set_iterations"]) >= 1
         assert float(ds["macro_stress_yy"]) > 0 and float(ds["macro_strain_yy"]) > 0
         for name in ds.data_vars:
@@ -346,14 +364,20 @@ def test_dem_and_compare_write_files_of_the_data_contract(tmp_path, packing_file
         for name in ("f_n", "f_t", "u_x", "theta", "macro_stress_yy", "effective_modulus"):
             assert "units" in ds[name].attrs and "long_name" in ds[name].attrs, name
     assert main(["compare", "-q", str(run_), str(out), "--out", str(cmp_)]) == 0
+    expect, shared = shared_pair_ks(run_, out)
     with xr.open_dataset(cmp_) as ds:
+        assert ds.attrs["n_shared_pairs"] == shared > 10
         for name in ("f_n", "f_t", "f_t_over_f_n"):
             pdf = ds[f"pdf_{name}"]
             width = np.diff(pdf[f"bin_{name}"].values).mean()
-            assert np.all(pdf.sum(f"bin_{name}").values * width <= 1 + 1e-9)
-            assert 0 <= float(ds[f"ks_{name}"]) <= 1
+            total = pdf.sum(f"bin_{name}").values * width
+            assert np.all((total > 0.9) & (total <= 1 + 1e-9)), (name, total)
+            ks, pair = expect[name]
+            assert float(ds[f"ks_{name}"]) == pytest.approx(ks, abs=1e-12)
+            assert float(ds[f"ks_{name}"]) == pytest.approx(stats.ks_2samp(*pair).statistic,
+                                                            abs=1e-12)  # fmt: skip
     assert main(["figure", "forces", str(cmp_), "--out", str(png)]) == 0
-    assert png.read_bytes()[:4] == b"\x89PNG"
+    check_png(png, (12, 3.8), 100)
 
 
 @pytest.mark.parametrize(

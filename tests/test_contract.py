@@ -81,7 +81,10 @@ def load(results, kind):
 
 
 def refused(tmp_path, capsys, results, kind, ds, *names, index=None):
-    """Write the corrupted ``ds``, run the command reading it; check the refusal."""
+    """Write the corrupted ``ds``, run the command reading it; check the refusal.
+
+    Each of ``names`` must appear in the message as given (for example ``"variable 'x'"``).
+    """
     bad = tmp_path / f"corrupt_{kind}.nc"
     ds.to_netcdf(bad)
     out = tmp_path / "out.nc"
@@ -93,7 +96,7 @@ def refused(tmp_path, capsys, results, kind, ds, *names, index=None):
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     assert str(bad) in err, err
     for name in names:
-        assert repr(name) in err or name in err, (name, err)
+        assert name in err, (name, err)
     if index is not None:
         assert f"at index {index}" in err, err
     assert not list(tmp_path.glob("out.nc*")), "an output was written"
@@ -115,6 +118,18 @@ def test_every_file_of_the_ci_grid_satisfies_its_contract(results):
 
 
 # --- generic rules: one case per variable and check, derived from the contract's table ---
+
+
+#: Optional variables that only a route the CI grid does not take writes, as that route
+#: would write them into the CI grid's file: the labels route's grain_source_label (each
+#: grain's own label in the user's image; a renumbered image keeps 1..N).
+OTHER_ROUTES = {
+    ("grains", "grain_source_label"): lambda ds: (
+        "grain",
+        np.arange(1, ds.sizes["grain"] + 1, dtype=np.int64),
+        {"units": "1", "long_name": "the grain's label in the input image"},
+    ),
+}
 
 
 def _generic_cases():
@@ -178,6 +193,8 @@ def _corrupt(ds, name, check):
 def test_a_variable_breaking_its_rule_is_refused_by_name(tmp_path, capsys, results, kind, name,
                                                          check):  # fmt: skip
     ds = load(results, kind)
+    if (kind, name) in OTHER_ROUTES:  # written on a route the CI grid does not take
+        ds[name] = OTHER_ROUTES[kind, name](ds)
     # Optional variables too: the CI grid's files hold every one, so each rule is exercised.
     assert name in ds.variables, f"the {kind} file {SOURCES[kind]} lacks {name}"
     ds, index = _corrupt(ds, name, check)
@@ -185,8 +202,89 @@ def test_a_variable_breaking_its_rule_is_refused_by_name(tmp_path, capsys, resul
               "finite": "finite values", "positive": "values > 0", "lo": "values >=",
               "hi": "values <=", "codes": "one of the codes",
               "index": "indices in [0, "}  # fmt: skip
-    err = refused(tmp_path, capsys, results, kind, ds, name, index=index)
+    err = refused(tmp_path, capsys, results, kind, ds, f"variable {name!r}", index=index)
     assert expect[check] in err, err
+
+
+# --- the key variables' rules, written out by hand -----------------------------------------
+
+#: What the data contract must demand of the variables that figures and studies rest on,
+#: written from their meaning (not read from lemsim.contract): dims, dtype ("f" or "i"), and
+#: each bound, code set or index target. Phases: void, grain, matrix; bond classes p, m,
+#: pm, pp; node classes void, grain interior, grain edge, matrix.
+KEY_RULES = {
+    ("packing", "radius"): {"dims": ("particle",), "dtype": "f", "positive": True},
+    ("packing", "rattler"): {"dims": ("particle",), "dtype": "i", "codes": (0, 1)},
+    ("lattice", "node_phase"): {"dims": ("node",), "dtype": "i", "codes": (0, 1, 2)},
+    ("lattice", "node_particle"): {"dims": ("node",), "dtype": "i", "index_of": "particle",
+                                   "none": True},
+    ("lattice", "bond_i"): {"dims": ("bond",), "dtype": "i", "index_of": "node"},
+    ("lattice", "bond_j"): {"dims": ("bond",), "dtype": "i", "index_of": "node"},
+    ("lattice", "bond_class"): {"dims": ("bond",), "dtype": "i", "codes": (0, 1, 2, 3)},
+    ("lattice", "particle_radius"): {"dims": ("particle",), "dtype": "f", "positive": True},
+    ("run", "sigma_yy"): {"dims": ("node",), "dtype": "f"},
+    ("run", "node_class"): {"dims": ("node",), "dtype": "i", "codes": (0, 1, 2, 3)},
+    ("run", "bond_force"): {"dims": ("bond",), "dtype": "f"},
+    ("run", "bond_active"): {"dims": ("bond",), "dtype": "i", "codes": (0, 1)},
+    ("run", "contact_p"): {"dims": ("contact",), "dtype": "i", "index_of": "particle"},
+    ("run", "normal_x"): {"dims": ("contact",), "dtype": "f", "lo": -1.0 - 1e-9,
+                          "hi": 1.0 + 1e-9},
+    ("run", "solver_residual"): {"dims": (), "dtype": "f", "lo": 0.0},
+    ("fracture", "event_bond"): {"dims": ("event",), "dtype": "i", "index_of": "bond"},
+    ("fracture", "bond_broken"): {"dims": ("bond",), "dtype": "i", "codes": (0, 1)},
+    ("fracture", "bond_break_event"): {"dims": ("bond",), "dtype": "i", "index_of": "event",
+                                       "none": True},
+    ("fracture", "broken_fraction"): {"dims": ("bond_class",), "dtype": "f", "lo": 0.0,
+                                      "hi": 1.0},
+    ("dem", "unbalanced_force_ratio"): {"dims": (), "dtype": "f", "lo": 0.0},
+    ("summary", "pdf_sigma_yy"): {"dtype": "f", "lo": 0.0},
+    ("comparison", "ks_f_n"): {"dims": (), "dtype": "f", "lo": 0.0, "hi": 1.0},
+    ("fracture_study", "broken_fraction"): {"dtype": "f", "lo": 0.0, "hi": 1.0},
+    ("convergence", "sigma_yy_tail"): {"dtype": "f", "lo": 0.0, "hi": 1.0},
+    ("grains", "label"): {"dims": ("row", "col"), "dtype": "i", "lo": 0},
+    ("grains", "grain_area"): {"dims": ("grain",), "dtype": "f", "positive": True},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("kind", "name"), list(KEY_RULES))
+def test_the_contract_declares_the_key_rules(kind, name):
+    var = contract.KINDS[kind].variables[name]
+    for field, value in KEY_RULES[kind, name].items():
+        assert getattr(var, field) == value, (kind, name, field, getattr(var, field))
+    written = KEY_RULES[kind, name]
+    for field in ("lo", "hi", "codes", "index_of"):  # and no rule the table does not state
+        assert getattr(var, field) == written.get(field), (kind, name, field)
+    assert var.positive == written.get("positive", False) and var.none == written.get("none", False)
+
+
+def _key_cases():
+    for (kind, name), rule in KEY_RULES.items():
+        for check in ("positive", "lo", "hi", "codes", "index_of"):
+            if check in rule and not (check == "lo" and not rule.get("dims", True)):
+                yield kind, name, check
+
+
+@pytest.mark.parametrize(("kind", "name", "check"), list(_key_cases()))
+def test_a_key_variable_breaking_its_written_rule_is_refused(tmp_path, capsys, results, kind,
+                                                             name, check):  # fmt: skip
+    rule = KEY_RULES[kind, name]
+    ds = load(results, kind)
+    values = ds[name].values.copy()
+    flat = values.reshape(-1)
+    k = flat.size // 2
+    step = 1 if values.dtype.kind == "i" else 0.5  # just outside, in the variable's dtype
+    bad = {
+        "positive": 0,
+        "lo": rule.get("lo", 0) - step,
+        "hi": rule.get("hi", 0) + step,
+        "codes": max(rule.get("codes", (0,))) + 1,
+        "index_of": ds.sizes.get(rule.get("index_of", ""), 0),
+    }[check]
+    flat[k] = bad
+    ds[name] = (ds[name].dims, values, ds[name].attrs)
+    index = np.unravel_index(k, values.shape) if values.ndim > 1 else k
+    index = tuple(int(i) for i in index) if values.ndim > 1 else (k if values.ndim else None)
+    refused(tmp_path, capsys, results, kind, ds, f"variable {name!r}", index=index)
 
 
 # --- consistency rules: attributes against arrays, arrays against each other --------------
@@ -264,7 +362,7 @@ def _lattice_like(kind):
 
 
 def _others():
-    def packing_nan(ds):  # the issue's example: a centre x[3] that is NaN
+    def packing_nan(ds):  # a centre x[3] that is NaN
         ds["x"].values[3] = np.nan
         return "'x'"
 
@@ -394,6 +492,11 @@ def _others():
         ds.attrs["min_grain_area"] = 0
         return "'min_grain_area'"
 
+    def grains_source_order(ds):  # two grains of a label image out of the input's order
+        ds["grain_source_label"] = OTHER_ROUTES["grains", "grain_source_label"](ds)
+        ds["grain_source_label"].values[[3, 4]] = ds["grain_source_label"].values[[4, 3]]
+        return "variable 'grain_source_label'"
+
     def comparison_pairs(ds):
         ds.attrs["n_shared_pairs"] = 0
         return "'n_shared_pairs'"
@@ -420,7 +523,7 @@ def _others():
         ("convergence", "ladder", ladder_order), ("convergence", "ladder", ladder_gap),
         ("grains", "grains", grains_label), ("grains", "grains", grains_area),
         ("grains", "grains", grains_count), ("grains", "grains", grains_width),
-        ("grains", "grains", grains_param),
+        ("grains", "grains", grains_param), ("grains", "grains", grains_source_order),
     ]  # fmt: skip
 
 
@@ -437,7 +540,7 @@ def test_an_inconsistent_file_is_refused_by_name(tmp_path, capsys, results, kind
         ds, name = changed
     else:
         name = changed
-    refused(tmp_path, capsys, results, kind, ds, name.strip("'"))
+    refused(tmp_path, capsys, results, kind, ds, name)
 
 
 def test_every_rule_of_the_contract_has_a_case():
@@ -447,10 +550,10 @@ def test_every_rule_of_the_contract_has_a_case():
             assert (kind, rule.name) in tested, f"no case for the rule {rule.name!r} of {kind}"
 
 
-def test_the_issue_example_bond_j_out_of_range(tmp_path, capsys, results):
+def test_a_bond_end_out_of_range_is_refused_with_its_index(tmp_path, capsys, results):
     ds = load(results, "lattice")
     ds["bond_j"].values[11] = ds.sizes["node"] + 5
-    err = refused(tmp_path, capsys, results, "lattice", ds, "bond_j", index=11)
+    err = refused(tmp_path, capsys, results, "lattice", ds, "variable 'bond_j'", index=11)
     assert f"node indices in [0, {ds.sizes['node']})" in err
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from checks import balance
 from test_solver import homogeneous_lattice
 
 from lemsim import cli
@@ -95,10 +96,14 @@ def test_every_tenth_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_0
     params = SolveParams(loading=loading, tolerance=1e-10)
     k = params.class_stiffness()[lat.bond_class]
     checked: list[tuple[int, float, float]] = []
+    pos = np.column_stack([lat.node_x, lat.node_y])
+    out_of_balance: list[float] = []
 
     def check(event, force, broken, elongation, stiffness) -> None:
         assert np.array_equal(stiffness == 0.0, broken)
         assert np.all(stiffness <= k)
+        # Every event's equilibrium, recomputed from its bond forces alone.
+        out_of_balance.append(balance(pos, lat.bond_i, lat.bond_j, force, lat.nx, lat.ny)[0])
         if event % 10 != 9:
             return
         fresh = solve(lat, params, bond_stiffness=stiffness)
@@ -116,7 +121,10 @@ def test_every_tenth_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_0
         assert error <= bound, f"event {event}: bond forces off by {error:.2e}"
         after = result.stress_after[event] / result.load_factor[event]
         assert after == pytest.approx(sigma, rel=bound, abs=1e-12 * abs(result.stress[0]))
-    assert np.all(result.residual <= params.tolerance)
+    assert len(out_of_balance) == result.bond.size
+    assert max(out_of_balance) <= params.tolerance
+    # The log's residuals are those of the forces it was left with (to round-off).
+    np.testing.assert_allclose(result.residual, out_of_balance, rtol=1e-3, atol=1e-15)
     # The log: each event meets a threshold, a tensile one that of the bond's tooth; a bond
     # steps down its teeth in order and breaks at most once, for good at its last tooth or
     # at a compressive break.
@@ -162,27 +170,67 @@ def chain(spacing: float) -> Lattice:
     )  # fmt: skip
 
 
+def corners(limit: float, end: float, teeth: int, spacing: str) -> tuple[np.ndarray, np.ndarray]:
+    """The teeth's corners ``(delta_i, F_i / F_t)``, i = 0 ... teeth - 1, as the law states
+    them: on the straight line from ``(limit, 1)`` to ``(end, 0)``, at elongations evenly
+    spaced (uniform) or in geometric progression from ``limit`` to ``end``."""
+    x = np.arange(teeth) / teeth
+    delta = limit + x * (end - limit) if spacing == "uniform" else limit * (end / limit) ** x
+    return delta, (end - delta) / (end - limit)
+
+
+def dissipated_area(limit: float, end: float, teeth: int, spacing: str) -> float:
+    """Energy one bond dissipates down its teeth (per F_t): the area its path encloses.
+
+    The path, drawn point by point: up the intact line to the first corner, down at fixed
+    elongation to the next tooth's secant line, up that line to its corner, ..., down to
+    zero force at the last, back to the origin along the axis. Shoelace formula.
+    """
+    delta, force = corners(limit, end, teeth, spacing)
+    secant = np.append(force / delta, 0.0)
+    path = [(0.0, 0.0)]
+    for i in range(teeth):
+        path += [(delta[i], force[i]), (delta[i], secant[i + 1] * delta[i])]
+    x, y = np.array(path).T
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def end_by_area(limit: float, w_c: float, teeth: int, spacing: str) -> float:
+    """The end of the teeth's line at which they dissipate ``w_c / 2``, by bisection."""
+    lo, hi = w_c, 64.0 * w_c
+    assert dissipated_area(limit, lo, teeth, spacing) < 0.5 * w_c
+    assert dissipated_area(limit, hi, teeth, spacing) > 0.5 * w_c
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if dissipated_area(limit, mid, teeth, spacing) < 0.5 * w_c else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 @pytest.mark.parametrize(("teeth", "spacing"), [(2, "uniform"), (5, "uniform"), (5, "geometric")])
 def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(teeth, spacing):
     # A matrix bond (stiffness k_m = 1, threshold F_t) in series with a grain bond of
     # stiffness k_p that never breaks, clamped between the platens. The matrix bond steps
-    # down its teeth one event each: at event i its force is F_i = F_t (1 - i / n) and its
-    # elongation delta_i on the line from (F_t / k_m, F_t) to (e, 0), e the end that makes
-    # the teeth dissipate F_t w_c / 2 at fixed elongation; the chain then carries F_i and
-    # is stretched by delta_i + F_i / k_p. Geometric teeth put delta_i at
-    # (F_t / k_m) (e k_m / F_t)^(i / n) on the same line, F_i = F_t (e - delta_i) / (e - F_t / k_m).
-    # With a grain bond 1e4 times stiffer the chain
-    # holds the matrix bond's elongation nearly fixed, and the energy the log releases
-    # (each event's drop of F L / 2 at the lift L) is the linear-softening area F_t w_c / 2.
+    # down its teeth one event each, at the corners (delta_i, F_i) of corners(): the chain
+    # then carries F_i and is stretched by delta_i + F_i / k_p. The line's end is the one
+    # that makes the teeth dissipate F_t w_c / 2 (end_by_area, from the enclosed area: an
+    # independent route to equivalent_end's). The log's released energy (each event's drop
+    # of F L / 2 at the lift L) is the work the platens put in along the chain's own
+    # saw-tooth (stiffness K_i = 1 / (1 / k_i + 1 / k_p) at tooth i), at any k_p; with a
+    # grain bond 1e4 times stiffer it is the linear-softening area F_t w_c / 2.
     a, w_c, t_m = 0.1, 1e-3, 1e-3
     f_t, limit = t_m * a, t_m * a  # k_m = 1
-    end = float(equivalent_end(np.array([limit]), w_c, teeth, spacing)[0])
-    assert sawtooth_dissipation(limit, end, teeth, spacing) == pytest.approx(0.5 * w_c, rel=1e-12)
+    end = end_by_area(limit, w_c, teeth, spacing)
+    assert float(equivalent_end(np.array([limit]), w_c, teeth, spacing)[0]) == pytest.approx(
+        end, rel=1e-10
+    )
+    assert sawtooth_dissipation(limit, end, teeth, spacing) == pytest.approx(0.5 * w_c, rel=1e-10)
     assert end > w_c  # the teeth cut corners: their line must reach past w_c
     lat = chain(a)
     fp = FractureParams(tension_m=t_m, tension_p=5e-3, stop_fraction=0.0, teeth=teeth,
                         crack_opening=w_c, tooth_spacing=spacing)  # fmt: skip
-    for kp, energy_rtol in [(1.0, None), (1e4, 3e-4)]:
+    delta, share = corners(limit, end, teeth, spacing)
+    force = f_t * share
+    for kp in (1.0, 1e4):
         params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=kp,
                              platens="clamped", tolerance=1e-9)  # fmt: skip
         r = fracture(lat, params, fp)
@@ -191,18 +239,15 @@ def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(t
             r.tooth, np.arange(1, teeth + 1)
         )
         assert np.array_equal(r.broken, [True, False]) and np.array_equal(r.bond_tooth, [teeth, 0])
-        x = np.arange(teeth) / teeth
-        if spacing == "uniform":
-            delta = limit + x * (end - limit)
-        else:
-            delta = limit * (end / limit) ** x
-        force = f_t * (end - delta) / (end - limit)
         np.testing.assert_allclose(r.stress, force / lat.width, rtol=1e-7)
-        np.testing.assert_allclose(r.strain, (delta + force / kp) / (2 * a), rtol=1e-7)
-        lift = r.strain * 2 * a
-        released = float(np.sum(0.5 * lift * (r.stress - r.stress_after) * lat.width))
-        if energy_rtol is not None:
-            assert released == pytest.approx(0.5 * f_t * w_c, rel=energy_rtol)
+        lift = delta + force / kp
+        np.testing.assert_allclose(r.strain, lift / (2 * a), rtol=1e-7)
+        chain_k = 1.0 / (delta / force + 1.0 / kp)  # K_i, then 0 once broken
+        work = 0.5 * np.sum(chain_k * (lift**2 - np.append(0.0, lift[:-1]) ** 2))
+        released = float(np.sum(0.5 * r.strain * 2 * a * (r.stress - r.stress_after) * lat.width))
+        assert released == pytest.approx(work, rel=1e-6)
+        if kp == 1e4:  # (a soft grain bond stretches the matrix bond at each drop: more)
+            assert released == pytest.approx(0.5 * f_t * w_c, rel=3e-4)
     # The brittle law on the same stiff chain releases only the elastic energy.
     r = fracture(lat, params, dataclasses.replace(fp, teeth=1))
     assert r.bond.size == 1 and r.tooth[0] == 1
@@ -211,14 +256,16 @@ def test_a_sawtooth_bond_follows_its_teeth_and_dissipates_the_softening_energy(t
 
 
 def test_geometric_teeth_keep_a_ductile_bond_from_a_brittle_first_step():
-    # On the stiff chain (the matrix bond's elongation held nearly fixed at each event), a
-    # step down at delta_i keeps the share F_{i+1} delta_i / (delta_{i+1} F_i) of the force.
-    # At the ductility w_c / (F_t / k) = 23 of the pipeline's interface bonds, 5 uniform
-    # teeth keep 9 % of F_t at their first step (a nearly brittle break, then the bond
-    # must stretch 5x to take the force back); geometric teeth keep 40-45 % at each of
-    # their first three steps. The energy each bond dissipates is the same.
+    # At fixed lift, the chain of test_a_sawtooth_bond... keeps the share K_{i+1} / K_i of
+    # its force at a step, K_i = 1 / (delta_i / F_i + 1 / k_p) its stiffness at tooth i.
+    # With k_p -> inf that is F_{i+1} delta_i / (delta_{i+1} F_i): for 5 uniform teeth at
+    # the ductility w_c / (F_t / k) = 23 of the pipeline's interface bonds, whose line ends
+    # at e = end / limit, 0.8 / (1 + (e - 1) / 5) = 0.091 at the first step (nearly
+    # brittle: the bond must then stretch 5x to take the force back); geometric teeth keep
+    # 40-45 % at each of their first three. The energy each bond dissipates is the same.
     a, t_m = 0.1, 1e-3
-    params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=1e4,
+    limit, w_c, kp = t_m * a, 23 * t_m * a, 1e4
+    params = SolveParams(loading="tension", contact_law="bilateral", kp_over_km=kp,
                          platens="clamped", tolerance=1e-9)  # fmt: skip
     shares = {}
     for spacing in ("uniform", "geometric"):
@@ -227,11 +274,21 @@ def test_geometric_teeth_keep_a_ductile_bond_from_a_brittle_first_step():
         r = fracture(chain(a), params, fp)
         assert r.bond.size == 5 and r.status == "disconnected"
         shares[spacing] = r.stress_after / r.stress
+        end = end_by_area(limit, w_c, 5, spacing)
+        delta, share = corners(limit, end, 5, spacing)
+        force = t_m * a * share  # F_t = t_m k_m a
+        chain_k = np.append(1.0 / (delta / force + 1.0 / kp), 0.0)
+        np.testing.assert_allclose(shares[spacing], chain_k[1:] / chain_k[:-1], rtol=1e-6,
+                                   atol=1e-9)  # fmt: skip
+        stiff = np.append(force / delta, 0.0)  # the rigid-grain limit
+        np.testing.assert_allclose(shares[spacing], stiff[1:] / stiff[:-1], rtol=2e-3,
+                                   atol=1e-9)  # fmt: skip
         released = float(np.sum(0.5 * r.strain * 2 * a * (r.stress - r.stress_after)))
-        assert released == pytest.approx(0.5 * t_m * a * 23 * t_m * a, rel=3e-4)
-    assert shares["uniform"][0] == pytest.approx(0.09, abs=0.01)
+        assert released == pytest.approx(0.5 * t_m * a * w_c, rel=3e-4)
+    e = end_by_area(limit, w_c, 5, "uniform") / limit
+    assert 0.8 / (1 + (e - 1) / 5) == pytest.approx(0.0913, abs=5e-5)
+    assert shares["uniform"][0] == pytest.approx(0.8 / (1 + (e - 1) / 5), rel=2e-3)
     assert np.all((shares["geometric"][:3] > 0.38) & (shares["geometric"][:3] < 0.47))
-    assert max(shares["uniform"][-1], shares["geometric"][-1]) < 1e-9  # the last one breaks it
 
 
 def test_a_crack_strain_gives_every_spacing_the_same_bond_response():
@@ -445,10 +502,17 @@ def test_active_set_cycling_after_an_event_raises_with_the_event_and_the_residua
     residual = float(message.split("relative residual stays at ")[1].split(";")[0])
     assert residual > params.tolerance
     event = int(message.split("after event ")[1].split(":")[0])
-    result = fracture(lat, params, fparams, name="weak.nc")
+    pos = np.column_stack([lat.node_x, lat.node_y])
+    out_of_balance: list[float] = []
+
+    def check(event, force, broken, elongation, stiffness) -> None:
+        out_of_balance.append(balance(pos, lat.bond_i, lat.bond_j, force, lat.nx, lat.ny)[0])
+
+    result = fracture(lat, params, fparams, name="weak.nc", callback=check)
     assert result.status in ("softened", "disconnected")
     assert result.load_factor.size > event
-    assert np.all(result.residual <= params.tolerance)
+    assert len(out_of_balance) == result.load_factor.size
+    assert max(out_of_balance) <= params.tolerance
 
 
 def test_fracture_refuses_amg(lattice_05):

@@ -1,5 +1,7 @@
 """Grains of any shape: segmentation, the image route's lattice, grain stresses, normals."""
 
+import math
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -98,10 +100,25 @@ def test_grain_stresses_obey_the_sum_rule():
         assert total_yy == pytest.approx(sol.f_top * sol.platen_distance, rel=1e-8)
         total_xx = np.sum(g.area * g.sigma[:, 0]) + g.matrix_area * g.matrix_sigma[0]
         assert abs(total_xx) < 1e-8 * abs(total_yy)  # frictionless platens: no lateral load
-        assert np.sum(g.load_share) + g.matrix_load_share == pytest.approx(1.0, abs=1e-12)
-        # Principal values bracket the normal components and keep the trace.
-        assert np.allclose(g.principal.sum(axis=1), g.sigma[:, 0] + g.sigma[:, 1])
-        assert (g.principal[:, 0] >= np.maximum(g.sigma[:, 0], g.sigma[:, 1]) - 1e-12).all()
+        # Each grain's load share is its nodes' sum of sigma_yy times the node cell (a
+        # rhombus of area sqrt(3) a^2 / 2), over F_top L; the matrix has the rest.
+        cell = math.sqrt(3.0) / 2.0 * lat.spacing**2
+        own = lat.node_particle
+        yy = result.stress[:, 1]
+        grain_yy = np.array([yy[(own == p) & (lat.node_phase == 1)].sum()
+                             for p in range(g.area.size)])  # fmt: skip
+        load = sol.f_top * sol.platen_distance
+        np.testing.assert_allclose(g.load_share, grain_yy * cell / load, rtol=1e-7,
+                                   atol=1e-12)  # fmt: skip
+        matrix_yy = yy[lat.node_phase == 2].sum() * cell / load
+        assert g.matrix_load_share == pytest.approx(matrix_yy, rel=1e-7)
+        np.testing.assert_allclose(g.area, cell * np.bincount(own[lat.node_phase == 1],
+                                                              minlength=g.area.size))  # fmt: skip
+        # Principal values: the eigenvalues of each grain's 2 x 2 mean stress tensor.
+        tensor = np.stack([np.column_stack([g.sigma[:, 0], g.sigma[:, 2]]),
+                           np.column_stack([g.sigma[:, 2], g.sigma[:, 1]])], axis=1)  # fmt: skip
+        np.testing.assert_allclose(g.principal, np.linalg.eigvalsh(tensor)[:, ::-1],
+                                   rtol=1e-10, atol=1e-12 * np.abs(g.sigma).max())  # fmt: skip
 
 
 def test_interface_normals_find_the_line_of_centres_of_disks(packing_60):
@@ -145,6 +162,16 @@ def test_small_grains_merge_into_a_neighbour_or_are_dropped():
     out, merged, dropped = segment.remove_small(label, 20)
     assert (merged, dropped) == (1, 1)
     assert out.max() == 1 and (out == 1).sum() == 409
+    # Through the labels route: the grain keeps the label it had (7), not the merged one's.
+    seg = segment.segment(label, SegmentParams(pixel_size=1.0, input="labels",
+                                               min_grain_area=20))  # fmt: skip
+    np.testing.assert_array_equal(seg.label, out)
+    np.testing.assert_array_equal(seg.source_label, [7])
+    # min_grain_area 1 keeps every grain, renumbered in the order of the labels: 4, 7, 9.
+    seg = segment.segment(label, SegmentParams(pixel_size=1.0, input="labels", min_grain_area=1))
+    assert (seg.n_merged, seg.n_dropped) == (0, 0)
+    np.testing.assert_array_equal(seg.source_label, [4, 7, 9])
+    np.testing.assert_array_equal(seg.label, np.searchsorted([0, 4, 7, 9], label))
 
 
 def test_mask_and_photo_routes_split_touching_disks():
@@ -192,8 +219,9 @@ def _label_png(tmp_path):
     import imageio.v3 as iio
 
     label = np.zeros((90, 90), dtype=np.uint16)
-    for k, (r, c) in enumerate([(5, 5), (5, 47), (47, 5), (47, 47)]):
-        label[r : r + 38, c : c + 38] = k + 1
+    for value, (r, c) in zip((40, 7, 300, 12), [(5, 5), (5, 47), (47, 5), (47, 47)],
+                             strict=True):  # fmt: skip
+        label[r : r + 38, c : c + 38] = value  # the user's own, not consecutive
     path = tmp_path / "labels.png"
     iio.imwrite(path, label)
     return path
@@ -208,9 +236,26 @@ def test_cli_label_image_to_grain_stresses(tmp_path, capsys):
         # Four 38-pixel squares: the mean equivalent diameter is the length unit.
         assert ds.attrs["mean_diameter"] == pytest.approx(0.5 * 38 * 2 / np.sqrt(np.pi))
         assert ds.attrs["n_grains"] == 4 and "image" not in ds
+        # Renumbered 1..4 in the order of the user's labels, each keeping its own.
+        np.testing.assert_array_equal(ds["grain_source_label"], [7, 12, 40, 300])
+        assert ds["label"].values[10, 10] == 3 and ds["label"].values[60, 60] == 2
+        pixel, rows = ds.attrs["pixel_size_d_mean"], ds.sizes["row"]
+        label = ds["label"].values
     assert main(["discretize", "-q", g, "--nodes-per-diameter", "8", "--rho-m", "0.1",
                  "--out", lat]) == 0  # fmt: skip
     assert main(["solve", "-q", lat, "--loading", "compression", "--out", run]) == 0
+    for path in (lat, run):
+        with xr.open_dataset(path) as ds:
+            assert ds.attrs["pixel_size"] == 0.5 and ds.attrs["pixel_unit"] == "mm"
+            assert ds.attrs["pixel_size_d_mean"] == pixel
+            assert (ds.attrs["image_rows"], ds.attrs["image_cols"]) == label.shape
+    with xr.open_dataset(lat) as ds:
+        # Every grain node maps back, through the recorded pixel size, to a pixel of its
+        # own grain.
+        grain = ds["node_particle"].values >= 0
+        col = np.floor(ds["node_x"].values[grain] / pixel).astype(int)
+        row = rows - 1 - np.floor(ds["node_y"].values[grain] / pixel).astype(int)
+        np.testing.assert_array_equal(label[row, col], ds["node_particle"].values[grain] + 1)
     with xr.open_dataset(run) as ds:
         assert ds.attrs["grain_shape"] == "image" and ds.sizes["particle"] == 4
         assert float(ds["grain_load_share"].sum() + ds["matrix_load_share"]) == pytest.approx(1)

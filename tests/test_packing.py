@@ -3,45 +3,80 @@
 import numpy as np
 import pytest
 from scipy import stats
+from scipy.spatial import cKDTree
 
 from lemsim import dem_kernel as dk
-from lemsim.packing import find_contacts, find_rattlers, make_packing, normal_forces
+from lemsim.packing import find_contacts, make_packing, normal_forces
 from lemsim.params import PackingParams
 
 
+def periodic_contacts(x: np.ndarray, radius: np.ndarray, box: float):
+    """Overlapping pairs ``(i, j)``, ``i < j``, and their overlaps, found independently of
+    lemsim's cell lists: a k-d tree over the periodic box, every pair closer than the
+    largest diameter, kept where the disks overlap."""
+    tree = cKDTree(np.mod(x, box), boxsize=box)
+    pairs = tree.query_pairs(2.0 * radius.max(), output_type="ndarray")
+    d = x[pairs[:, 1]] - x[pairs[:, 0]]
+    d -= box * np.round(d / box)
+    overlap = radius[pairs[:, 0]] + radius[pairs[:, 1]] - np.hypot(d[:, 0], d[:, 1])
+    keep = overlap > 0
+    return pairs[keep, 0], pairs[keep, 1], overlap[keep]
+
+
+def strip_rattlers(n: int, i: np.ndarray, j: np.ndarray, least: int) -> np.ndarray:
+    """Rattlers by brute force: drop every disk with fewer than ``least`` contacts among
+    the disks kept, and repeat until none is dropped."""
+    rattler = np.zeros(n, dtype=bool)
+    while True:
+        live = ~rattler[i] & ~rattler[j]
+        count = np.bincount(np.concatenate([i[live], j[live]]), minlength=n)
+        drop = ~rattler & (count < least)
+        if not drop.any():
+            return rattler
+        rattler |= drop
+
+
 def test_solid_fraction_in_random_close_packing_range(packing_500):
-    assert 0.82 <= packing_500.solid_fraction <= 0.85
-    # Recomputed from the raw arrays, not the stored figure.
-    phi = np.pi * np.sum(packing_500.radius**2) / packing_500.box**2
-    assert phi == pytest.approx(packing_500.solid_fraction, rel=1e-12)
+    pk = packing_500
+    assert 0.82 <= pk.solid_fraction <= 0.85
+    # The covered fraction of the periodic box, counted on a 1200 x 1200 grid of points
+    # (overlaps are below 1e-3 d, so it is the solid fraction to the grid's sampling error).
+    g = (np.arange(1200) + 0.5) * pk.box / 1200
+    points = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    dist, idx = cKDTree(np.mod(pk.x, pk.box), boxsize=pk.box).query(points, k=6)
+    covered = np.any(dist < pk.radius[idx], axis=1).mean()
+    assert covered == pytest.approx(pk.solid_fraction, abs=5e-4)
 
 
 def test_non_rattlers_are_isostatic(packing_500):
     pk = packing_500
-    contacts = find_contacts(pk.x, pk.radius, pk.box)
-    rattler = find_rattlers(len(pk.radius), contacts, 3)
+    n = len(pk.radius)
+    i, j, _ = periodic_contacts(pk.x, pk.radius, pk.box)
+    rattler = strip_rattlers(n, i, j, 3)
     np.testing.assert_array_equal(rattler, pk.rattler)
-    live = ~rattler[contacts.i] & ~rattler[contacts.j]
+    live = ~rattler[i] & ~rattler[j]
     n_live = int((~rattler).sum())
     z = 2.0 * live.sum() / n_live
     assert abs(z - 4.0) <= 0.2
-    assert z == pytest.approx(pk.coordination)
+    assert pk.coordination == pytest.approx(z, rel=1e-12)
+    assert pk.n_rattlers == int(rattler.sum()) < 0.15 * n
     # Jammed and rigid: at least as many contacts as degrees of freedom (2 per
     # non-rattler, less the 2 global translations, plus the box under pressure control).
     assert live.sum() >= 2 * n_live - 1
-    # Each non-rattler has at least 3 load-bearing contacts; rattlers are few.
-    count = np.bincount(contacts.i[live], minlength=len(rattler)) + np.bincount(
-        contacts.j[live], minlength=len(rattler)
-    )
-    assert count[~rattler].min() >= 3
-    assert pk.n_rattlers < 0.15 * len(rattler)
+    # Contacts per disk, all of them counted, rattlers included.
+    np.testing.assert_array_equal(pk.n_contacts, np.bincount(np.concatenate([i, j]),
+                                                             minlength=n))  # fmt: skip
 
 
 def test_overlaps_are_small(packing_500):
-    contacts = find_contacts(packing_500.x, packing_500.radius, packing_500.box)
-    assert contacts.overlap.max() <= 1e-3
-    assert contacts.overlap.mean() <= 1e-4
-    assert contacts.overlap.max() == pytest.approx(packing_500.max_overlap)
+    pk = packing_500
+    i, j, overlap = periodic_contacts(pk.x, pk.radius, pk.box)
+    contacts = find_contacts(pk.x, pk.radius, pk.box)
+    assert contacts.i.size == i.size  # lemsim's search finds the same contacts
+    assert overlap.max() <= 1e-3
+    assert overlap.mean() <= 1e-4
+    assert pk.max_overlap == pytest.approx(overlap.max(), rel=1e-9)
+    assert pk.mean_overlap == pytest.approx(overlap.mean(), rel=1e-9)
 
 
 def test_static_equilibrium_at_target_pressure(packing_500):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import xarray as xr
 import yaml
+from checks import check_pdf, check_png, run_file_balance, shared_pair_ks
 from snakerun import ENV, ROOT, SNAKEMAKE, snakemake
 
 from lemsim.convergence import OBSERVABLES
@@ -35,7 +36,9 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(ci_gri
                         assert ds.attrs["rho_m"] == ds.attrs["pore_fraction"]
                     else:
                         assert abs(ds.attrs["rho_m"] - rho) <= 1.0 / ds.sizes["node"]
-                assert (tmp_path / f"results/figures/phases/{name}.png").stat().st_size > 0
+                    aspect = ds.attrs["height"] / ds.attrs["width"]
+                check_png(tmp_path / f"results/figures/phases/{name}.png",
+                          (7.0, 7.0 * aspect + 0.6), 150)  # fmt: skip
                 if study == "fracture":
                     continue
                 for loading in cfg["solve"]["loadings"]:
@@ -45,7 +48,9 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(ci_gri
                             assert ds.attrs["lemsim_kind"] == "run"
                             assert ds.attrs["loading"] == loading
                             assert ds.attrs["kp_over_km"] == kp
-                            assert float(ds["solver_residual"]) <= ds.attrs["tolerance"]
+                            relative, top, _ = run_file_balance(ds)
+                            assert relative <= ds.attrs["tolerance"]
+                            assert top == pytest.approx(ds.attrs["f_top"], rel=1e-8)
                             sign = 1 if loading == "tension" else -1
                             assert sign * float(ds["macro_stress_yy"]) > 0
     dem_sample = cfg["packing"]["samples"]["dem"]
@@ -61,11 +66,25 @@ def test_ci_grid_makes_the_packings_and_lattices_and_a_rerun_does_nothing(ci_gri
                     name = f"{stem}/{loading}_kp{kp:g}"
                     with xr.open_dataset(tmp_path / f"results/dem/{name}_comparison.nc") as ds:
                         assert ds.attrs["n_shared_pairs"] > 100
-                        assert 0 <= float(ds["ks_f_n"]) < 0.5
-                    assert (tmp_path / f"results/figures/forces/{name}.png").stat().st_size > 0
-    for fig in [f"fig{k}" for k in range(1, 7)] + ["grains"]:
-        for ext in ("png", "pdf"):
-            assert (tmp_path / f"results/figures/{fig}.{ext}").stat().st_size > 1000
+                        run = tmp_path / f"results/runs/{name}.nc"
+                        ks, shared = shared_pair_ks(run, tmp_path / f"results/dem/{stem}/"
+                                                    f"{loading}.nc")  # fmt: skip
+                        assert ds.attrs["n_shared_pairs"] == shared
+                        for key, (value, _) in ks.items():
+                            assert float(ds[f"ks_{key}"]) == pytest.approx(value, abs=1e-12)
+                        # Compression as test_dem's bound on its sample; tension, softer at
+                        # this coarse grid (8 nodes per diameter: 0.19 here), below 0.25.
+                        bound = 0.15 if loading == "compression" else 0.25
+                        assert float(ds["ks_f_n"]) < bound
+                    check_png(tmp_path / f"results/figures/forces/{name}.png", (12, 3.8), 100)
+    # The paper's figures at the sizes their functions set (maps 7 inches wide, their
+    # height the sample's; pdf panels 12 inches).
+    sizes = {"fig1": ((7, None), 150), "fig2": ((7, None), 150), "fig3": ((12, 5), 150),
+             "fig4": ((12, 4.5), 150), "fig5": ((12, 4.5), 150), "fig6": ((12, 3.8), 100),
+             "grains": ((7, None), 150)}  # fmt: skip
+    for fig, (size, dpi) in sizes.items():
+        check_png(tmp_path / f"results/figures/{fig}.png", size, dpi)
+        check_pdf(tmp_path / f"results/figures/{fig}.pdf", size[0])
     _check_study(tmp_path, cfg)
     _check_fracture(tmp_path, cfg)
     _check_gravel(tmp_path, cfg)
@@ -140,7 +159,7 @@ def _check_fracture(workdir, cfg):
                         assert ds.attrs["lemsim_kind"] == "fracture"
                         assert ds.attrs["status"] in ("softened", "disconnected", "max_events")
                         assert ds.attrs["tension_pm"] == pm
-                        assert ds.attrs["max_event_residual"] <= ds.attrs["tolerance"]
+                        _check_final_state(workdir / f"results/lattices/{stem}.nc", ds)
                         sign = 1 if loading == "tension" else -1
                         assert sign * float(ds["peak_stress"]) > 0
                         # One event per tooth; a bond breaks at its last (teeth = 1: at once),
@@ -153,17 +172,56 @@ def _check_fracture(workdir, cfg):
                         pulled = final & ~crushed
                         assert ds.sizes["event"] >= teeth * pulled.sum() + crushed.sum()
                         peaks[seed, rho, loading, pm] = float(ds["peak_stress"])
-                    crack = workdir / f"results/figures/cracks/{name}.png"
-                    assert crack.stat().st_size > 1000
+                        aspect = ds.attrs["height"] / ds.attrs["width"]
+                    check_png(workdir / f"results/figures/cracks/{name}.png",
+                              (7.0, 7.0 * aspect + 0.6), 150)  # fmt: skip
     with xr.open_dataset(workdir / "results/fracture_study.nc") as st:
         assert st.attrs["lemsim_kind"] == "fracture_study"
         for (seed, rho, loading, pm), peak in peaks.items():
             cell = st["peak_stress"].sel(seed=seed, rho_m=str(rho), loading=loading,
                                          tension_pm=pm)  # fmt: skip
             assert float(cell) == peak
-    for fig in ("strength", "response"):
-        for ext in ("png", "pdf"):
-            assert (workdir / f"results/figures/{fig}.{ext}").stat().st_size > 1000
+    loadings = len(fr["loadings"])
+    for fig, size in (("strength", (11, 4.2)), ("response", (5.5 * loadings, 4.2))):
+        check_png(workdir / f"results/figures/{fig}.png", size, 100)
+        check_pdf(workdir / f"results/figures/{fig}.pdf", size[0])
+
+
+def _check_final_state(lattice_path, ds):
+    """The fracture file's last state against a fresh solve of its damaged lattice.
+
+    The file records no forces, but what it records of its end (each bond's tooth and
+    whether it broke, the last event's load factor and the stress after it) fixes the
+    damaged lattice's stiffnesses and the stress it must carry: a fresh solve of that
+    lattice, with its own factorization, must give the same stress. A wrong tooth or
+    break record, or an equilibrium left off balance by the low-rank updates, fails it.
+    """
+    import dataclasses
+
+    from lemsim.contract import plain
+    from lemsim.fracture import equivalent_end, teeth_of
+    from lemsim.lattice import BOND_PP, from_dataset
+    from lemsim.solver import solve
+
+    with xr.open_dataset(lattice_path) as lat_ds:
+        lat = from_dataset(lat_ds.load())
+    attrs = {k: plain(v) for k, v in ds.attrs.items()}
+    params = SolveParams(**{f.name: None if attrs[f.name] == "default" else attrs[f.name]
+                            for f in dataclasses.fields(SolveParams)})  # fmt: skip
+    fp = FractureParams(**{f.name: attrs[f.name] for f in dataclasses.fields(FractureParams)})
+    cls = lat.bond_class
+    k = params.class_stiffness()[cls]
+    f_t = fp.thresholds()[0][cls] * params.k_m * lat.spacing
+    w_c = fp.crack_opening_at(lat.spacing)
+    softens = cls != BOND_PP
+    end = np.full(k.size, w_c)
+    end[softens] = equivalent_end((f_t / k)[softens], w_c, fp.teeth, fp.tooth_spacing)
+    tooth = np.minimum(ds["bond_tooth"].values, fp.teeth - 1)
+    _, secant = teeth_of(k, f_t, tooth, fp.teeth, end, fp.tooth_spacing)
+    stiffness = np.where(ds["bond_broken"].values == 1, 0.0, secant)
+    fresh = solve(lat, params, bond_stiffness=stiffness)
+    expect = fresh.f_top / lat.width * float(ds["event_load_factor"][-1])
+    assert float(ds["event_stress_after"][-1]) == pytest.approx(expect, rel=1e-6, abs=1e-12)
 
 
 def _check_gravel(workdir, cfg):
@@ -196,7 +254,38 @@ def _check_gravel(workdir, cfg):
         "pdfs",
         *(f"{k}_{lo}" for k in ("stress", "grains", "cracks") for lo in ("tension", "compression")),
     ):
-        assert (base / f"figures/{name}.png").stat().st_size > 1000, name
+        size = ((12, 4.6), 150) if name == "pdfs" else ((7, None), 150)
+        check_png(base / f"figures/{name}.png", *size)
+
+
+def test_fig4_draws_the_pdfs_of_the_runs_summaries(ci_grid):
+    # Fig. 4's curves, read off the figure, are the seed means of the pdfs in the runs'
+    # own summary files (the study file aggregates them; the figure draws the study).
+    from lemsim.figures import fig4
+
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
+    sample, grid = cfg["packing"]["samples"]["stress"], cfg["lattice"]["stress"]
+    with xr.open_dataset(ci_grid / "results/study.nc") as study:
+        fig = fig4(study.load())
+    drawn = 0
+    for ax, loading in zip(fig.axes, ("tension", "compression"), strict=True):
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        for container, label in zip(ax.containers, labels, strict=True):
+            rho = label.split("= ")[1].rstrip("$").strip()
+            pdfs = []
+            for seed in sample["seeds"]:
+                path = (f"results/summaries/n{sample['n_particles']}_s{seed}/"
+                        f"nd{grid['nodes_per_diameter']}_rho_m{rho}/{loading}_kp25.nc")  # fmt: skip
+                with xr.open_dataset(ci_grid / path) as summary:
+                    pdf = summary["pdf_sigma_yy"].sel(node_class="all").squeeze()
+                    pdfs.append(pdf.values)
+                    centres = pdf["bin_sigma_yy"].values
+            mean = np.mean(pdfs, axis=0)
+            x, y = container.lines[0].get_data()
+            np.testing.assert_allclose(x, centres[mean > 0], rtol=1e-12)
+            np.testing.assert_allclose(y, mean[mean > 0], rtol=1e-12)
+            drawn += 1
+    assert drawn == 2 * len(grid["rho_m"])
 
 
 def test_full_grid_plans(tmp_path):
@@ -311,11 +400,53 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
             assert (peak.sel(critical_distance=cd, teeth=teeth) > 0).all()  # magnitudes
         assert int(np.isfinite(peak).sum()) == len(laws) * peak[{"critical_distance": 0,
                                                                  "teeth": 0}].size  # fmt: skip
-        assert np.isfinite(ds["dem_ks_f_n"]).any()
-        change = ds["effective_modulus_last_change"].sel(
-            {k: grid[k] for k in ("rho_m", "kp_over_km")}
-        )
-        assert np.isfinite(change).all()
+        # Each cell is its run's value, read back from the run's own file.
+        n, seed, rho = stress["n_particles"], stress["seeds"][0], stress["rho_m"][0]
+        conv = ci_grid / "results/convergence"
+        for gap in cfg["contact_gap"]:
+            for loading in cfg["loadings"]:
+                for kp in stress["kp_over_km"]:
+                    moduli = []
+                    for nd in stress["nodes_per_diameter"]:
+                        run = conv / (f"g{gap:g}/runs/n{n}_s{seed}/nd{nd}_rho_m{rho:g}/"
+                                      f"{loading}_kp{kp:g}.nc")  # fmt: skip
+                        with xr.open_dataset(run) as r:
+                            moduli.append(float(r["effective_modulus"]))
+                        cell = e.sel(contact_gap=gap, nodes_per_diameter=nd, rho_m=f"{rho:g}",
+                                     kp_over_km=kp, loading=loading, seed=seed)  # fmt: skip
+                        assert float(cell) == moduli[-1]
+                    # The last refinement's relative change of the (one-seed) mean.
+                    change = ds["effective_modulus_last_change"].sel(
+                        contact_gap=gap, rho_m=f"{rho:g}", kp_over_km=kp, loading=loading
+                    )
+                    assert float(change) == pytest.approx(
+                        (moduli[-1] - moduli[-2]) / abs(moduli[-2]), rel=1e-12
+                    )
+            for cd, teeth in laws:
+                for nd in fr["nodes_per_diameter"]:
+                    for loading in fr["loadings"]:
+                        name = (f"g{gap:g}/fracture/n{fr['n_particles']}_s{fr['seeds'][0]}/"
+                                f"nd{nd}_rho_m{fr['rho_m'][0]:g}/{loading}_kp{fr['kp_over_km']:g}"
+                                f"_pm{fr['tension_pm'][0]:g}_l{cd:g}_t{teeth}.nc")  # fmt: skip
+                        with xr.open_dataset(conv / name) as f:
+                            expect = abs(float(f["peak_stress"]))
+                        cell = ds["fracture_peak_stress"].sel(
+                            contact_gap=gap, nodes_per_diameter=nd, critical_distance=cd,
+                            teeth=teeth, rho_m=f"{fr['rho_m'][0]:g}",
+                            tension_pm=fr["tension_pm"][0], loading=loading,
+                            seed=fr["seeds"][0])  # fmt: skip
+                        assert float(cell) == expect
+            dem = cfg["dem"]
+            for nd in dem["nodes_per_diameter"]:
+                for loading in dem["loadings"]:
+                    name = (f"g{gap:g}/dem/n{dem['n_particles']}_s{dem['seeds'][0]}/"
+                            f"nd{nd}_rho_m{dem['rho_m'][0]:g}/{loading}_kp"
+                            f"{dem['kp_over_km'][0]:g}_comparison.nc")  # fmt: skip
+                    with xr.open_dataset(conv / name) as c:
+                        expect = float(c["ks_f_n"])
+                    cell = ds["dem_ks_f_n"].sel(contact_gap=gap, nodes_per_diameter=nd,
+                                                comparison_loading=loading)  # fmt: skip
+                    assert float(cell) == expect
     for gap in cfg["contact_gap"]:
         for nd in stress["nodes_per_diameter"]:
             name = (f"results/convergence/g{gap:g}/lattices/n{stress['n_particles']}_"
@@ -323,8 +454,12 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
             with xr.open_dataset(ci_grid / name) as lat:
                 assert lat.attrs["contact_gap"] == gap
                 assert abs(lat.attrs["rho_m"] - stress["rho_m"][0]) <= 1.0 / lat.sizes["node"]
-    for obs in ("effective_modulus", "sigma_yy_tail", "fracture_peak_stress", "dem_ks_f_n"):
-        assert (ci_grid / f"results/figures/convergence/{obs}.png").stat().st_size > 0
+    gaps = len(cfg["contact_gap"])
+    for obs, loadings in (("effective_modulus", 2), ("sigma_yy_tail", 2),
+                          ("fracture_peak_stress", len(fr["loadings"])),
+                          ("dem_ks_f_n", len(cfg["dem"]["loadings"]))):  # fmt: skip
+        check_png(ci_grid / f"results/figures/convergence/{obs}.png",
+                  (4.6 * gaps, 3.6 * loadings), 100)  # fmt: skip
 
 
 def test_lint_is_clean(tmp_path):

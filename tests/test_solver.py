@@ -6,6 +6,7 @@ import platform
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
+from checks import balance
 
 from lemsim import linear
 from lemsim.lattice import (
@@ -37,6 +38,16 @@ from lemsim.stress import cell_area
 # Every exact backend the machine has; x86-64 CI installs lemsim[fast], so PARDISO is
 # required there rather than silently left out. CHOLMOD (cvxopt) is a base dependency.
 EXACT = ["superlu", "cholmod"] + (["pardiso"] if platform.machine() == "x86_64" else [])
+
+
+def assert_balanced(lat: Lattice, sol, params: SolveParams) -> None:
+    """The solution is in equilibrium to the tolerance, recomputed from its bond forces."""
+    pos = np.column_stack([lat.node_x, lat.node_y])
+    relative, top, bottom = balance(pos, lat.bond_i, lat.bond_j, sol.bond_force, lat.nx,
+                                    lat.ny, params.platens)  # fmt: skip
+    assert relative <= params.tolerance, f"out of balance by {relative:.3e}"
+    assert top == pytest.approx(sol.f_top, rel=1e-8)
+    assert bottom == pytest.approx(-sol.f_top, rel=1e-8)
 
 
 def homogeneous_lattice(width: float, height: float, spacing: float) -> Lattice:
@@ -94,7 +105,7 @@ def test_virial_sum_rules_and_symmetric_node_stress(lattice_80, loading):
     lat = lattice_80
     result = run(lat, SolveParams(loading=loading))
     sol = result.solution
-    assert sol.residual <= SolveParams().tolerance
+    assert_balanced(lat, sol, SolveParams(loading=loading))
     v = cell_area(lat.spacing)
     # Moreau's sum over (r_alpha, f_beta) written out independently, all four components.
     length, e = bond_geometry(lat)
@@ -220,12 +231,11 @@ def test_backends_agree(lattice_80, backend):
     assert np.linalg.norm(ref.bond_force - other.bond_force) <= 1e-8 * scale
 
 
-def test_auto_prefers_pardiso_when_installed():
-    expected = "pardiso" if linear.pardiso_available() else "cholmod"
+def test_auto_prefers_pardiso_where_lemsim_fast_installs_it():
+    # x86-64 installs lemsim[fast] (MKL); CHOLMOD, a base dependency, elsewhere.
+    expected = "pardiso" if platform.machine() == "x86_64" else "cholmod"
     assert linear.choose_backend("auto", 10_000) == expected
     assert linear.choose_backend("direct", 10_000_000) == expected
-    if platform.machine() == "x86_64":
-        assert linear.pardiso_available()
 
 
 def test_floating_grain_carries_no_stress_and_nothing_is_nan(lattice_80):
@@ -242,7 +252,7 @@ def test_floating_grain_carries_no_stress_and_nothing_is_nan(lattice_80):
     inside = mine[lat.bond_i] & mine[lat.bond_j]
     assert np.all(sol.bond_force[inside] == 0.0)
     assert np.all(np.isfinite(sol.u)) and np.all(np.isfinite(sol.bond_force))
-    assert sol.residual <= params.tolerance
+    assert_balanced(lat, sol, params)
 
 
 def test_lattice_cut_between_the_platens_is_a_clear_error(lattice_80):
@@ -307,7 +317,7 @@ def test_active_set_cycling_raises_with_the_sample_and_the_residual():
     assert 2 <= period < plain.max_active_set_iterations // 2
     assert residual > plain.tolerance
     sol = solve(lat, params, name="sparse.nc")
-    assert sol.residual <= params.tolerance
+    assert_balanced(lat, sol, params)
     assert sol.newton_iterations < params.max_active_set_iterations
 
 
@@ -358,7 +368,8 @@ def test_grain_on_one_platen_only_carries_no_stress(lattice_80):
     assert mine[: lat.nx].any() and not sol.loaded[mine].any()
     assert np.all(sol.bond_force[mine[lat.bond_i] | mine[lat.bond_j]] == 0.0)
     assert np.all(sol.reaction[mine] == 0.0)
-    assert np.all(np.isfinite(sol.u)) and sol.residual <= params.tolerance
+    assert np.all(np.isfinite(sol.u))
+    assert_balanced(lat, sol, params)
 
 
 @pytest.mark.parametrize("backend", EXACT)
@@ -439,7 +450,9 @@ def test_line_search_meets_armijo_on_the_directly_summed_energy(seed):
     unilateral = rng.random(m) < 0.5
     k[rng.random(m) < 0.05] = 0.0  # broken bonds
     grad = k * np.where(unilateral, np.minimum(delta, 0.0), delta)
-    step = -(1.0 + 9.0 * rng.random()) * grad + 0.3 * rng.standard_normal(m)
+    # Three to ten times the gradient: past the minimum along the step (bond stiffnesses
+    # of 0.5-2 put it within 2 / k of the start), so the full step must be cut.
+    step = -(3.0 + 7.0 * rng.random()) * grad + 0.3 * rng.standard_normal(m)
     slope = float(grad @ step)
     assert slope < 0.0
 
@@ -448,8 +461,8 @@ def test_line_search_meets_armijo_on_the_directly_summed_energy(seed):
             bond_energy(delta, k, unilateral) + 1e-4 * t * slope + 1e-12
         )
 
+    assert not armijo(1.0)  # the full step overshoots
     t = step_length(delta, step, k, unilateral, slope)
-    assert 1e-10 < t <= 1.0
+    assert 1e-10 < t < 1.0
     assert armijo(t)
-    if t < 1.0:
-        assert not armijo(2.0 * t)  # the longer trial was rightly refused
+    assert not armijo(2.0 * t)  # the longer trial was rightly refused

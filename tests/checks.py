@@ -1,0 +1,155 @@
+"""Independent checks that several test modules share: force balance and written figures.
+
+Each recomputes what it checks from the raw arrays or pixels, by a route other than the
+code under test takes, so that a wrong solver residual or a blank figure cannot pass.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib import image as mpimg
+
+
+def nodal_forces(pos: np.ndarray, bond_i: np.ndarray, bond_j: np.ndarray,
+                 bond_force: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The bonds' net force on each node ``(n, 2)``, summed bond by bond.
+
+    A bond of force ``f`` (tension positive) pulls node ``i`` towards ``j`` by ``f e`` and
+    ``j`` towards ``i`` by ``-f e``, ``e`` the unit vector from ``i`` to ``j``.
+    """
+    d = pos[bond_j] - pos[bond_i]
+    e = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    net = np.zeros_like(pos, dtype=float)
+    np.add.at(net, bond_i, bond_force[:, None] * e)
+    np.add.at(net, bond_j, -bond_force[:, None] * e)
+    return net
+
+
+def balance(
+    pos: np.ndarray,
+    bond_i: np.ndarray,
+    bond_j: np.ndarray,
+    bond_force: np.ndarray,
+    nx: int,
+    ny: int,
+    platens: str = "frictionless",
+) -> tuple[float, float, float]:
+    """Out-of-balance force and platen loads, from the bond forces alone.
+
+    The platens are the lattice's bottom (indices ``0 ... nx - 1``) and top rows; they hold
+    the vertical displacement (and, clamped, the horizontal one) of their nodes. Every
+    other component of the nodal force must vanish in equilibrium.
+
+    Returns
+    -------
+    relative, top, bottom
+        The norm of the force on the free components over the norm of the platen
+        reactions (the solver's relative residual, recomputed), and the vertical force the
+        top and the bottom platens carry (the reactions: minus the bonds' pull on them).
+    """
+    net = nodal_forces(pos, bond_i, bond_j, bond_force)
+    row = np.arange(pos.shape[0]) // nx
+    platen = (row == 0) | (row == ny - 1)
+    held = np.zeros(net.shape, dtype=bool)
+    held[platen, 1] = True
+    if platens == "clamped":
+        held[platen, 0] = True
+    if platens == "frictionless":  # the first loaded bottom node is held sideways too
+        ends = np.concatenate([bond_i[bond_force != 0], bond_j[bond_force != 0]])
+        held[ends[row[ends] == 0].min(), 0] = True
+    reaction, free = -net[held], net[~held]
+    relative = float(np.linalg.norm(free) / np.linalg.norm(reaction))
+    return relative, float(-net[row == ny - 1, 1].sum()), float(-net[row == 0, 1].sum())
+
+
+def run_file_balance(ds) -> tuple[float, float, float]:
+    """:func:`balance` of a run file, its lattice rebuilt from the file's attributes."""
+    from lemsim.run import geometry
+
+    pos, bi, bj, _ = geometry(ds)
+    return balance(pos, bi, bj, ds["bond_force"].values, int(ds.attrs["nx"]),
+                   int(ds.attrs["ny"]), ds.attrs.get("platens", "frictionless"))  # fmt: skip
+
+
+def check_png(path: str | Path, figsize: tuple[float, float | None], dpi: float,
+              min_ink: float = 0.02) -> np.ndarray:  # fmt: skip
+    """Check a written PNG: its size in pixels, and that it is not blank; return its pixels.
+
+    ``figsize`` (inches) and ``dpi`` are the figure's, as its function sets them: the
+    image must be ``round(figsize * dpi)`` pixels (a height of None, for a map whose
+    height follows its sample's, is only checked to lie between 0.3 and 1.5 widths). At
+    least ``min_ink`` of the pixels must differ from the background (the most common
+    colour), and the image must hold more than a few colours (axes alone: black on white).
+    """
+    img = mpimg.imread(str(path))
+    assert img.ndim == 3, f"{path}: not a colour image"
+    height, width = img.shape[:2]
+    assert abs(width - round(figsize[0] * dpi)) <= 1, (
+        f"{path}: {width} px wide, expected {round(figsize[0] * dpi)}"
+    )
+    if figsize[1] is None:
+        assert 0.3 * width <= height <= 1.5 * width, f"{path}: {width} x {height} px"
+    else:
+        assert abs(height - round(figsize[1] * dpi)) <= 1, (
+            f"{path}: {height} px high, expected {round(figsize[1] * dpi)}"
+        )
+    rgb = np.round(img[..., :3] * 255).astype(np.int32)
+    code = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+    values, counts = np.unique(code, return_counts=True)
+    background = values[counts.argmax()]
+    ink = float(np.mean(code != background))
+    assert ink >= min_ink, f"{path}: {ink:.3%} of the pixels drawn, expected >= {min_ink:.0%}"
+    assert values.size > 16, f"{path}: only {values.size} colours"
+    return img
+
+
+def check_pdf(path: str | Path, width_in: float) -> None:
+    """Check a written PDF: one page, ``width_in`` inches wide (72 points an inch)."""
+    data = Path(path).read_bytes()
+    assert data.startswith(b"%PDF-"), f"{path}: not a PDF"
+    boxes = re.findall(rb"/MediaBox\s*\[\s*0\s+0\s+([\d.]+)\s+([\d.]+)\s*\]", data)
+    assert len(boxes) == 1, f"{path}: {len(boxes)} pages"
+    assert float(boxes[0][0]) == pytest.approx(72 * width_in, abs=0.5), (path, boxes[0])
+    assert len(data) > 5000, f"{path}: {len(data)} bytes, nearly empty"
+
+
+def shared_pair_ks(run_path: str | Path, dem_path: str | Path) -> tuple[dict, int]:
+    """KS distances of the lattice-DEM comparison, recomputed from the two runs' files.
+
+    The pairs both files hold are matched pair by pair (a dictionary, not lemsim's
+    sorted-key intersection); each method's forces are normalized by its own mean f_n:
+    f_n / <f_n>, f_t / <f_n>, and |f_t| / f_n over the pairs in compression. The distance
+    is the largest gap between the two empirical cdfs, evaluated at every sample value.
+
+    Returns
+    -------
+    ks, shared
+        Per name ``(distance, (lattice sample, DEM sample))``, and the shared pair count.
+    """
+    import xarray as xr
+
+    samples = []
+    for path in (run_path, dem_path):
+        with xr.open_dataset(path) as ds:
+            pairs = zip(ds["contact_p"].values.tolist(), ds["contact_q"].values.tolist(),
+                        strict=True)  # fmt: skip
+            forces = zip(ds["f_n"].values, ds["f_t"].values, strict=True)
+            samples.append(dict(zip(pairs, forces, strict=True)))
+    shared = sorted(set(samples[0]) & set(samples[1]))
+    forces = [np.array([s[pq] for pq in shared]) for s in samples]
+    out = {}
+    for name in ("f_n", "f_t", "f_t_over_f_n"):
+        pair = []
+        for f in forces:
+            mean = f[:, 0].mean()
+            push = f[:, 0] > 0
+            pair.append({"f_n": f[:, 0] / mean, "f_t": f[:, 1] / mean,
+                         "f_t_over_f_n": np.abs(f[push, 1]) / f[push, 0]}[name])  # fmt: skip
+        grid = np.sort(np.concatenate(pair))
+        cdf = [np.searchsorted(np.sort(x), grid, side="right") / x.size for x in pair]
+        out[name] = (float(np.abs(cdf[0] - cdf[1]).max()), tuple(pair))
+    return out, len(shared)
