@@ -1,5 +1,5 @@
 import sys
 
-from lemsim.cli import main
+from lemsim.launch import main
 
 sys.exit(main())

@@ -241,7 +241,8 @@ def _read_lattice(
     estimate = (resources.solve_estimate(dofs, backend) if refactor_period is None
                 else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
-                      "coarsen the lattice (lemsim discretize --nodes-per-diameter)")  # fmt: skip
+                      "coarsen the lattice (lemsim discretize --nodes-per-diameter)",
+                      solver=True)  # fmt: skip
     ds = ds.drop_vars("node_d2", errors="ignore")  # the matrix placement: no output keeps it
     return ds, llat.from_dataset(ds), Path(path).name
 
@@ -341,7 +342,8 @@ def _cmd_dem(args: argparse.Namespace) -> None:
             "(its input_sha256 differs)"
         )
     resources.require(resources.particles_estimate(ds.sizes["particle"]),
-                      f"{ds.sizes['particle']} particles", "use a smaller sample")  # fmt: skip
+                      f"{ds.sizes['particle']} particles", "use a smaller sample",
+                      solver=True)  # fmt: skip
     lattice = llat.from_dataset(ds)
     net = dem.network(lattice)
 
@@ -767,6 +769,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.func(args)
     except (ValueError, OSError, PackingError, SolverError) as exc:
         print(f"lemsim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:  # numpy's allocation failures, PARDISO's and CHOLMOD's
+        detail = str(exc) or "an allocation failed"
+        print(f"lemsim {args.command}: error: out of memory: {detail}; "
+              f"{resources.last_check()}", file=sys.stderr)  # fmt: skip
         return 2
     return 0
 

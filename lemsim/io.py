@@ -1,5 +1,10 @@
 """netCDF files of the data contract: provenance, atomic writes, checked reads.
 
+Writes go to a temporary file beside the output and are renamed into place only when
+complete, so that a failed or interrupted command leaves nothing; a write that storage
+refuses (a full disk, an exceeded quota, an I/O error) says so in one line
+(:class:`OutputWriteError`).
+
 Every file written by lemsim carries the global attributes ``Conventions``, ``title``,
 ``source`` (the lemsim version), ``history`` (the command, no timestamp, so that reruns are
 byte-identical) and ``lemsim_kind`` (``packing``, ``lattice``, ...), which readers check.
@@ -7,6 +12,8 @@ byte-identical) and ``lemsim_kind`` (``packing``, ``lattice``, ...), which reade
 
 from __future__ import annotations
 
+import errno
+import gc
 import hashlib
 import os
 import tempfile
@@ -20,9 +27,9 @@ from lemsim import __version__, resources
 from lemsim.contract import InputFileError, validate
 
 __all__ = [
-    "InputFileError", "atomic_path", "check_output_path", "combined_sha256", "describe",
-    "encoding", "input_attrs", "read", "sha256", "with_provenance", "write_atomic",
-    "write_output",
+    "InputFileError", "OutputWriteError", "atomic_path", "check_output_path",
+    "combined_sha256", "describe", "encoding", "input_attrs", "read", "sha256",
+    "storage_fault", "with_provenance", "write_atomic", "write_output",
 ]  # fmt: skip
 
 CONVENTIONS = "CF-1.10"
@@ -72,26 +79,107 @@ def combined_sha256(paths: list[str | os.PathLike]) -> tuple[str, str]:
     return " ".join(n for n, _ in inputs), digest
 
 
+class OutputWriteError(OSError):
+    """An output could not be written for want of storage (space, quota, the device)."""
+
+
+#: The errors of a file system that cannot take more data: no space, quota, read-only, I/O.
+STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EFBIG}
+#: Bytes a probe writes beside a failed output to learn the file system's own error.
+PROBE_BYTES = 1 << 16
+
+
+def storage_fault(directory: Path) -> OSError | None:
+    """The storage error writing into ``directory`` meets now, or None if it takes data.
+
+    netCDF and HDF5 report a full disk or an exceeded quota as a bare "HDF error"; a probe
+    of :data:`PROBE_BYTES`, written, flushed, synced and removed with Python's own I/O,
+    gets the operating system's error number instead.
+    """
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".lemsim-probe.", dir=directory)
+    except OSError as exc:  # no inode, or no block for the directory entry
+        return exc if exc.errno in STORAGE_ERRNOS else None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(b"\0" * PROBE_BYTES)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        return exc if exc.errno in STORAGE_ERRNOS else None
+    finally:
+        os.unlink(probe)
+    return None
+
+
+def free_bytes(directory: Path) -> int | None:
+    """Bytes an unprivileged writer may still put on the file system of ``directory``."""
+    try:
+        st = os.statvfs(directory)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def _write_fault(
+    path: Path, fault: OSError, need: int | None, free: int | None
+) -> OutputWriteError:
+    """The one-line error of an output that storage refused (see :func:`atomic_path`)."""
+    code = fault.errno if fault.errno is not None else 0
+    cause = f"{os.strerror(code)} ({errno.errorcode.get(code, code)})"
+    needed = "" if need is None else f"it needed up to {resources.format_bytes(need)}, "
+    free = ("the free space unknown" if free is None
+            else f"{resources.format_bytes(free)} free there when it began")  # fmt: skip
+    error = OutputWriteError(
+        f"{path}: could not write the file: {cause} in {path.parent}; {needed}{free}; "
+        "nothing was written"
+    )
+    error.errno = code
+    return error
+
+
 @contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, need: int | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it to ``path`` only on success.
 
     On any exception (an interrupt included) the temporary file is removed and ``path``
-    is left as it was.
+    is left as it was. A failure for want of storage (``STORAGE_ERRNOS``: raised as such,
+    or found by :func:`storage_fault` behind a library's own error) becomes an
+    :class:`OutputWriteError` naming the file, the cause, ``need`` (bytes, the most the
+    file could take, where known) and the space left.
     """
     path = check_output_path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    free = free_bytes(path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    except OSError as exc:
+        if exc.errno in STORAGE_ERRNOS:
+            raise _write_fault(path, exc, need, free) from None
+        raise
     os.close(fd)
     tmp = Path(tmp)
     # mkstemp creates the file for its owner only; outputs get the usual mode (umask).
     mask = os.umask(0)
     os.umask(mask)
     os.chmod(tmp, 0o666 & ~mask)
+    failure = None
     try:
         yield tmp
         os.replace(tmp, path)
+    except Exception as exc:
+        fault = (exc if isinstance(exc, OSError) and exc.errno in STORAGE_ERRNOS
+                 else storage_fault(path.parent))  # fmt: skip
+        if fault is None:
+            raise
+        failure = _write_fault(path, fault, need, free)
     finally:
         tmp.unlink(missing_ok=True)
+    if failure is not None:
+        # Raised outside the handler, with the library's error and its traceback gone, and
+        # collected: the failed writer's file handle (netCDF's, HDF5's) is closed, and the
+        # space of the removed temporary file freed, before anyone reads the message.
+        gc.collect()
+        raise failure
 
 
 def with_provenance(ds: xr.Dataset, kind: str, title: str, history: str) -> xr.Dataset:
@@ -144,7 +232,7 @@ def write_atomic(ds: xr.Dataset, path: str | os.PathLike) -> None:
 
     An interrupted or failed write leaves no file at ``path`` (nor the temporary one).
     """
-    with atomic_path(path) as tmp:
+    with atomic_path(path, need=int(ds.nbytes)) as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding(ds))
 
 
@@ -186,6 +274,8 @@ def read(path: str | os.PathLike, kind: str | tuple[str, ...]) -> xr.Dataset:
     except resources.ResourceError:
         raise
     except Exception as exc:  # netCDF4/HDF5 raise a variety of types for corrupt files
+        if resources.is_out_of_memory(exc):  # the file is not to blame
+            raise MemoryError(f"reading {path}: {exc}") from None
         raise InputFileError(f"{path}: not a readable netCDF file ({exc})") from exc
     found = ds.attrs.get("lemsim_kind")
     if found not in kinds:

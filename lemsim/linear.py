@@ -63,9 +63,20 @@ class SolverError(RuntimeError):
     """A linear or contact solve failed; the message names the sample and the residual."""
 
 
+class SolverMemoryError(MemoryError):
+    """A factorization ran out of memory (not a property of the matrix)."""
+
+
 @functools.cache
 def _mkl():
     """The MKL PARDISO entry point found by pypardiso, or None."""
+    from lemsim import resources
+
+    # MKL's loader ends the process when it cannot map its libraries: ask first.
+    resources.require_address_space(
+        resources.MKL_ADDRESS_SPACE, "loading MKL PARDISO",
+        "raise the limit (ulimit -v, the job's h_vmem) or choose --solver cholmod",
+    )  # fmt: skip
     if "PYPARDISO_MKL_RT" not in os.environ:
         # pypardiso's own search, run at import, globs the whole prefix (a second).
         found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")))
@@ -74,9 +85,60 @@ def _mkl():
     try:
         import pypardiso
 
-        return pypardiso.PyPardisoSolver()._mkl_pardiso
-    except (ImportError, OSError):
+        fn = pypardiso.PyPardisoSolver()._mkl_pardiso
+    except (ImportError, OSError) as exc:
+        _unless_memory("MKL PARDISO", exc)
         return None
+    # MKL maps its processor's kernels and starts its threads at the first call: made here,
+    # on a 1 x 1 system, while the address space asked for above is there.
+    pt, iparm = np.zeros(64, dtype=np.int64), np.zeros(64, dtype=np.int32)
+    one = (np.array([2.0]), np.array([1, 2], dtype=np.int32), np.array([1], dtype=np.int32))
+    for phase in (13, -1):
+        pardiso_call(fn, pt, iparm, phase, *one, np.ones(1))
+    return fn
+
+
+def pardiso_call(
+    fn: Callable,
+    pt: np.ndarray,
+    iparm: np.ndarray,
+    phase: int,
+    a: np.ndarray,
+    ia: np.ndarray,
+    ja: np.ndarray,
+    b: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """One call of MKL's ``pardiso`` on a real SPD matrix (type 2): ``(x, error)``.
+
+    ``pt`` (PARDISO's handle, 64 int64) and ``iparm`` (64 int32) are read and written in
+    place; ``a``, ``ia``, ``ja`` the matrix in CSR (the indexing ``iparm[34]`` says), ``b``
+    the right-hand sides (one per column).
+    """
+    i32 = ctypes.POINTER(ctypes.c_int32)
+    f64 = ctypes.POINTER(ctypes.c_double)
+    b = np.asfortranarray(b, dtype=float)
+    x = np.empty_like(b)
+    error = ctypes.c_int32(0)
+    nrhs = 1 if b.ndim == 1 else b.shape[1]
+    fn(
+        pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+        ctypes.byref(ctypes.c_int32(1)),
+        ctypes.byref(ctypes.c_int32(1)),
+        ctypes.byref(ctypes.c_int32(2)),
+        ctypes.byref(ctypes.c_int32(phase)),
+        ctypes.byref(ctypes.c_int32(ia.size - 1)),
+        a.ctypes.data_as(f64),
+        ia.ctypes.data_as(i32),
+        ja.ctypes.data_as(i32),
+        np.zeros(0, dtype=np.int32).ctypes.data_as(i32),
+        ctypes.byref(ctypes.c_int32(nrhs)),
+        iparm.ctypes.data_as(i32),
+        ctypes.byref(ctypes.c_int32(0)),
+        b.ctypes.data_as(f64),
+        x.ctypes.data_as(f64),
+        ctypes.byref(error),
+    )
+    return x, error.value
 
 
 def _mkl_threads() -> int:
@@ -108,8 +170,17 @@ def _cvxopt_cholmod():
         from cvxopt import cholmod
 
         return cholmod
-    except ImportError:
+    except (ImportError, OSError) as exc:
+        _unless_memory("CHOLMOD (cvxopt)", exc)
         return None
+
+
+def _unless_memory(what: str, exc: BaseException) -> None:
+    """Raise :class:`SolverMemoryError` if loading ``what`` failed for want of memory."""
+    from lemsim import resources
+
+    if resources.is_out_of_memory(exc):
+        raise SolverMemoryError(f"loading {what} ran out of memory ({exc})") from None
 
 
 #: The loaders of the backends that may be missing (the others come with scipy and pyamg).
@@ -168,11 +239,11 @@ class _Pardiso:
     exact = True
 
     def __init__(self, pattern: sp.csr_matrix) -> None:
-        n = pattern.shape[0]
+        # First, so that a failure below leaves the finalizer nothing to release.
+        self._pt = np.zeros(64, dtype=np.int64)
+        self._analysed = False
         self._ia = np.ascontiguousarray(pattern.indptr, dtype=np.int32)
         self._ja = np.ascontiguousarray(pattern.indices, dtype=np.int32)
-        self._n = n
-        self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
         self._iparm[0] = 1  # the values below, not MKL's defaults
         self._iparm[1] = 2  # METIS nested dissection
@@ -186,40 +257,23 @@ class _Pardiso:
         self._iparm[33] = 1 if _mkl_threads() > 1 else 0
         self._iparm[34] = 1  # zero-based ia and ja: the pattern's own arrays
         self._a = np.zeros(self._ja.size)
-        self._analysed = False
 
     def _call(self, phase: int, b: np.ndarray | None = None) -> np.ndarray:
-        i32 = ctypes.POINTER(ctypes.c_int32)
-        f64 = ctypes.POINTER(ctypes.c_double)
         if b is None:  # phases without a right-hand side: PARDISO reads neither array
             b = np.zeros(1)
-        b = np.asfortranarray(b, dtype=float)
-        x = np.empty_like(b)
-        error = ctypes.c_int32(0)
-        nrhs = 1 if b.ndim == 1 else b.shape[1]
-        _mkl()(
-            self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
-            ctypes.byref(ctypes.c_int32(1)),
-            ctypes.byref(ctypes.c_int32(1)),
-            ctypes.byref(ctypes.c_int32(2)),
-            ctypes.byref(ctypes.c_int32(phase)),
-            ctypes.byref(ctypes.c_int32(self._n)),
-            self._a.ctypes.data_as(f64),
-            self._ia.ctypes.data_as(i32),
-            self._ja.ctypes.data_as(i32),
-            np.zeros(0, dtype=np.int32).ctypes.data_as(i32),
-            ctypes.byref(ctypes.c_int32(nrhs)),
-            self._iparm.ctypes.data_as(i32),
-            ctypes.byref(ctypes.c_int32(0)),
-            b.ctypes.data_as(f64),
-            x.ctypes.data_as(f64),
-            ctypes.byref(error),
-        )
-        if error.value != 0:
-            what = {-4: "zero pivot", -3: "reordering problem", -2: "not enough memory"}
+        x, error = pardiso_call(_mkl(), self._pt, self._iparm, phase, self._a, self._ia,
+                                self._ja, b)  # fmt: skip
+        if error == -2 and phase > 0:
+            self.release()  # what it holds, at once: the message needs memory too
+            self._analysed = False
+            raise SolverMemoryError(
+                f"PARDISO ran out of memory in phase {phase} (error -2, not enough memory)"
+            )
+        if error != 0:
+            what = {-4: "zero pivot", -3: "reordering problem"}
             raise SolverError(
-                f"PARDISO failed in phase {phase}: error {error.value} "
-                f"({what.get(error.value, 'see the MKL documentation')}); the matrix is not "
+                f"PARDISO failed in phase {phase}: error {error} "
+                f"({what.get(error, 'see the MKL documentation')}); the matrix is not "
                 "positive definite or is singular"
             )
         return x
@@ -235,13 +289,19 @@ class _Pardiso:
     def solve(self, b: np.ndarray) -> np.ndarray:
         return self._call(33, b)
 
-    def __del__(self) -> None:
-        # Release MKL's memory (phase -1); at interpreter exit the process frees it anyway.
-        if self._analysed:
+    def release(self) -> None:
+        """Free what PARDISO allocated for this pattern (phase -1), once; then nothing."""
+        if self._pt.any():  # PARDISO's handle: zero until it allocates
             try:
                 self._call(-1)
-            except Exception:  # noqa: S110 - never raise from a finalizer
+            except Exception:  # noqa: S110 - a failed release leaves nothing to retry
                 pass
+            self._pt[:] = 0
+
+    def __del__(self) -> None:
+        # At interpreter exit the process frees MKL's memory anyway; never raise here.
+        if hasattr(self, "_pt"):
+            self.release()
 
 
 class _Cholmod:
@@ -271,6 +331,9 @@ class _Cholmod:
         except ArithmeticError as exc:  # CHOLMOD: the matrix is not positive definite
             raise SolverError(f"CHOLMOD failed: {exc}; the matrix is not positive definite "
                               "or is singular") from None  # fmt: skip
+        except MemoryError as exc:  # CHOLMOD_OUT_OF_MEMORY, as cvxopt raises it
+            self._f = None
+            raise SolverMemoryError(f"CHOLMOD ran out of memory ({exc})") from None
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         x = self._matrix(np.asarray(b, dtype=float))

@@ -12,9 +12,15 @@ imports the CLI; docs/benchmarks.md, "Memory guard"): they exceed the measured p
 1-40 % (2x for the small fixed cost of a packing).
 
 The memory available is the smallest of the kernel's ``MemAvailable``, the cgroup limit of
-the process (a container, a SLURM job) less its usage, and ``LEMSIM_MEMORY_LIMIT`` (bytes,
+the process (a container, a SLURM job) less its usage, the address-space limit
+(``RLIMIT_AS``: ``ulimit -v``, SGE's ``h_vmem``, some SLURM sites) less the address space the
+process maps already and :data:`ADDRESS_SPACE_RESERVE`, and ``LEMSIM_MEMORY_LIMIT`` (bytes,
 or a number with a ``K``, ``M``, ``G`` or ``T`` suffix, powers of 1024) when set. Where none
 can be read (not Linux, no override) the guard lets everything through.
+
+A step that runs out of memory all the same (another process took it meanwhile, or the
+estimate fell short) ends with a one-line message that says memory, beside the last
+estimate the guard made and what was available then (:func:`last_check`).
 """
 
 from __future__ import annotations
@@ -44,6 +50,15 @@ FIGURE_FIXED = 200 * 2**20
 FIGURE_BYTES_PER_NODE = 450
 #: A loaded input file costs about its variables' bytes once more in intermediates.
 READ_FACTOR = 2.0
+
+#: Address space that a factorizing step maps beyond its resident memory, kept free under
+#: an address-space limit: the allocator's and the solver threads' arenas (measured on a
+#: 1.1e5-dof PARDISO solve: 510 MiB of address space above the imports at the peak, 250 of
+#: them MKL's own, mapped when it loads, for 170 MiB resident; docs/faults.md).
+ADDRESS_SPACE_RESERVE = 192 * 2**20
+#: Address space that loading MKL PARDISO and its first call map (measured: 249 MiB, its
+#: kernels and thread arenas).
+MKL_ADDRESS_SPACE = 320 * 2**20
 
 _UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 ENV_LIMIT = "LEMSIM_MEMORY_LIMIT"
@@ -105,12 +120,53 @@ def _cgroup_available() -> int | None:
     return None
 
 
-def available_memory() -> tuple[int | None, str]:
+def _mapped_bytes() -> int | None:
+    """The address space this process maps now (``VmSize``), bytes."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmSize:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def address_space_left() -> tuple[int, int, int] | None:
+    """``(left, limit, mapped)``: bytes the address-space limit leaves, or None if unlimited."""
+    try:
+        import resource
+    except ImportError:  # not a Unix
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    mapped = _mapped_bytes()
+    if soft == resource.RLIM_INFINITY or mapped is None:
+        return None
+    return max(soft - mapped, 0), soft, mapped
+
+
+def _address_space_available(reserve: int) -> tuple[int, str] | None:
+    left = address_space_left()
+    if left is None:
+        return None
+    free, limit, mapped = left
+    kept = f" and {format_bytes(reserve)} kept for the solver libraries" if reserve else ""
+    return max(free - reserve, 0), (
+        f"the address-space limit RLIMIT_AS of {format_bytes(limit)}, less the "
+        f"{format_bytes(mapped)} mapped{kept}"
+    )
+
+
+def available_memory(solver: bool = False) -> tuple[int | None, str]:
     """Bytes available to this process, and where that figure comes from.
 
+    ``solver``: for a step that factorizes, under an address-space limit
+    :data:`ADDRESS_SPACE_RESERVE` is kept for the solver libraries' own mappings.
     Returns ``(None, reason)`` where nothing can be read.
     """
     found = []
+    address = _address_space_available(ADDRESS_SPACE_RESERVE if solver else 0)
+    if address is not None:
+        found.append(address)
     if os.environ.get(ENV_LIMIT):
         found.append((_parse_size(os.environ[ENV_LIMIT]), ENV_LIMIT))
     meminfo = _meminfo_available()
@@ -124,6 +180,20 @@ def available_memory() -> tuple[int | None, str]:
     return min(found)
 
 
+def is_out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` is a failure for want of memory.
+
+    A ``MemoryError``, or a library's load that could not map its segments (``ImportError``,
+    ``OSError``: netCDF and cvxopt load some of theirs at first use).
+    """
+    text = str(exc).lower()
+    return (
+        isinstance(exc, MemoryError)
+        or "failed to map segment" in text
+        or ("cannot allocate memory" in text)
+    )
+
+
 def format_bytes(n: float) -> str:
     """``n`` bytes in GiB, MiB or KiB."""
     if n >= 2**30:
@@ -133,7 +203,11 @@ def format_bytes(n: float) -> str:
     return f"{n / 2**10:.0f} KiB"
 
 
-def require(estimate: float, what: str, hint: str) -> None:
+#: The guard's last check: (what, estimate, available, source), empty before any.
+_LAST: list = []
+
+
+def require(estimate: float, what: str, hint: str, solver: bool = False) -> None:
     """Raise :class:`ResourceError` if ``estimate`` bytes exceed the memory available.
 
     Parameters
@@ -144,12 +218,41 @@ def require(estimate: float, what: str, hint: str) -> None:
         The step and the size it comes from, e.g. ``"discretize: 4.1e9 lattice nodes"``.
     hint
         What to change, e.g. ``"lower --nodes-per-diameter"``.
+    solver
+        The step factorizes (:func:`available_memory`).
     """
-    available, source = available_memory()
+    available, source = available_memory(solver)
+    _LAST[:] = [what, estimate, available, source]
     if available is not None and estimate > available:
         raise ResourceError(
             f"{what} would need about {format_bytes(estimate)} of memory, more than the "
             f"{format_bytes(available)} available ({source}); {hint}"
+        )
+
+
+def last_check() -> str:
+    """The guard's last estimate and the memory then available, as a clause of a message."""
+    if not _LAST:
+        return "no memory estimate was made for this step"
+    what, estimate, available, source = _LAST
+    there = "an unknown amount" if available is None else format_bytes(available)
+    return (f"the guard estimated {format_bytes(estimate)} for {what}, with {there} "
+            f"available ({source})")  # fmt: skip
+
+
+def require_address_space(nbytes: float, what: str, hint: str) -> None:
+    """Raise :class:`ResourceError` if the address-space limit leaves less than ``nbytes``.
+
+    For libraries that map memory they may not get (MKL, whose loader ends the process
+    when it cannot map its kernels): checked before they load.
+    """
+    left = address_space_left()
+    if left is not None and left[0] < nbytes:
+        free, limit, mapped = left
+        raise ResourceError(
+            f"{what} needs about {format_bytes(nbytes)} of address space, more than the "
+            f"{format_bytes(free)} that the address-space limit RLIMIT_AS of "
+            f"{format_bytes(limit)} leaves ({format_bytes(mapped)} mapped); {hint}"
         )
 
 

@@ -67,7 +67,9 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     assert 0 < len(partial) < len(ONE_LATTICE_FILES)
     assert not [p for p in (second / "results").rglob("*") if p.name.startswith(".")]
 
-    resume = _snakemake(second, "-c1", "--rerun-incomplete", *ONE_LATTICE)
+    # The same command again: every output is written whole or not at all, so nothing is
+    # incomplete and no flag is needed.
+    resume = _snakemake(second, "-c1", *ONE_LATTICE)
     log = resume.communicate(timeout=600)[0]
     assert resume.returncode == 0, log[-3000:]
     a, b = _outputs(request.getfixturevalue("ci_grid")), _outputs(second)

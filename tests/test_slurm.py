@@ -15,9 +15,11 @@ import slurm_cluster
 import xarray as xr
 from snakerun import (
     CI_CONFIG,
+    ENV,
     ONE_LATTICE,
     ONE_LATTICE_FILES,
     ROOT,
+    SNAKEMAKE,
     artifacts_dir,
     result_files,
     snakemake,
@@ -42,14 +44,18 @@ def test_cluster(tmp_path_factory):
         yield partition
 
 
-def profile_run(workdir, *targets):
-    return snakemake(
-        workdir, "--profile", str(PROFILE), "--configfile", str(CI_CONFIG),
+def profile_args(*targets):
+    return (
+        "--profile", str(PROFILE), "--configfile", str(CI_CONFIG),
         # No accounting database on the test cluster: job states from squeue, checked
         # every 2 s instead of after 40 s.
         "--slurm-status-command", "squeue", "--slurm-init-seconds-before-status-checks", "2",
-        *targets, timeout=TIMEOUT_S,
+        *targets,
     )  # fmt: skip
+
+
+def profile_run(workdir, *targets):
+    return snakemake(workdir, *profile_args(*targets), timeout=TIMEOUT_S)
 
 
 @pytest.mark.xdist_group("cluster")
@@ -97,3 +103,41 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, re
     log = (workdir / "logs/solve/n200_s1_nd10_rho_m0.05_tension_kp25.log").read_text()
     assert "bond_j" in log and "node indices" in log, log
     assert not (workdir / run).exists()
+
+
+@pytest.mark.xdist_group("cluster")
+def test_a_job_cancelled_on_the_cluster_resumes_with_the_same_command(tmp_path, request,
+                                                                     test_cluster):  # fmt: skip
+    # scancel of a running job, as a preemption or a user does it: the run ends (or the
+    # profile's retry runs the job again), nothing partial is left, and the same command
+    # then completes the targets byte for byte as a local run.
+    workdir = tmp_path / "cancelled"
+    workdir.mkdir()
+    run = subprocess.Popen([*SNAKEMAKE, "-d", str(workdir), *profile_args(*ONE_LATTICE)],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           env=ENV)  # fmt: skip
+    deadline = time.monotonic() + TIMEOUT_S
+    cancelled = None
+    while cancelled is None:
+        assert time.monotonic() < deadline and run.poll() is None, "no job to cancel"
+        packed = any((workdir / "results/packings").glob("*.nc"))
+        running = subprocess.run(["squeue", "-h", "-t", "RUNNING", "-o", "%i"],
+                                 capture_output=True, text=True).stdout.split()  # fmt: skip
+        if packed and running:
+            cancelled = running[0]
+            subprocess.run(["scancel", cancelled], check=True)
+        time.sleep(0.2)
+    first = run.communicate(timeout=TIMEOUT_S)[0]
+    assert f"SLURM jobid {cancelled}" in first, first[-3000:]  # one of this run's jobs
+    assert not [p for p in (workdir / "results").rglob("*") if p.name.startswith(".")], first
+    again = profile_run(workdir, *ONE_LATTICE)
+    assert again.returncode == 0, (again.stdout + again.stderr)[-4000:]
+    ci_grid = request.getfixturevalue("ci_grid")
+    files = result_files(workdir)
+    assert files == ONE_LATTICE_FILES, files
+    for rel in files:
+        assert (workdir / rel).read_bytes() == (ci_grid / rel).read_bytes(), rel
+    assert not [p for p in (workdir / "results").rglob("*") if p.name.startswith(".")]
+    states = subprocess.run(["squeue", "-h", "-t", "all", "-j", cancelled, "-o", "%T"],
+                            capture_output=True, text=True).stdout.split()  # fmt: skip
+    assert states in ([], ["CANCELLED"]), states  # gone from squeue after MinJobAge
