@@ -82,14 +82,19 @@ def _parse_size(text: str) -> int:
     return int(number * _UNITS[unit])
 
 
-def _meminfo_available() -> int | None:
+def _proc_bytes(path: str, key: str) -> int | None:
+    """The ``key:`` line of a ``/proc`` table in kB (``/proc/meminfo``, ``status``), bytes."""
     try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
+        for line in Path(path).read_text().splitlines():
+            if line.startswith(f"{key}:"):
                 return int(line.split()[1]) * 1024
     except (OSError, ValueError, IndexError):
         return None
     return None
+
+
+def _meminfo_available() -> int | None:
+    return _proc_bytes("/proc/meminfo", "MemAvailable")
 
 
 def _cgroup_available() -> int | None:
@@ -122,13 +127,7 @@ def _cgroup_available() -> int | None:
 
 def _mapped_bytes() -> int | None:
     """The address space this process maps now (``VmSize``), bytes."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmSize:"):
-                return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
+    return _proc_bytes("/proc/self/status", "VmSize")
 
 
 def address_space_left() -> tuple[int, int, int] | None:

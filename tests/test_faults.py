@@ -26,26 +26,24 @@ CRASH = ("Traceback", "invalid pointer", "double free", "Segmentation fault", "A
          "core dumped", "FATAL ERROR", "munmap_chunk")  # fmt: skip
 
 
+def _lattice(base: Path, n: int, seed: int, nd: int) -> Path:
+    assert main(["pack", "-q", "--n-particles", str(n), "--seed", str(seed),
+                 "--out", str(base / "p.nc")]) == 0  # fmt: skip
+    assert main(["discretize", "-q", str(base / "p.nc"), "--nodes-per-diameter", str(nd),
+                 "--rho-m", "0.12", "--out", str(base / "l.nc")]) == 0  # fmt: skip
+    return base / "l.nc"
+
+
 @pytest.fixture(scope="module")
 def lattice_file(tmp_path_factory):
     """A 100-disk lattice at 8 nodes per diameter (about 1.4e4 dofs)."""
-    base = tmp_path_factory.mktemp("fault_lattice")
-    assert main(["pack", "-q", "--n-particles", "100", "--seed", "3",
-                 "--out", str(base / "p.nc")]) == 0  # fmt: skip
-    assert main(["discretize", "-q", str(base / "p.nc"), "--nodes-per-diameter", "8",
-                 "--rho-m", "0.12", "--out", str(base / "l.nc")]) == 0  # fmt: skip
-    return base / "l.nc"
+    return _lattice(tmp_path_factory.mktemp("fault_lattice"), 100, 3, 8)
 
 
 @pytest.fixture(scope="module")
 def lattice_file_1e5(tmp_path_factory):
     """A 500-disk lattice at 10 nodes per diameter (about 1.1e5 dofs)."""
-    base = tmp_path_factory.mktemp("fault_lattice_1e5")
-    assert main(["pack", "-q", "--n-particles", "500", "--seed", "1",
-                 "--out", str(base / "p.nc")]) == 0  # fmt: skip
-    assert main(["discretize", "-q", str(base / "p.nc"), "--nodes-per-diameter", "10",
-                 "--rho-m", "0.12", "--out", str(base / "l.nc")]) == 0  # fmt: skip
-    return base / "l.nc"
+    return _lattice(tmp_path_factory.mktemp("fault_lattice_1e5"), 500, 1, 10)
 
 
 @contextmanager

@@ -369,6 +369,12 @@ def test_full_grid_plans(tmp_path):
     assert ast.literal_eval(listed) == OBSERVABLES  # the workflow's copy of the names
 
 
+def _is_the_files(cell, path, name, transform=float):
+    """A convergence cell equals the value ``name`` its run's own file holds."""
+    with xr.open_dataset(path) as f:
+        assert float(cell) == transform(float(f[name])), (path, name)
+
+
 def test_ci_grid_runs_the_convergence_ladder(ci_grid):
     cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())["convergence"]
     with xr.open_dataset(ci_grid / "results/convergence.nc") as ds:
@@ -428,25 +434,21 @@ def test_ci_grid_runs_the_convergence_ladder(ci_grid):
                         name = (f"g{gap:g}/fracture/n{fr['n_particles']}_s{fr['seeds'][0]}/"
                                 f"nd{nd}_rho_m{fr['rho_m'][0]:g}/{loading}_kp{fr['kp_over_km']:g}"
                                 f"_pm{fr['tension_pm'][0]:g}_l{cd:g}_t{teeth}.nc")  # fmt: skip
-                        with xr.open_dataset(conv / name) as f:
-                            expect = abs(float(f["peak_stress"]))
                         cell = ds["fracture_peak_stress"].sel(
                             contact_gap=gap, nodes_per_diameter=nd, critical_distance=cd,
                             teeth=teeth, rho_m=f"{fr['rho_m'][0]:g}",
                             tension_pm=fr["tension_pm"][0], loading=loading,
                             seed=fr["seeds"][0])  # fmt: skip
-                        assert float(cell) == expect
+                        _is_the_files(cell, conv / name, "peak_stress", abs)  # magnitudes
             dem = cfg["dem"]
             for nd in dem["nodes_per_diameter"]:
                 for loading in dem["loadings"]:
                     name = (f"g{gap:g}/dem/n{dem['n_particles']}_s{dem['seeds'][0]}/"
                             f"nd{nd}_rho_m{dem['rho_m'][0]:g}/{loading}_kp"
                             f"{dem['kp_over_km'][0]:g}_comparison.nc")  # fmt: skip
-                    with xr.open_dataset(conv / name) as c:
-                        expect = float(c["ks_f_n"])
                     cell = ds["dem_ks_f_n"].sel(contact_gap=gap, nodes_per_diameter=nd,
                                                 comparison_loading=loading)  # fmt: skip
-                    assert float(cell) == expect
+                    _is_the_files(cell, conv / name, "ks_f_n")
     for gap in cfg["contact_gap"]:
         for nd in stress["nodes_per_diameter"]:
             name = (f"results/convergence/g{gap:g}/lattices/n{stress['n_particles']}_"
