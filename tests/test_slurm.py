@@ -129,6 +129,7 @@ def test_a_job_cancelled_on_the_cluster_resumes_with_the_same_command(tmp_path, 
         time.sleep(0.2)
     first = run.communicate(timeout=TIMEOUT_S)[0]
     assert f"SLURM jobid {cancelled}" in first, first[-3000:]  # one of this run's jobs
+    assert not any(mark in first for mark in ("invalid pointer", "core dumped"))
     assert not [p for p in (workdir / "results").rglob("*") if p.name.startswith(".")], first
     again = profile_run(workdir, *ONE_LATTICE)
     assert again.returncode == 0, (again.stdout + again.stderr)[-4000:]
