@@ -1,4 +1,4 @@
-"""The size of a results tree as written today against the format before issue 18 (item 4).
+"""A results tree's size as written today against the earlier format (geometry in each run).
 
 For every netCDF file under ``RESULTS`` (a tree the pipeline wrote), side by side in one
 run and by kind of file (the ``lemsim_kind`` attribute):

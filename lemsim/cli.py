@@ -560,7 +560,7 @@ def _sample_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentP
         "pack",
         parents=[common],
         help="jammed disk packing by DEM isotropic compression",
-        description="Make a jammed periodic packing of polydisperse disks (MODEL.md §1).",
+        description="Make a jammed periodic packing of polydisperse disks (docs/model.md §1).",
     )
     _add_dataclass_options(pack, PackingParams)
     pack.add_argument("--out", required=True, help="output packing netCDF file")
@@ -570,7 +570,7 @@ def _sample_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentP
         "discretize",
         parents=[common],
         help="discretize a packing on a triangular lattice",
-        description="Grains, matrix and voids on a triangular lattice (MODEL.md §2).",
+        description="Grains, matrix and voids on a triangular lattice (docs/model.md §2).",
     )
     helps = _param_help(LatticeParams)
     disc.add_argument(
@@ -613,7 +613,7 @@ def _run_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentPars
         parents=[common],
         help="elastic equilibrium of a lattice in uniaxial tension or compression",
         description="Unilateral contacts solved exactly, node stresses and inter-particle "
-        "forces (MODEL.md §3-§6).",
+        "forces (docs/model.md §3-§6).",
     )
     solve.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
     _add_dataclass_options(solve, SolveParams, choices=SolveParams.CHOICES)
@@ -625,7 +625,7 @@ def _run_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentPars
         parents=[common],
         help="event-driven elastic-brittle fracture of a lattice",
         description="Break the bonds one at a time at the load factor where each reaches "
-        "its threshold (MODEL.md §3-§4): response curve, broken-bond log, strength.",
+        "its threshold (docs/model.md §3-§4): response curve, broken-bond log, strength.",
     )
     frac.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
     _add_dataclass_options(frac, SolveParams, choices=SolveParams.CHOICES)
@@ -647,7 +647,7 @@ def _run_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentPars
         parents=[common],
         help="cohesive discrete elements on the lattice's contact network",
         description="Rigid bonded disks on exactly the pairs the lattice connects, loaded "
-        "like the lattice (MODEL.md §7).",
+        "like the lattice (docs/model.md §7).",
     )
     dem.add_argument("packing", help="packing netCDF file the lattice was made from")
     dem.add_argument("--lattice", required=True, help="lattice netCDF file of that packing")

@@ -1,4 +1,4 @@
-"""Cohesive discrete elements on the lattice's packing: the comparison model (MODEL.md §7).
+"""Cohesive discrete elements on the lattice's packing: the comparison model (docs/model.md §7).
 
 The sample's disks are rigid, with two translations and one rotation each, and a bonded
 contact joins exactly the particle pairs that the lattice connects (a ``pp`` bond or a

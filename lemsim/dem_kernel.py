@@ -412,12 +412,12 @@ def fire_relax(
 
 # ---------------------------------------------------------------------------------------
 # Bonded (cohesive) contacts between rigid disks: the discrete-element model compared with
-# the lattice (MODEL.md §7). Displacements ``u`` and rotations ``theta`` are measured from
+# the lattice (docs/model.md §7). Displacements ``u`` and rotations ``theta`` are measured from
 # the unstressed reference; each contact c joins p[c] and q[c] with the unit normal n[c]
 # (from p to q), t[c] = n[c] turned by +90 degrees, and the lever arms rp[c], rq[c] from
 # each centre to the contact point. The relative displacement of the contact points is
 # D = (u_q + theta_q x rq) - (u_p + theta_p x rp), d_n = D.n (opening positive),
-# d_t = D.t. Forces (MODEL.md §6 convention, force of q on p: F = -f_n n + f_t t):
+# d_t = D.t. Forces (docs/model.md §6 convention, force of q on p: F = -f_n n + f_t t):
 # f_n = -k_n d_n (compression positive), bilateral while bonded; a bond whose tension
 # -f_n exceeds ``strength`` breaks for good and the contact is then unilateral;
 # f_t = k_t (d_t - slip), with |f_t| <= mu f_n + cohesion (cohesion only while bonded),

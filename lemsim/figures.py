@@ -139,7 +139,7 @@ def save(fig: plt.Figure, *paths: str | os.PathLike) -> None:
 
 
 # ---------------------------------------------------------------------------------------
-# The paper's figures (MODEL.md §8), from results/study.nc and, for the maps, one run.
+# The paper's figures (docs/model.md §8), from results/study.nc and, for the maps, one run.
 # Pdfs are the means over the seeds, with the seeds' standard deviation as error bars.
 # ---------------------------------------------------------------------------------------
 

@@ -1,4 +1,4 @@
-"""Inter-particle forces from the lattice: the stress carried by each bridge (MODEL.md §6).
+"""Inter-particle forces from the lattice: the stress carried by each bridge (docs/model.md §6).
 
 The force that particle q exerts on particle p is the vector sum of the forces, on p's
 nodes, of every bond from a node of p to a node of q (a ``pp`` contact bond) or to a matrix

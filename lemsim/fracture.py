@@ -1,4 +1,4 @@
-"""Event-driven elastic-brittle fracture of the lattice (MODEL.md §3, §4).
+"""Event-driven elastic-brittle fracture of the lattice (docs/model.md §3, §4).
 
 From an unstressed, undamaged reference the equilibrium is positively homogeneous in the
 imposed strain (the energy is quadratic on each cone of contact states), so with the bonds

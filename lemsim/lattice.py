@@ -4,7 +4,7 @@ Two kinds of sample: a packing's disks (:func:`build_lattice`) and a grain map's
 any shape (:func:`build_grain_lattice`; the surfaces come from :mod:`lemsim.grains`); both
 then place the matrix by the one rule below (:func:`_place`).
 
-MODEL.md section 2. The sample is the rectangle ``[0, W] x [0, H]`` of the periodic box;
+docs/model.md §2. The sample is the rectangle ``[0, W] x [0, H]`` of the periodic box;
 every periodic image of a disk that intersects it is a particle of the sample, with its own
 id, clipped by the rectangle. Node ``(i, j)`` sits at ``x = (i + (j mod 2)/2) a``,
 ``y = j a sqrt(3)/2`` (spacing ``a = 1 / nodes_per_diameter``) and owns a hexagonal cell of
@@ -184,7 +184,7 @@ def solid_bonds(nx: int, ny: int, phase: np.ndarray) -> tuple[np.ndarray, np.nda
 def bond_classes(
     phase: np.ndarray, particle: np.ndarray, bi: np.ndarray, bj: np.ndarray
 ) -> np.ndarray:
-    """The class of each bond from its end nodes: p, m, pm or pp (MODEL.md §2)."""
+    """The class of each bond from its end nodes: p, m, pm or pp (docs/model.md §2)."""
     pi, pj = phase[bi], phase[bj]
     cls = np.full(bi.size, BOND_PM, dtype=np.int8)
     both_p = (pi == PARTICLE) & (pj == PARTICLE)
@@ -490,7 +490,7 @@ def _flags(names: tuple[str, ...]) -> dict:
 
 
 def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
-    """The lattice as the ``lattice`` netCDF layout of the data contract (DESIGN.md)."""
+    """The lattice as the ``lattice`` file of the data contract (:mod:`lemsim.contract`)."""
     node, bond, part = "node", "bond", "particle"
     length = {"units": "d_mean"}
     ds = xr.Dataset(

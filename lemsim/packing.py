@@ -1,6 +1,6 @@
 """Jammed packings of polydisperse disks by discrete-element isotropic compression.
 
-MODEL.md section 1: N disks with diameters uniform in ``[d_min, d_max]`` (mean 1) start
+docs/model.md §1: N disks with diameters uniform in ``[d_min, d_max]`` (mean 1) start
 from a random dilute state in a periodic square box; the box shrinks under a target
 pressure while FIRE relaxes the particles (an enthalpy minimisation, the isotropic
 compression of a damped DEM), until the packing is in static equilibrium at that pressure.
@@ -309,7 +309,7 @@ _QUALITY = (
 
 
 def to_dataset(packing: Packing) -> xr.Dataset:
-    """The packing as the ``packing`` netCDF layout of the data contract (DESIGN.md)."""
+    """The packing as the ``packing`` file of the data contract (:mod:`lemsim.contract`)."""
     ds = xr.Dataset(
         {
             "x": ("particle", packing.x[:, 0], {"units": "d_mean", "long_name": "centre x"}),

@@ -308,7 +308,7 @@ class SegmentParams:
 
 @dataclass(frozen=True)
 class SolveParams:
-    """Parameters of one elastic solve of a lattice (MODEL.md §2–§4).
+    """Parameters of one elastic solve of a lattice (docs/model.md §2–§4).
 
     Stiffnesses are 2D bond spring constants in units of the matrix bond stiffness.
 
@@ -342,7 +342,7 @@ class SolveParams:
         reactions (the round-off floor is about 1e-11 to 1e-10).
     regularization
         Proximal stiffness per free dof, relative to the smallest bond stiffness, added to
-        every Newton matrix (MODEL.md §4: at most 1e-9): it pins floppy modes and, centred
+        every Newton matrix (docs/model.md §4: at most 1e-9): it pins floppy modes and, centred
         on the current iterate, biases no converged solution (the tests change it by 10x).
     max_active_set_iterations
         Cap on the contact active-set iterations; exceeding it raises.
@@ -428,7 +428,7 @@ class SolveParams:
 
 @dataclass(frozen=True)
 class DemParams:
-    """Parameters of the cohesive discrete-element model (MODEL.md §7).
+    """Parameters of the cohesive discrete-element model (docs/model.md §7).
 
     Forces in units of k_n times a mean diameter.
 
@@ -530,7 +530,7 @@ _CLASSES = ("p", "m", "pm", "pp")
 
 @dataclass(frozen=True)
 class FractureParams:
-    """Thresholds and stopping rules of an event-driven fracture run (MODEL.md §3, §4).
+    """Thresholds and stopping rules of an event-driven fracture run (docs/model.md §3, §4).
 
     Thresholds are bond forces in units of ``k_m`` times the lattice spacing ``a``, so that
     they describe the same material at every resolution: a matrix bond with

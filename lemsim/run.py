@@ -2,9 +2,9 @@
 
 :func:`run` chains :func:`lemsim.solver.solve`, :func:`lemsim.stress.node_stress` and
 :func:`lemsim.forces.contact_forces`; :func:`to_dataset` lays the result out as the ``run``
-file of the data contract (DESIGN.md): the lattice's attributes, node phases and particles
-(:data:`RUN_LATTICE_VARS`), the fields of the solution, one ``contact`` per particle pair
-joined by contact bonds or a bridge, and the macroscopic and solver figures.
+file of the data contract (:mod:`lemsim.contract`): the lattice's attributes, node phases
+and particles (:data:`RUN_LATTICE_VARS`), the fields of the solution, one ``contact`` per
+particle pair joined by contact bonds or a bridge, and the macroscopic and solver figures.
 
 A run file does not repeat the lattice's geometry: node positions follow from ``nx``,
 ``ny`` and ``spacing`` (:func:`lemsim.lattice.node_positions`), and the bonds, in the

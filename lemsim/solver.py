@@ -1,6 +1,6 @@
 """Elastic equilibrium of the central-force lattice with unilateral contact bonds.
 
-MODEL.md §2–§4. Node displacements ``u`` (two per node, ordered ``u_x0, u_y0, u_x1, ...``)
+docs/model.md §2–§4. Node displacements ``u`` (two per node, ordered ``u_x0, u_y0, u_x1, ...``)
 give each bond the elongation ``delta = (u_j - u_i) . e_ij`` and the axial force
 ``N = k delta`` (tension positive), geometrically linear. Contact bonds (class ``pp``) are
 unilateral by default: they carry compression only. The equilibrium minimises the convex

@@ -1,4 +1,4 @@
-"""Node stresses (Moreau), grain stresses and the macroscopic stress of a lattice (MODEL.md §5).
+"""Node stresses (Moreau), grain stresses and a lattice's macroscopic stress (docs/model.md §5).
 
 ``sigma^i_ab = (1/V) sum_j r^ij_a f^ij_b`` with ``r^ij = (x_j - x_i)/2`` and
 ``f^ij = N_ij e_ij`` the force of bond ij on node i, ``V = sqrt(3)/2 a^2`` the hexagonal

@@ -1,5 +1,5 @@
 """Cohesive discrete elements: contact law, dynamics against the static solve, sum rules,
-and the lattice-versus-DEM force comparison (MODEL.md §7, §8 item 6)."""
+and the lattice-versus-DEM force comparison (docs/model.md §7, §8 item 6)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Discretization on the triangular lattice (MODEL.md §2), checked by brute force."""
+"""Discretization on the triangular lattice (docs/model.md §2), checked by brute force."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Physics of the jammed packings (MODEL.md §1), checked independently of the DEM kernel."""
+"""Physics of the jammed packings (docs/model.md §1), checked independently of the DEM kernel."""
 
 import numpy as np
 import pytest

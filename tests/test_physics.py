@@ -1,4 +1,4 @@
-"""The paper's trends (MODEL.md §8) and the Voigt-Reuss bounds, on a small seeded sample.
+"""The paper's trends (docs/model.md §8) and the Voigt-Reuss bounds, on a small seeded sample.
 
 Widths are the standard deviation of sigma_yy over the non-void nodes, normalized by its
 mean (the normalization by F_top / W differs by a constant factor per lattice).

@@ -30,7 +30,7 @@ def results(ci_grid):
 
 
 def test_a_lattice_beyond_the_machine_is_refused_without_allocating_it(tmp_path, results):
-    # The case: 3000 nodes per diameter, about 5e9 nodes and 2 TiB, on the
+    # A case beyond any machine: 3000 nodes per diameter, about 5e9 nodes and 2 TiB, on the
     # machine's own available memory (no override).
     out = tmp_path / "huge.nc"
     proc = subprocess.run(

@@ -8,7 +8,7 @@ type: object
 additionalProperties: false
 properties:
   packing:
-    description: Jammed disk packings by discrete-element isotropic compression (MODEL.md §1).
+    description: Jammed disk packings by discrete-element isotropic compression (docs/model.md §1).
     type: object
     additionalProperties: false
     default: {}
@@ -62,7 +62,7 @@ properties:
             $ref: "#/$defs/sample_set"
             default: {n_particles: 500, seeds: [1, 2]}
   lattice:
-    description: Discretization of each packing on a triangular lattice (MODEL.md §2).
+    description: Discretization of each packing on a triangular lattice (docs/model.md §2).
     type: object
     additionalProperties: false
     default: {}
@@ -92,7 +92,7 @@ properties:
         exclusiveMaximum: 1
         default: 0.0
   solve:
-    description: Elastic equilibrium of every lattice under uniaxial loading (MODEL.md §3-§6).
+    description: Elastic equilibrium of every lattice under uniaxial loading (docs/model.md §3-§6).
     type: object
     additionalProperties: false
     default: {}
@@ -128,7 +128,7 @@ properties:
         exclusiveMinimum: 0
         default: 1.0e-9
       regularization:
-        description: Proximal stiffness per dof over the smallest bond stiffness (MODEL.md §4, at most 1e-9); pins floppy modes.
+        description: Proximal stiffness per dof over the smallest bond stiffness (docs/model.md §4, at most 1e-9); pins floppy modes.
         type: number
         exclusiveMinimum: 0
         maximum: 1.0e-9
@@ -153,7 +153,7 @@ properties:
         default: {kp_over_km: [25]}
   dem:
     description: >
-      Cohesive discrete elements on the DEM-comparison lattices (MODEL.md §7), one run per
+      Cohesive discrete elements on the DEM-comparison lattices (docs/model.md §7), one run per
       loading, compared with the lattice runs of solve.dem.kp_over_km.
     type: object
     additionalProperties: false
@@ -205,7 +205,7 @@ properties:
         default: 1
   fracture:
     description: >
-      Event-driven elastic-brittle fracture of the fracture lattices (MODEL.md §3-§4); strain,
+      Event-driven elastic-brittle fracture of the fracture lattices (docs/model.md §3-§4); strain,
       contact law, platens, solver and tolerances come from the solve section.
     type: object
     additionalProperties: false
