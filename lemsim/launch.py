@@ -20,13 +20,10 @@ def main() -> int:
 
         if not resources.is_out_of_memory(exc):
             raise
-
         left = resources.address_space_left()
-        limit = (
-            ""
-            if left is None
-            else (f" under the address-space limit RLIMIT_AS of {resources.format_bytes(left[1])}")
-        )
+        limit = ""
+        if left is not None:
+            limit = f" under the address-space limit RLIMIT_AS of {resources.format_bytes(left[1])}"
         print(f"lemsim: error: out of memory while loading its libraries{limit} "
               f"({type(exc).__name__}: {str(exc) or 'an allocation failed'}); raise the limit "
               "(ulimit -v, the job's h_vmem or mem)", file=sys.stderr)  # fmt: skip

@@ -52,6 +52,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from lemsim import resources
+
 log = logging.getLogger(__name__)
 
 BACKENDS = ("pardiso", "cholmod", "superlu", "amg")
@@ -70,8 +72,6 @@ class SolverMemoryError(MemoryError):
 @functools.cache
 def _mkl():
     """The MKL PARDISO entry point found by pypardiso, or None."""
-    from lemsim import resources
-
     # MKL's loader ends the process when it cannot map its libraries: ask first.
     resources.require_address_space(
         resources.MKL_ADDRESS_SPACE, "loading MKL PARDISO",
@@ -94,11 +94,11 @@ def _mkl():
     pt, iparm = np.zeros(64, dtype=np.int64), np.zeros(64, dtype=np.int32)
     one = (np.array([2.0]), np.array([1, 2], dtype=np.int32), np.array([1], dtype=np.int32))
     for phase in (13, -1):
-        pardiso_call(fn, pt, iparm, phase, *one, np.ones(1))
+        _pardiso_call(fn, pt, iparm, phase, *one, np.ones(1))
     return fn
 
 
-def pardiso_call(
+def _pardiso_call(
     fn: Callable,
     pt: np.ndarray,
     iparm: np.ndarray,
@@ -177,8 +177,6 @@ def _cvxopt_cholmod():
 
 def _unless_memory(what: str, exc: BaseException) -> None:
     """Raise :class:`SolverMemoryError` if loading ``what`` failed for want of memory."""
-    from lemsim import resources
-
     if resources.is_out_of_memory(exc):
         raise SolverMemoryError(f"loading {what} ran out of memory ({exc})") from None
 
@@ -261,7 +259,7 @@ class _Pardiso:
     def _call(self, phase: int, b: np.ndarray | None = None) -> np.ndarray:
         if b is None:  # phases without a right-hand side: PARDISO reads neither array
             b = np.zeros(1)
-        x, error = pardiso_call(_mkl(), self._pt, self._iparm, phase, self._a, self._ia,
+        x, error = _pardiso_call(_mkl(), self._pt, self._iparm, phase, self._a, self._ia,
                                 self._ja, b)  # fmt: skip
         if error == -2 and phase > 0:
             self.release()  # what it holds, at once: the message needs memory too

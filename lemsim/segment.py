@@ -169,14 +169,15 @@ def border_lengths(label: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return keys // n, keys % n, counts
 
 
-def remove_small(label: np.ndarray, min_area: int) -> tuple[np.ndarray, int, int]:
+def remove_small(label: np.ndarray, min_area: int) -> tuple[np.ndarray, int, int, np.ndarray]:
     """Merge or drop the grains under ``min_area`` pixels; relabel 1..N (module docstring).
 
-    Returns the new labels, the number merged and the number dropped.
+    Returns the new labels, the number merged, the number dropped, and each new grain's
+    label in ``label`` (index ``g - 1``; a grain that others merged into keeps its own).
     """
     from skimage.segmentation import relabel_sequential
 
-    label, _, _ = relabel_sequential(label)
+    label, _, first_source = relabel_sequential(label)
     area = np.bincount(label.ravel())
     small = np.flatnonzero(area < min_area)
     small = small[small > 0]
@@ -199,8 +200,9 @@ def remove_small(label: np.ndarray, min_area: int) -> tuple[np.ndarray, int, int
         target[own[first]] = other[first]
         n_merged = int(first.sum())
     merged = target[label]
-    out, _, _ = relabel_sequential(merged)
-    return out.astype(np.int32), n_merged, int(small.size) - n_merged
+    out, _, second_source = relabel_sequential(merged)
+    source = first_source(second_source(np.arange(1, int(out.max()) + 1)))
+    return out.astype(np.int32), n_merged, int(small.size) - n_merged, source.astype(np.int64)
 
 
 def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Segmentation:
@@ -234,29 +236,11 @@ def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Se
         else:
             mask, threshold = photo_mask(values, params, name)
         label = split_mask(mask, params.min_distance)
-    out, n_merged, n_dropped = remove_small(label, params.min_grain_area)
+    out, n_merged, n_dropped, source = remove_small(label, params.min_grain_area)
     if out.max() == 0:
         raise ValueError(f"{name}: no grain of at least min_grain_area={params.min_grain_area} "
                          "pixels; lower min_grain_area or check the threshold")  # fmt: skip
     _require_grains_and_pores(out > 0, name, "after the small-grain pass")
-    source = source_labels(out, label) if params.input == "labels" else None
     return Segmentation(label=out, threshold=threshold, n_merged=n_merged, n_dropped=n_dropped,
-                        gray=values, source_label=source)  # fmt: skip
-
-
-def source_labels(new: np.ndarray, old: np.ndarray) -> np.ndarray:
-    """For each grain ``1..N`` of ``new``, the label of ``old`` covering most of its pixels.
-
-    After :func:`remove_small` a grain is one of the old grains, grown by the small ones
-    merged into it, so that label is the old grain's own.
-    """
-    n, m = int(new.max()), int(old.max()) + 1
-    inside = new.ravel() > 0
-    keys, counts = np.unique(new.ravel()[inside].astype(np.int64) * m + old.ravel()[inside],
-                             return_counts=True)  # fmt: skip
-    grain, label = keys // m, keys % m
-    order = np.lexsort((-counts, grain))  # per grain, the largest share first
-    first = np.r_[True, grain[order][1:] != grain[order][:-1]]
-    out = np.zeros(n, dtype=np.int64)
-    out[grain[order][first] - 1] = label[order][first]
-    return out
+                        gray=values,
+                        source_label=source if params.input == "labels" else None)  # fmt: skip

@@ -28,7 +28,7 @@ def _image_route(packing, params, oversample=8):
     pixel = packing.box / n_px
     parts = llat.sample_particles(packing.x, packing.radius, packing.box, packing.box,
                                   packing.box)  # fmt: skip
-    label, _, _ = segment.remove_small(
+    label, *_ = segment.remove_small(
         grains.render_disks(parts.x, parts.radius, packing.box, packing.box, pixel), 1
     )
     ds = grains.to_dataset(label, pixel, "d_mean")
@@ -159,7 +159,7 @@ def test_small_grains_merge_into_a_neighbour_or_are_dropped():
     label[5:25, 5:25] = 7
     label[25:28, 10:13] = 9  # 9 pixels touching grain 7
     label[32:35, 32:35] = 4  # 9 pixels, isolated
-    out, merged, dropped = segment.remove_small(label, 20)
+    out, merged, dropped, _ = segment.remove_small(label, 20)
     assert (merged, dropped) == (1, 1)
     assert out.max() == 1 and (out == 1).sum() == 409
     # Through the labels route: the grain keeps the label it had (7), not the merged one's.
