@@ -13,7 +13,6 @@ byte-identical) and ``lemsim_kind`` (``packing``, ``lattice``, ...), which reade
 from __future__ import annotations
 
 import errno
-import gc
 import hashlib
 import os
 import tempfile
@@ -162,7 +161,6 @@ def atomic_path(path: str | os.PathLike, need: int | None = None) -> Iterator[Pa
     mask = os.umask(0)
     os.umask(mask)
     os.chmod(tmp, 0o666 & ~mask)
-    failure = None
     try:
         yield tmp
         os.replace(tmp, path)
@@ -171,15 +169,11 @@ def atomic_path(path: str | os.PathLike, need: int | None = None) -> Iterator[Pa
                  else storage_fault(path.parent))  # fmt: skip
         if fault is None:
             raise
-        failure = _write_fault(path, fault, need, free)
+        # HDF5 keeps a file it failed to close open until the process exits: the removed
+        # temporary's space is freed then, right after the message.
+        raise _write_fault(path, fault, need, free) from None
     finally:
         tmp.unlink(missing_ok=True)
-    if failure is not None:
-        # Raised outside the handler, with the library's error and its traceback gone, and
-        # collected: the failed writer's file handle (netCDF's, HDF5's) is closed, and the
-        # space of the removed temporary file freed, before anyone reads the message.
-        gc.collect()
-        raise failure
 
 
 def with_provenance(ds: xr.Dataset, kind: str, title: str, history: str) -> xr.Dataset:
