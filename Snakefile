@@ -15,6 +15,24 @@ validate(config, "workflow/schemas/config.schema.yaml")
 report: "workflow/report/workflow.rst"
 
 
+# Every wildcard's spelling, once for all rules: sample size and seed, nodes per diameter,
+# rho_m ("max" or a number), loading, stiffness ratio, interface threshold, contact gap,
+# critical distance, teeth, the paper's figure and a convergence observable.
+wildcard_constraints:
+    n=r"\d+",
+    seed=r"\d+",
+    nd=r"\d+",
+    rho=r"max|[0-9.e+-]+",
+    loading=r"tension|compression",
+    kp=r"[0-9.e+-]+",
+    pm=r"[0-9.e+-]+",
+    gap=r"[0-9.e+-]+",
+    cd=r"[0-9.e+-]+",
+    teeth=r"[0-9]+",
+    fig=r"fig[1-6]",
+    observable=r"[a-z_]+",
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/packing.smk"
 include: "workflow/rules/lattice.smk"
@@ -51,24 +69,24 @@ rule gravel:
 
 rule packings:
     input:
-        packing_files(),
+        grid_files(PACKING, *STUDIES),
 
 
 rule lattices:
     input:
-        lattice_files(),
-        lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
+        grid_files(LATTICE, *STUDIES),
+        grid_files(PHASES, *STUDIES),
 
 
 rule runs:
     input:
-        run_files(),
+        grid_files(RUN, "stress", "dem"),
 
 
 rule dem_comparison:
     input:
-        dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
-        dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
+        grid_files(COMPARISON, "dem"),
+        grid_files(FORCES, "dem"),
 
 
 rule study:

@@ -57,10 +57,11 @@ def main() -> None:
         v, w = np.zeros((n, 2)), np.zeros(n)
         free = np.ones(n, dtype=bool)
         t0 = time.perf_counter()
-        dk.bonded_relax(u, theta, v, w, free, free, free, mass, inertia, net.radius, net.p,
-                        net.q, net.normal, net.rp, net.rq, 1.0, 1.0, 0.4, np.inf, np.inf,
-                        np.ones(m, dtype=bool), np.zeros(m), np.zeros(m, dtype=bool),
-                        np.zeros(m), np.zeros(m), dt, False, 1e-6, args.steps, 0,
+        dk.bonded_relax(u, theta, v, w, free, free, free, mass, inertia, net.radius,
+                        (net.p, net.q, net.normal, net.rp, net.rq),
+                        (1.0, 1.0, 0.4, np.inf, np.inf),
+                        (np.ones(m, dtype=bool), np.zeros(m), np.zeros(m, dtype=bool),
+                         np.zeros(m), np.zeros(m)), dt, False, 1e-6, args.steps, 0,
                         np.zeros(1))  # fmt: skip
         if r:
             rates.append(n * args.steps / (time.perf_counter() - t0))

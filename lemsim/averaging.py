@@ -9,7 +9,7 @@ a material length in mean diameters) reaches its threshold. The average runs ove
 of the same class (p, m, pm, pp) and the same one of the lattice's three orientations, so
 that it is the phase's own directional stress, smoothed over ``l``:
 
-    n̄_b = Σ_c w(|x_b − x_c|) v_c / Σ_c w(|x_b − x_c|),   c of b's class and orientation,
+    n̄_b = Σ_c w(‖x_b − x_c‖) v_c / Σ_c w(‖x_b − x_c‖),   c of b's class and orientation,
 
 with the bell-shaped weight ``w(r) = (1 − r²/l²)²`` for ``r < l`` (Bažant & Jirásek
 2002), ``x`` the bond midpoints. Which bonds count, and with what, is

@@ -16,6 +16,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -275,7 +276,7 @@ def _cmd_solve(args: argparse.Namespace) -> None:
 
 
 def _cmd_fracture(args: argparse.Namespace) -> None:
-    from lemsim import fracture
+    from lemsim import fracture, fracture_file
 
     params = _dataclass_from_args(SolveParams, args)
     fparams = _dataclass_from_args(FractureParams, args)
@@ -283,7 +284,7 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     ds, lattice, name = _read_lattice(args.lattice, fparams.refactor_period)
     result = fracture.fracture(lattice, params, fparams, name=name)
-    frac_ds = fracture.to_dataset(ds, result, params, fparams)
+    frac_ds = fracture_file.to_dataset(ds, result, params, fparams)
     frac_ds.attrs.update(lio.input_attrs(args.lattice))
     lio.write_output(
         frac_ds,
@@ -302,7 +303,7 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
 
 
 def _cmd_fracture_summary(args: argparse.Namespace) -> None:
-    from lemsim import fracture
+    from lemsim import fracture_file
 
     out = lio.check_output_path(args.out)
     summaries = []
@@ -311,9 +312,9 @@ def _cmd_fracture_summary(args: argparse.Namespace) -> None:
         for key in ("packing_seed", "rho_m_requested"):
             if key not in ds.attrs:
                 raise lio.InputFileError(f"{path}: fracture file lacks the attribute {key!r}")
-        summaries.append(fracture.summarize(ds, int(ds.attrs["packing_seed"]),
+        summaries.append(fracture_file.summarize(ds, int(ds.attrs["packing_seed"]),
                                             str(ds.attrs["rho_m_requested"])))  # fmt: skip
-    study = fracture.aggregate(summaries)
+    study = fracture_file.aggregate(summaries)
     files, digest = lio.combined_sha256(args.runs)
     study.attrs.update(n_runs=len(summaries), input_files=files, input_sha256=digest)
     lio.write_output(study, out, kind="fracture_study",
@@ -532,8 +533,176 @@ def _cmd_info(args: argparse.Namespace) -> None:
     print(lio.describe(args.file))
 
 
+@dataclass(frozen=True)
+class _Command:
+    """One subcommand: its name, handler and help, and its arguments in the order shown.
+
+    ``before`` are the arguments before the parameter options (inputs), ``params`` the
+    frozen parameter dataclasses whose fields become options (:func:`_add_dataclass_options`,
+    with the class's ``CHOICES`` and the parsers ``types``); ``out`` is the help of the
+    required ``--out``.
+    """
+
+    name: str
+    func: Callable[[argparse.Namespace], None]
+    help: str
+    description: str | None = None
+    before: tuple[tuple[tuple[str, ...], dict], ...] = ()
+    params: tuple[type, ...] = ()
+    types: dict[str, Callable[[str], object]] = dataclasses.field(default_factory=dict)
+    out: str | None = None
+
+
+def _arg(*flags: str, **kwargs: object) -> tuple[tuple[str, ...], dict]:
+    return flags, kwargs
+
+
+_LATTICE_HELP = _param_help(LatticeParams)
+_FIGURES = ("phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
+            "response", "strength", "convergence", "segmentation", "grains", "pdfs")  # fmt: skip
+
+#: Every subcommand, in the order ``lemsim --help`` lists them.
+COMMANDS: tuple[_Command, ...] = (
+    _Command(
+        "pack", _cmd_pack, "jammed disk packing by DEM isotropic compression",
+        "Make a jammed periodic packing of polydisperse disks (docs/model.md §1).",
+        params=(PackingParams,), out="output packing netCDF file",
+    ),
+    _Command(
+        "discretize", _cmd_discretize, "discretize a packing on a triangular lattice",
+        "Grains, matrix and voids on a triangular lattice (docs/model.md §2).",
+        before=(
+            _arg("packing", help="packing netCDF file (lemsim pack) or grain map (lemsim "
+                 "segment)"),
+            _arg("--rho-m", type=_rho_m, default=LatticeParams.rho_m,
+                 help=_LATTICE_HELP["rho_m"]),
+            _arg("--nodes-per-diameter", type=int, default=LatticeParams.nodes_per_diameter,
+                 help=_LATTICE_HELP["nodes_per_diameter"]),
+            _arg("--width", type=float, default=None, help=_LATTICE_HELP["width"]),
+            _arg("--height", type=float, default=None, help=_LATTICE_HELP["height"]),
+            _arg("--contact-gap", type=float, default=LatticeParams.contact_gap,
+                 help=_LATTICE_HELP["contact_gap"]),
+        ),
+        out="output lattice netCDF file",
+    ),
+    _Command(
+        "segment", _cmd_segment,
+        "grain map from an image: a photograph, a grain/pore mask or a label image",
+        "Integer grain labels of an image (lemsim.segment): a photograph thresholded and "
+        "split by a distance-transform watershed, a mask split the same way, or the user's "
+        "labels; small grains merged or dropped; grain statistics.",
+        before=(_arg("image", help="image file (PNG, TIFF, ...) or skimage:gravel, "
+                     "skimage:coins (scikit-image's example photographs)"),),
+        params=(SegmentParams,), types={"threshold": _threshold},
+        out="output grain map netCDF file",
+    ),
+    _Command(
+        "solve", _cmd_solve,
+        "elastic equilibrium of a lattice in uniaxial tension or compression",
+        "Unilateral contacts solved exactly, node stresses and inter-particle forces "
+        "(docs/model.md §3-§6).",
+        before=(_arg("lattice", help="lattice netCDF file (lemsim discretize)"),),
+        params=(SolveParams,), out="output run netCDF file",
+    ),
+    _Command(
+        "fracture", _cmd_fracture, "event-driven elastic-brittle fracture of a lattice",
+        "Break the bonds one at a time at the load factor where each reaches its threshold "
+        "(docs/model.md §3-§4): response curve, broken-bond log, strength.",
+        before=(_arg("lattice", help="lattice netCDF file (lemsim discretize)"),),
+        params=(SolveParams, FractureParams), out="output fracture netCDF file",
+    ),
+    _Command(
+        "fracture-summary", _cmd_fracture_summary,
+        "combine fracture runs into fracture_study.nc (strength over the grid)",
+        before=(_arg("runs", nargs="+", help="fracture files (lemsim fracture)"),),
+        out="output fracture study netCDF file",
+    ),
+    _Command(
+        "dem", _cmd_dem, "cohesive discrete elements on the lattice's contact network",
+        "Rigid bonded disks on exactly the pairs the lattice connects, loaded like the "
+        "lattice (docs/model.md §7).",
+        before=(
+            _arg("packing", help="packing netCDF file the lattice was made from"),
+            _arg("--lattice", required=True, help="lattice netCDF file of that packing"),
+        ),
+        params=(DemParams,), out="output dem netCDF file",
+    ),
+    _Command(
+        "compare", _cmd_compare, "lattice against DEM contact forces: pdfs and KS distances",
+        before=(
+            _arg("run", help="run netCDF file (lemsim solve)"),
+            _arg("dem", help="dem netCDF file (lemsim dem) of the same sample and loading"),
+        ),
+        out="output comparison netCDF file",
+    ),
+    _Command(
+        "summarize", _cmd_summarize, "pdfs, moments and moduli of one run, for the study",
+        before=(
+            _arg("run", help="run netCDF file (lemsim solve)"),
+            _arg("--sigma-yy-bins", nargs=3, type=float, default=[-2.0, 8.0, 100],
+                 metavar=("LO", "HI", "N"),
+                 help="bins of sigma_yy / sigma_bar (default: -2 8 100)"),
+        ),
+        out="output summary netCDF file",
+    ),
+    _Command(
+        "aggregate", _cmd_aggregate, "combine run summaries and comparisons into study.nc",
+        before=(
+            _arg("summaries", nargs="+", help="summary files (lemsim summarize)"),
+            _arg("--comparison", nargs="*", default=[],
+                 help="force comparison files (lemsim compare)"),
+        ),
+        out="output study netCDF file",
+    ),
+    _Command(
+        "convergence", _cmd_convergence,
+        "collect runs at several resolutions into convergence.nc",
+        "Observables against the nodes per diameter, with the last relative change and an "
+        "extrapolated limit per series (lemsim.convergence).",
+        before=(
+            _arg("--summaries", nargs="*", default=[],
+                 help="run summary files (lemsim summarize)"),
+            _arg("--fracture", nargs="*", default=[], help="fracture run files (lemsim fracture)"),
+            _arg("--comparison", nargs="*", default=[],
+                 help="force comparison files (lemsim compare)"),
+        ),
+        out="output convergence netCDF file",
+    ),
+    _Command(
+        "figure", _cmd_figure, "draw a figure",
+        before=(
+            _arg("kind", choices=_FIGURES,
+                 help="phases: quick look at a lattice; forces: lattice against DEM; "
+                 "fig1-fig6: the paper's figures from study.nc; cracks: crack map of a "
+                 "fracture run; response: response curves of fracture runs; strength: "
+                 "strength against rho_m and the interface threshold from "
+                 "fracture_study.nc; convergence: one observable of convergence.nc against "
+                 "the nodes per diameter; segmentation: a grain map's image with its grains "
+                 "and a lattice's matrix; grains: grain-stress map of a run; pdfs: node and "
+                 "grain stress pdfs of a study in both loadings"),
+            _arg("file", nargs="+",
+                 help="input netCDF file (a lattice for phases, a comparison for forces, "
+                 "study.nc for fig1-fig6 and pdfs, a fracture run for cracks, fracture runs "
+                 "for response, fracture_study.nc for strength, convergence.nc for "
+                 "convergence, a grain map for segmentation, a run for grains)"),
+            _arg("--lattice", help="lattice file drawn by segmentation (its matrix)"),
+            _arg("--run", help="run file drawn by the maps (fig1, fig2, fig3)"),
+            _arg("--observable",
+                 help="the convergence.nc variable drawn by convergence (for example "
+                 "effective_modulus, sigma_yy_tail, fracture_peak_stress, dem_ks_f_n)"),
+            _arg("--out", required=True, nargs="+",
+                 help="output images (.png, .pdf: one per format)"),
+        ),
+    ),
+    _Command(
+        "info", _cmd_info, "provenance and parameters of a lemsim file",
+        before=(_arg("file", help="any netCDF file written by lemsim"),),
+    ),
+)  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``lemsim`` command."""
+    """The argument parser of the ``lemsim`` command, one subparser per :data:`COMMANDS`."""
     parser = argparse.ArgumentParser(
         prog="lemsim",
         description="Lattice element method for cemented granular solids.",
@@ -545,211 +714,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     common.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    _sample_commands(sub, common)
-    _run_commands(sub, common)
-    _study_commands(sub, common)
-    _figure_command(sub, common)
-    _info_command(sub, common)
+    for command in COMMANDS:
+        cmd = sub.add_parser(command.name, parents=[common], help=command.help,
+                             description=command.description)  # fmt: skip
+        for flags, kwargs in command.before:
+            cmd.add_argument(*flags, **kwargs)
+        for cls in command.params:
+            _add_dataclass_options(cmd, cls, getattr(cls, "CHOICES", None), command.types)
+        if command.out is not None:
+            cmd.add_argument("--out", required=True, help=command.out)
+        cmd.set_defaults(func=command.func)
     return parser
-
-
-def _sample_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
-    """pack, discretize, segment: the samples and their lattices."""
-    pack = sub.add_parser(
-        "pack",
-        parents=[common],
-        help="jammed disk packing by DEM isotropic compression",
-        description="Make a jammed periodic packing of polydisperse disks (docs/model.md §1).",
-    )
-    _add_dataclass_options(pack, PackingParams)
-    pack.add_argument("--out", required=True, help="output packing netCDF file")
-    pack.set_defaults(func=_cmd_pack)
-
-    disc = sub.add_parser(
-        "discretize",
-        parents=[common],
-        help="discretize a packing on a triangular lattice",
-        description="Grains, matrix and voids on a triangular lattice (docs/model.md §2).",
-    )
-    helps = _param_help(LatticeParams)
-    disc.add_argument(
-        "packing", help="packing netCDF file (lemsim pack) or grain map (lemsim segment)"
-    )
-    disc.add_argument("--rho-m", type=_rho_m, default=LatticeParams.rho_m, help=helps["rho_m"])
-    disc.add_argument(
-        "--nodes-per-diameter",
-        type=int,
-        default=LatticeParams.nodes_per_diameter,
-        help=helps["nodes_per_diameter"],
-    )
-    disc.add_argument("--width", type=float, default=None, help=helps["width"])
-    disc.add_argument("--height", type=float, default=None, help=helps["height"])
-    disc.add_argument("--contact-gap", type=float, default=LatticeParams.contact_gap,
-                      help=helps["contact_gap"])  # fmt: skip
-    disc.add_argument("--out", required=True, help="output lattice netCDF file")
-    disc.set_defaults(func=_cmd_discretize)
-
-    seg = sub.add_parser(
-        "segment",
-        parents=[common],
-        help="grain map from an image: a photograph, a grain/pore mask or a label image",
-        description="Integer grain labels of an image (lemsim.segment): a photograph "
-        "thresholded and split by a distance-transform watershed, a mask split the same "
-        "way, or the user's labels; small grains merged or dropped; grain statistics.",
-    )
-    seg.add_argument("image", help="image file (PNG, TIFF, ...) or skimage:gravel, "
-                     "skimage:coins (scikit-image's example photographs)")  # fmt: skip
-    _add_dataclass_options(seg, SegmentParams, choices=SegmentParams.CHOICES,
-                           types={"threshold": _threshold})  # fmt: skip
-    seg.add_argument("--out", required=True, help="output grain map netCDF file")
-    seg.set_defaults(func=_cmd_segment)
-
-
-def _run_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
-    """solve, fracture, fracture-summary, dem, compare: the runs on a lattice."""
-    solve = sub.add_parser(
-        "solve",
-        parents=[common],
-        help="elastic equilibrium of a lattice in uniaxial tension or compression",
-        description="Unilateral contacts solved exactly, node stresses and inter-particle "
-        "forces (docs/model.md §3-§6).",
-    )
-    solve.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
-    _add_dataclass_options(solve, SolveParams, choices=SolveParams.CHOICES)
-    solve.add_argument("--out", required=True, help="output run netCDF file")
-    solve.set_defaults(func=_cmd_solve)
-
-    frac = sub.add_parser(
-        "fracture",
-        parents=[common],
-        help="event-driven elastic-brittle fracture of a lattice",
-        description="Break the bonds one at a time at the load factor where each reaches "
-        "its threshold (docs/model.md §3-§4): response curve, broken-bond log, strength.",
-    )
-    frac.add_argument("lattice", help="lattice netCDF file (lemsim discretize)")
-    _add_dataclass_options(frac, SolveParams, choices=SolveParams.CHOICES)
-    _add_dataclass_options(frac, FractureParams, choices=FractureParams.CHOICES)
-    frac.add_argument("--out", required=True, help="output fracture netCDF file")
-    frac.set_defaults(func=_cmd_fracture)
-
-    fsum = sub.add_parser(
-        "fracture-summary",
-        parents=[common],
-        help="combine fracture runs into fracture_study.nc (strength over the grid)",
-    )
-    fsum.add_argument("runs", nargs="+", help="fracture files (lemsim fracture)")
-    fsum.add_argument("--out", required=True, help="output fracture study netCDF file")
-    fsum.set_defaults(func=_cmd_fracture_summary)
-
-    dem = sub.add_parser(
-        "dem",
-        parents=[common],
-        help="cohesive discrete elements on the lattice's contact network",
-        description="Rigid bonded disks on exactly the pairs the lattice connects, loaded "
-        "like the lattice (docs/model.md §7).",
-    )
-    dem.add_argument("packing", help="packing netCDF file the lattice was made from")
-    dem.add_argument("--lattice", required=True, help="lattice netCDF file of that packing")
-    _add_dataclass_options(dem, DemParams, choices=DemParams.CHOICES)
-    dem.add_argument("--out", required=True, help="output dem netCDF file")
-    dem.set_defaults(func=_cmd_dem)
-
-    cmp_ = sub.add_parser(
-        "compare",
-        parents=[common],
-        help="lattice against DEM contact forces: pdfs and KS distances",
-    )
-    cmp_.add_argument("run", help="run netCDF file (lemsim solve)")
-    cmp_.add_argument("dem", help="dem netCDF file (lemsim dem) of the same sample and loading")
-    cmp_.add_argument("--out", required=True, help="output comparison netCDF file")
-    cmp_.set_defaults(func=_cmd_compare)
-
-
-def _study_commands(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
-    """summarize, aggregate, convergence: runs collected into studies."""
-    summ = sub.add_parser("summarize", parents=[common],
-                          help="pdfs, moments and moduli of one run, for the study")  # fmt: skip
-    summ.add_argument("run", help="run netCDF file (lemsim solve)")
-    summ.add_argument(
-        "--sigma-yy-bins",
-        nargs=3,
-        type=float,
-        default=[-2.0, 8.0, 100],
-        metavar=("LO", "HI", "N"),
-        help="bins of sigma_yy / sigma_bar (default: -2 8 100)",
-    )
-    summ.add_argument("--out", required=True, help="output summary netCDF file")
-    summ.set_defaults(func=_cmd_summarize)
-
-    agg = sub.add_parser(
-        "aggregate", parents=[common], help="combine run summaries and comparisons into study.nc"
-    )
-    agg.add_argument("summaries", nargs="+", help="summary files (lemsim summarize)")
-    agg.add_argument("--comparison", nargs="*", default=[],
-                     help="force comparison files (lemsim compare)")  # fmt: skip
-    agg.add_argument("--out", required=True, help="output study netCDF file")
-    agg.set_defaults(func=_cmd_aggregate)
-
-    conv = sub.add_parser(
-        "convergence", parents=[common],
-        help="collect runs at several resolutions into convergence.nc",
-        description="Observables against the nodes per diameter, with the last relative "
-        "change and an extrapolated limit per series (lemsim.convergence).",
-    )  # fmt: skip
-    conv.add_argument("--summaries", nargs="*", default=[],
-                      help="run summary files (lemsim summarize)")  # fmt: skip
-    conv.add_argument("--fracture", nargs="*", default=[],
-                      help="fracture run files (lemsim fracture)")  # fmt: skip
-    conv.add_argument("--comparison", nargs="*", default=[],
-                      help="force comparison files (lemsim compare)")  # fmt: skip
-    conv.add_argument("--out", required=True, help="output convergence netCDF file")
-    conv.set_defaults(func=_cmd_convergence)
-
-
-def _figure_command(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
-    """figure: every figure, from the files that hold its data."""
-    fig = sub.add_parser("figure", parents=[common], help="draw a figure")
-    fig.add_argument(
-        "kind",
-        choices=["phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
-                 "response", "strength", "convergence", "segmentation", "grains", "pdfs"],
-        help="phases: quick look at a lattice; forces: lattice against DEM; fig1-fig6: the "
-        "paper's figures from study.nc; cracks: crack map of a fracture run; response: "
-        "response curves of fracture runs; strength: strength against rho_m and the "
-        "interface threshold from fracture_study.nc; convergence: one observable of "
-        "convergence.nc against the nodes per diameter; segmentation: a grain map's image "
-        "with its grains and a lattice's matrix; grains: grain-stress map of a run; pdfs: "
-        "node and grain stress pdfs of a study in both loadings",
-    )  # fmt: skip
-    fig.add_argument(
-        "file",
-        nargs="+",
-        help="input netCDF file (a lattice for phases, a comparison for forces, study.nc for "
-        "fig1-fig6 and pdfs, a fracture run for cracks, fracture runs for response, "
-        "fracture_study.nc for strength, convergence.nc for convergence, a grain map for "
-        "segmentation, a run for grains)",
-    )
-    fig.add_argument("--lattice", help="lattice file drawn by segmentation (its matrix)")
-    fig.add_argument("--run", help="run file drawn by the maps (fig1, fig2, fig3)")
-    fig.add_argument(
-        "--observable",
-        help="the convergence.nc variable drawn by convergence (for example "
-        "effective_modulus, sigma_yy_tail, fracture_peak_stress, dem_ks_f_n)",
-    )
-    fig.add_argument(
-        "--out", required=True, nargs="+", help="output images (.png, .pdf: one per format)"
-    )
-    fig.set_defaults(func=_cmd_figure)
-
-
-def _info_command(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
-    """info: provenance and parameters of any lemsim file."""
-    info = sub.add_parser(
-        "info", parents=[common], help="provenance and parameters of a lemsim file"
-    )
-    info.add_argument("file", help="any netCDF file written by lemsim")
-    info.set_defaults(func=_cmd_info)
 
 
 def _terminate(signum: int, frame: object) -> None:

@@ -94,6 +94,14 @@ class Var:
         With ``index_of``: -1 is allowed too (the contract's "none").
     optional
         May be absent (older files or optional outputs); checked when present.
+    units, long_name
+        The CF attributes the writers give the variable (units of lemsim's scales:
+        ``d_mean`` the mean diameter, ``k_m`` the matrix bond stiffness).
+    store
+        The numpy dtype the writers store (``None``: the computed one).
+    flags
+        With ``codes``: their meanings, space separated (``flag_meanings``; the writers
+        store the codes as ``flag_values``, int8).
     """
 
     dims: tuple[str, ...]
@@ -106,6 +114,40 @@ class Var:
     index_of: str | None = None
     none: bool = False
     optional: bool = False
+    units: str = "1"
+    long_name: str = ""
+    store: str | None = None
+    flags: str | None = None
+
+    def attrs(self) -> dict:
+        """The variable's attributes as the writers store them."""
+        out: dict = {"units": self.units}
+        if self.flags is not None:
+            out["flag_values"] = np.array(self.codes, dtype=np.int8)
+            out["flag_meanings"] = self.flags
+        out["long_name"] = self.long_name
+        return out
+
+    def variable(self, values: object) -> tuple[tuple[str, ...], np.ndarray, dict]:
+        """``values`` as an xarray variable of this declaration: dims, data, attributes."""
+        data = np.asarray(values)
+        if self.store is not None:
+            data = data.astype(self.store)
+        return self.dims, data, self.attrs()
+
+
+def layout(declared: dict[str, Var], values: dict[str, object]) -> dict:
+    """The variables ``values`` (name to array) as declared, in the order given.
+
+    The writers build their files with it, so a variable's dims, stored dtype, units and
+    long name come from its one declaration here, which :func:`validate` also checks.
+    """
+    return {name: declared[name].variable(v) for name, v in values.items()}
+
+
+#: Units of the stresses and forces in the files: lemsim's scales, k_m and the mean diameter.
+STRESS_UNITS = "k_m d_mean-1"
+FORCE_UNITS = "k_m d_mean"
 
 
 def _f(*dims: str, **kw) -> Var:
@@ -132,61 +174,108 @@ LATTICE_VARS: dict[str, Var] = {
 }
 LATTICE_ATTRS = ("spacing", "rho_m", "width", "height", "nx", "ny")
 
-RUN_VARS: dict[str, Var] = {
-    "u_x": _f("node"),
-    "u_y": _f("node"),
-    "sigma_xx": _f("node"),
-    "sigma_yy": _f("node"),
-    "sigma_xy": _f("node"),
-    "node_class": _i("node", codes=NODE_CLASSES),
-    "node_loaded": _i("node", codes=FLAG, optional=True),
-    "bond_force": _f("bond"),
-    "bond_active": _i("bond", codes=FLAG),
-    "contact_p": _i("contact", index_of="particle"),
-    "contact_q": _i("contact", index_of="particle"),
-    "f_n": _f("contact"),
-    "f_t": _f("contact"),
-    "branch_x": _f("contact", optional=True),
-    "branch_y": _f("contact", optional=True),
-    "force_mismatch": _f("contact", lo=0.0, optional=True),
-    "normal_x": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True),
-    "normal_y": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True),
-    "grain_area": _f("particle", lo=0.0, optional=True),
-    **{f"grain_sigma_{c}": _f("particle", optional=True) for c in ("xx", "yy", "xy", "1", "2")},
-    "grain_load_share": _f("particle", optional=True),
-    "matrix_area": _f(lo=0.0, optional=True),
-    **{f"matrix_sigma_{c}": _f(optional=True) for c in ("xx", "yy", "xy")},
-    "matrix_load_share": _f(optional=True),
-    "macro_stress_yy": _f(),
-    "macro_strain_yy": _f(),
-    "effective_modulus": _f(),
-    "solver_residual": _f(lo=0.0),
-    "active_set_iterations": _i(lo=0),
+_STRESS = {"units": STRESS_UNITS}
+_FORCE = {"units": FORCE_UNITS}
+_LENGTH = {"units": "d_mean"}
+_GRAIN_SIGMA = {
+    **{c: f"grain-averaged stress {c}, tension positive" for c in ("xx", "yy", "xy")},
+    "1": "larger principal grain stress",
+    "2": "smaller principal grain stress",
 }
 
+RUN_VARS: dict[str, Var] = {
+    "u_x": _f("node", **_LENGTH, long_name="node displacement x"),
+    "u_y": _f("node", **_LENGTH, long_name="node displacement y"),
+    "sigma_xx": _f("node", **_STRESS, long_name="Moreau node stress xx, tension positive"),
+    "sigma_yy": _f("node", **_STRESS, long_name="Moreau node stress yy, tension positive"),
+    "sigma_xy": _f("node", **_STRESS, long_name="Moreau node stress xy"),
+    "node_class": _i("node", codes=NODE_CLASSES, flags=" ".join(NODE_CLASS_NAMES),
+                     long_name="node class for the stress distributions"),
+    "node_loaded": _i("node", codes=FLAG, optional=True, store="int8",
+                      flags="unloaded loaded",
+                      long_name="node connected to both platens through active bonds"),
+    "bond_force": _f("bond", **_FORCE, long_name="axial bond force N, tension positive"),
+    "bond_active": _i("bond", codes=FLAG, store="int8", flags="inactive active",
+                      long_name="bond carries load (not an open contact, in the loaded part)"),
+    "contact_p": _i("contact", index_of="particle", store="int32",
+                    long_name="first particle of the pair (p < q)"),
+    "contact_q": _i("contact", index_of="particle", store="int32",
+                    long_name="second particle of the pair"),
+    "f_n": _f("contact", **_FORCE, long_name="normal force of q on p, compression positive"),
+    "f_t": _f("contact", **_FORCE, long_name="tangential force of q on p along the normal "
+              "turned by +90 degrees"),
+    "branch_x": _f("contact", optional=True, **_LENGTH, long_name="branch vector c_q - c_p, x"),
+    "branch_y": _f("contact", optional=True, **_LENGTH, long_name="branch vector c_q - c_p, y"),
+    "normal_x": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True,
+                   long_name="unit normal from p to q, x (line of centres of disks; contact "
+                   "geometry of grains of any shape)"),
+    "normal_y": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True,
+                   long_name="unit normal from p to q, y"),
+    "grain_area": _f("particle", lo=0.0, optional=True, units="d_mean2",
+                     long_name="grain area n_p V (0: no node in the sample)"),
+    **{f"grain_sigma_{c}": _f("particle", optional=True, **_STRESS, long_name=name)
+       for c, name in _GRAIN_SIGMA.items()},
+    "grain_load_share": _f("particle", optional=True, long_name="A_p sigma^p_yy over the "
+                           "sample's sum_i V sigma^i_yy"),
+    "matrix_area": _f(lo=0.0, optional=True, units="d_mean2", long_name="matrix area"),
+    **{f"matrix_sigma_{c}": _f(optional=True, **_STRESS,
+                               long_name=f"matrix-averaged stress {c}")
+       for c in ("xx", "yy", "xy")},
+    "matrix_load_share": _f(optional=True, long_name="A_m sigma^m_yy over the sample's "
+                            "sum_i V sigma^i_yy"),
+    "force_mismatch": _f("contact", lo=0.0, optional=True, **_FORCE,
+                         long_name="action-reaction difference |F(q on p) + F(p on q)| of "
+                         "the two readings"),
+    "macro_stress_yy": _f(**_STRESS, long_name="macroscopic stress F_top / W"),
+    "macro_strain_yy": _f(long_name="imposed strain, tension positive"),
+    "effective_modulus": _f(**_STRESS, long_name="F_top / (W strain)"),
+    "solver_residual": _f(lo=0.0, long_name="out-of-balance force over the norm of the "
+                          "platen reactions"),
+    "active_set_iterations": _i(lo=0, store="int32",
+                                long_name="semismooth Newton (active-set) iterations"),
+}  # fmt: skip
+
 FRACTURE_VARS: dict[str, Var] = {
-    "event_load_factor": _f("event", lo=0.0, optional=True),
-    "event_strain": _f("event"),
-    "event_stress": _f("event"),
-    "event_stress_after": _f("event", optional=True),
-    "event_bond": _i("event", index_of="bond"),
-    "event_class": _i("event", codes=BOND_CLASSES),
-    "event_tooth": _i("event", lo=1, optional=True),
-    "event_mode": _i("event", codes=FLAG, optional=True),
-    "event_force": _f("event", optional=True),
-    "event_x": _f("event", optional=True),
-    "event_y": _f("event", optional=True),
-    "event_contacts_changed": _i("event", lo=0, optional=True),
-    "event_residual": _f("event", lo=0.0, optional=True),
-    "bond_broken": _i("bond", codes=FLAG),
-    "bond_break_event": _i("bond", index_of="event", none=True, optional=True),
-    "bond_tooth": _i("bond", lo=0, optional=True),
-    "broken_fraction": _f("bond_class", lo=0.0, hi=1.0),
-    "broken_count": _i("bond_class", lo=0, optional=True),
-    "peak_stress": _f(),
-    "peak_strain": _f(),
-    "effective_modulus": _f(),
-}
+    "event_load_factor": _f("event", lo=0.0, optional=True, long_name="load factor lambda: "
+                            "multiple of the unit strain at the break"),
+    "event_strain": _f("event", long_name="macroscopic strain at the break, tension positive"),
+    "event_stress": _f("event", **_STRESS, long_name="macroscopic stress F_top / W at the "
+                       "break, tension positive"),
+    "event_stress_after": _f("event", optional=True, **_STRESS, long_name="macroscopic "
+                             "stress at the same strain once the bond broke"),
+    "event_bond": _i("event", index_of="bond", store="int32",
+                     long_name="index of the bond that broke or stepped down a tooth"),
+    "event_tooth": _i("event", lo=1, optional=True, store="int16", long_name="teeth the "
+                      "bond has stepped down after the event (teeth: broken)"),
+    "event_class": _i("event", codes=BOND_CLASSES, store="int8", flags=" ".join(BOND_NAMES),
+                      long_name="class of the broken bond"),
+    "event_mode": _i("event", codes=FLAG, optional=True, store="int8",
+                     flags="tension compression",
+                     long_name="threshold reached: tension or compression"),
+    "event_force": _f("event", optional=True, **_FORCE, long_name="axial force of the bond "
+                      "at the break, tension positive"),
+    "event_x": _f("event", optional=True, units="d_mean", long_name="bond midpoint x"),
+    "event_y": _f("event", optional=True, units="d_mean", long_name="bond midpoint y"),
+    "event_contacts_changed": _i("event", lo=0, optional=True, store="int32",
+                                 long_name="contacts opened or closed by the break"),
+    "event_residual": _f("event", lo=0.0, optional=True, long_name="out-of-balance force "
+                         "over the norm of the platen reactions after the break"),
+    "bond_broken": _i("bond", codes=FLAG, store="int8", flags="intact broken",
+                      long_name="bond broken by the end"),
+    "bond_break_event": _i("bond", index_of="event", none=True, optional=True, store="int32",
+                           long_name="event that broke the bond, -1 if intact"),
+    "bond_tooth": _i("bond", lo=0, optional=True, store="int16", long_name="teeth the bond "
+                     "has stepped down by the end (teeth: broken)"),
+    "broken_fraction": _f("bond_class", lo=0.0, hi=1.0, long_name="fraction of the bonds of "
+                          "each class broken by the end"),
+    "broken_count": _i("bond_class", lo=0, optional=True, store="int32",
+                       long_name="broken bonds of each class"),
+    "peak_stress": _f(**_STRESS, long_name="strength: stress at the peak of the response, "
+                      "signed"),
+    "peak_strain": _f(long_name="strain at the peak of the response, signed"),
+    "effective_modulus": _f(**_STRESS, long_name="initial modulus F_top / (W strain) of the "
+                            "intact sample"),
+}  # fmt: skip
 
 PACKING_VARS: dict[str, Var] = {
     "x": _f("particle"),

@@ -32,10 +32,9 @@ import dataclasses
 import numpy as np
 import xarray as xr
 
-from lemsim import fracture as lfracture
-from lemsim.lattice import BOND_PM
+from lemsim import fracture_file as lfracture
+from lemsim.lattice import BOND_PM, geometry_of
 from lemsim.params import FractureParams
-from lemsim.run import geometry
 
 #: The stress observables: name -> (summary variable, node class, moment) or the scalar.
 STRESS = {
@@ -108,7 +107,7 @@ def debonded_grains(run: xr.Dataset) -> float:
     (``particle_source``: the periodic images of one disk are one grain), counted where
     they have lattice nodes.
     """
-    _, bi, bj, cls = geometry(run)
+    _, bi, bj, cls = geometry_of(run)
     part = run["node_particle"].values
     source = run["particle_source"].values
     broken = (run["bond_broken"].values == 1) & (cls == BOND_PM)

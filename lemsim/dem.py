@@ -148,7 +148,7 @@ class DemResult:
     strain
         Signed imposed strain.
     ratio
-        Final unbalanced-force ratio (max residual over mean |f_n|).
+        Final unbalanced-force ratio (max residual over mean ``|f_n|``).
     steps
         Dynamics steps (0 for the static solve).
     history
@@ -307,7 +307,10 @@ def relax(
     # Stable step: the stiffest disk-spring pair, with a margin for several contacts.
     k_max = max(params.k_n, params.k_t_value)
     dt_max = 0.2 * math.sqrt(min(mass.min(), (inertia / net.radius**2).min()) / k_max)
-    strength = params.strength_value
+    contacts = (net.p, net.q, net.normal, net.rp, net.rq)
+    law = (params.k_n, params.k_t_value, params.friction, params.cohesion_value,
+           params.strength_value)  # fmt: skip
+    state = (bonded, slip, sliding, f_n, f_t)
     steps_total = 0
     histories = []
     ratio = math.inf
@@ -323,10 +326,9 @@ def relax(
         history = np.zeros(params.max_steps // REPORT_EVERY + 1)
         t0 = time.perf_counter()
         status, steps, ratio, _ = dk.bonded_relax(
-            u, theta, v, w, free_x, free_y, free_r, mass, inertia, net.radius, net.p, net.q,
-            net.normal, net.rp, net.rq, params.k_n, params.k_t_value, params.friction,
-            params.cohesion_value, strength, bonded, slip, sliding, f_n, f_t, dt_max, True,
-            params.force_tolerance, params.max_steps, REPORT_EVERY, history,
+            u, theta, v, w, free_x, free_y, free_r, mass, inertia, net.radius, contacts, law,
+            state, dt_max, True, params.force_tolerance, params.max_steps, REPORT_EVERY,
+            history,
         )  # fmt: skip
         steps_total += steps
         histories.append(history[: steps // REPORT_EVERY + 1])
@@ -342,9 +344,7 @@ def relax(
             )
     force = np.zeros((n, 2))
     torque = np.zeros(n)
-    dk.bonded_forces(u, theta, net.p, net.q, net.normal, net.rp, net.rq, params.k_n,
-                     params.k_t_value, params.friction, params.cohesion_value, strength,
-                     bonded, slip, sliding, f_n, f_t, force, torque)  # fmt: skip
+    dk.bonded_forces(u, theta, contacts, law, state, force, torque)
     # The platens hold the layers: their reaction is minus the contacts' net force.
     return DemResult(
         u=u,

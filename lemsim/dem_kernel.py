@@ -251,6 +251,27 @@ def _max_residual(force: np.ndarray, torque: np.ndarray, radius: np.ndarray) -> 
 
 
 @njit(cache=True)
+def fire_adapt(
+    power: float, npos: int, dt: float, alpha: float, dt_max: float
+) -> tuple[int, float, float, bool]:
+    """FIRE 2.0's adaptation of the time step and the mixing to the power ``F . v``.
+
+    After ``FIRE_N_DELAY`` steps of positive power in a row the step grows by
+    ``FIRE_F_INC`` (up to ``dt_max``) and the mixing ``alpha`` shrinks by ``FIRE_F_ALPHA``;
+    at a step of non-positive power the step shrinks by ``FIRE_F_DEC``, ``alpha`` restarts
+    at ``FIRE_ALPHA0`` and the caller takes half a step back and stops every dof
+    (``restart``). Returns ``npos, dt, alpha, restart``.
+    """
+    if power > 0.0:
+        npos += 1
+        if npos > FIRE_N_DELAY:
+            dt = min(dt * FIRE_F_INC, dt_max)
+            alpha *= FIRE_F_ALPHA
+        return npos, dt, alpha, False
+    return 0, dt * FIRE_F_DEC, FIRE_ALPHA0, True
+
+
+@njit(cache=True)
 def fire_relax(
     x: np.ndarray,
     v: np.ndarray,
@@ -331,15 +352,8 @@ def fire_relax(
         power = fe * ve
         for i in range(n):
             power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1] + torque[i] * w[i]
-        if power > 0.0:
-            npos += 1
-            if npos > FIRE_N_DELAY:
-                dt = min(dt * FIRE_F_INC, dt_max)
-                alpha *= FIRE_F_ALPHA
-        else:
-            npos = 0
-            dt *= FIRE_F_DEC
-            alpha = FIRE_ALPHA0
+        npos, dt, alpha, restart = fire_adapt(power, npos, dt, alpha, dt_max)
+        if restart:
             for i in range(n):
                 x[i, 0] -= 0.5 * dt * v[i, 0]
                 x[i, 1] -= 0.5 * dt * v[i, 1]
@@ -429,29 +443,22 @@ def fire_relax(
 def bonded_forces(
     u: np.ndarray,
     theta: np.ndarray,
-    p: np.ndarray,
-    q: np.ndarray,
-    n: np.ndarray,
-    rp: np.ndarray,
-    rq: np.ndarray,
-    k_n: float,
-    k_t: float,
-    mu: float,
-    cohesion: float,
-    strength: float,
-    bonded: np.ndarray,
-    slip: np.ndarray,
-    sliding: np.ndarray,
-    f_n: np.ndarray,
-    f_t: np.ndarray,
+    net: tuple,
+    law: tuple,
+    state: tuple,
     force: np.ndarray,
     torque: np.ndarray,
 ) -> float:
     """Contact forces, and the net force and torque on every disk (in ``force``, ``torque``).
 
-    Updates ``bonded``, ``slip`` and ``sliding`` (the contact laws' state) and fills
-    ``f_n``, ``f_t``. Returns the elastic energy of the contacts.
+    ``net`` is the contact network ``(p, q, n, rp, rq)``, ``law`` the contact law
+    ``(k_n, k_t, mu, cohesion, strength)`` and ``state`` the contacts' state
+    ``(bonded, slip, sliding, f_n, f_t)`` (see above): updates ``bonded``, ``slip`` and
+    ``sliding`` and fills ``f_n``, ``f_t``. Returns the elastic energy of the contacts.
     """
+    p, q, n, rp, rq = net
+    k_n, k_t, mu, cohesion, strength = law
+    bonded, slip, sliding, f_n, f_t = state
     force[:] = 0.0
     torque[:] = 0.0
     energy = 0.0
@@ -506,21 +513,9 @@ def bonded_relax(
     mass: np.ndarray,
     inertia: np.ndarray,
     radius: np.ndarray,
-    p: np.ndarray,
-    q: np.ndarray,
-    n: np.ndarray,
-    rp: np.ndarray,
-    rq: np.ndarray,
-    k_n: float,
-    k_t: float,
-    mu: float,
-    cohesion: float,
-    strength: float,
-    bonded: np.ndarray,
-    slip: np.ndarray,
-    sliding: np.ndarray,
-    f_n: np.ndarray,
-    f_t: np.ndarray,
+    net: tuple,
+    law: tuple,
+    state: tuple,
     dt_max: float,
     damped: bool,
     force_tol: float,
@@ -545,10 +540,11 @@ def bonded_relax(
         ratio; the final kinetic plus elastic energy.
     """
     nd = u.shape[0]
+    p = net[0]
+    f_n = state[3]
     force = np.zeros((nd, 2))
     torque = np.zeros(nd)
-    elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion, strength,
-                            bonded, slip, sliding, f_n, f_t, force, torque)  # fmt: skip
+    elastic = bonded_forces(u, theta, net, law, state, force, torque)
     dt = dt_max if not damped else 0.1 * dt_max
     alpha = FIRE_ALPHA0
     npos = 0
@@ -581,15 +577,8 @@ def bonded_relax(
             power = 0.0
             for i in range(nd):
                 power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1] + torque[i] * w[i]
-            if power > 0.0:
-                npos += 1
-                if npos > FIRE_N_DELAY:
-                    dt = min(dt * FIRE_F_INC, dt_max)
-                    alpha *= FIRE_F_ALPHA
-            else:
-                npos = 0
-                dt *= FIRE_F_DEC
-                alpha = FIRE_ALPHA0
+            npos, dt, alpha, restart = fire_adapt(power, npos, dt, alpha, dt_max)
+            if restart:
                 for i in range(nd):
                     u[i, 0] -= 0.5 * dt * v[i, 0]
                     u[i, 1] -= 0.5 * dt * v[i, 1]
@@ -634,8 +623,7 @@ def bonded_relax(
             u[i, 0] += dt * v[i, 0]
             u[i, 1] += dt * v[i, 1]
             theta[i] += dt * w[i]
-        elastic = bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion, strength,
-                                bonded, slip, sliding, f_n, f_t, force, torque)  # fmt: skip
+        elastic = bonded_forces(u, theta, net, law, state, force, torque)
         if not damped:
             for i in range(nd):
                 if free_x[i]:

@@ -22,8 +22,11 @@ from matplotlib.patches import Circle  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from lemsim import io as lio  # noqa: E402
-from lemsim.lattice import BOND_NAMES, node_positions  # noqa: E402
-from lemsim.run import geometry  # noqa: E402
+from lemsim.lattice import (  # noqa: E402
+    BOND_NAMES,
+    geometry_of,  # noqa: E402
+    node_positions,
+)
 
 #: Colours of void, particle and matrix cells.
 PHASE_COLOURS = ("#ffffff", "#b0a18a", "#3b7dd8")
@@ -96,7 +99,7 @@ def phases_figure(ds: xr.Dataset) -> plt.Figure:
 def force_comparison_figure(ds: xr.Dataset) -> plt.Figure:
     """Lattice against DEM contact forces in the style of the paper's Fig. 6.
 
-    Three log-linear panels: (a) pdf of f_n / <f_n>, (b) f_t / <f_n>, (c) |f_t| / f_n, each
+    Three log-linear panels: (a) pdf of f_n / <f_n>, (b) f_t / <f_n>, (c) ``|f_t| / f_n``, each
     with both methods and the Kolmogorov-Smirnov distance between them.
     """
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), constrained_layout=True)
@@ -262,7 +265,7 @@ def fig1(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
 
 
 def fig2(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
-    """Fig. 2: inter-particle force network from the bridges, widths proportional to |f_n|."""
+    """Fig. 2: inter-particle force network from the bridges, widths proportional to ``|f_n|``."""
     px, py = run["particle_x"].values, run["particle_y"].values
     p, q = run["contact_p"].values, run["contact_q"].values
     fn = run["f_n"].values
@@ -342,7 +345,7 @@ def fig5(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
 
 
 def fig6(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
-    """Fig. 6: lattice against DEM pair forces, (a) f_n, (b) f_t, (c) |f_t|/f_n."""
+    """Fig. 6: lattice against DEM pair forces, (a) f_n, (b) f_t, (c) ``|f_t| / f_n``."""
     loadings = list(study["comparison_loading"].values)
     loading = "compression" if "compression" in loadings else loadings[0]
     ds = study.sel(comparison_loading=loading)
@@ -365,7 +368,7 @@ CLASS_COLOURS = ("#8e44ad", "#c0392b", "#e67e22", "#111111")
 def crack_figure(ds: xr.Dataset) -> plt.Figure:
     """Final crack map of a fracture run: broken bonds coloured by class over the phases."""
     phase = ds["node_phase"].values.astype(int)
-    pos, bond_i, bond_j, bond_class = geometry(ds)
+    pos, bond_i, bond_j, bond_class = geometry_of(ds)
     x, y = pos[:, 0], pos[:, 1]
     image, extent = cell_image(x, y, phase, float(ds.attrs["spacing"]))
     w, h = float(ds.attrs["width"]), float(ds.attrs["height"])
@@ -401,7 +404,7 @@ def crack_figure(ds: xr.Dataset) -> plt.Figure:
 
 
 def response_figure(runs: list[xr.Dataset]) -> plt.Figure:
-    """Response curves |stress| against |strain| of fracture runs, one panel per loading.
+    """Response curves ``|stress|`` against ``|strain|`` of fracture runs, one panel per loading.
 
     Each curve joins the events' (strain, stress) points: the stress at which each bond
     breaks. Colour: rho_m; line style: interface threshold.
@@ -431,7 +434,7 @@ def response_figure(runs: list[xr.Dataset]) -> plt.Figure:
 
 
 def strength_figure(study: xr.Dataset) -> plt.Figure:
-    """Strength (|peak stress|) against rho_m and against the interface threshold.
+    """Strength (``|peak stress|``) against rho_m and against the interface threshold.
 
     Seed means with the seeds' standard deviation as error bars; one curve per loading and
     per value of the other parameter.

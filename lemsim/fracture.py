@@ -15,7 +15,7 @@ strain ``params.strain``. Each event therefore:
    With the saw-tooth law (``teeth > 1``) a bond that reaches its tensile threshold steps
    down one tooth instead: its secant stiffness and its threshold fall along a straight
    softening line from ``(F_t / k, F_t)`` to zero force, placed so that the teeth
-   dissipate ``F_t crack_opening / 2`` (:func:`teeth_of`, :func:`equivalent_end`); its
+   dissipate ``F_t crack_opening / 2`` (:mod:`lemsim.sawtooth`); its
    last tooth breaks it. One event per tooth, each a stiffness change of the same kind as
    a break, so everything below holds for both laws.
 
@@ -29,23 +29,23 @@ path of load-carrying bonds joins the platens any more (``disconnected``), or af
 ``max_events`` (``max_events``). The events do not depend on the rule, only where the log
 ends.
 
-Speed: every matrix of the run is ``A0 + G S G^T``, the matrix ``A0`` of the last
-factorization plus a rank-r change (one column of ``G`` per bond whose stiffness changed
-since: broken bonds, contacts opened or closed). Woodbury's identity applies its inverse
-with the held factorization: ``K^-1 v = y - W (I + S H)^-1 S G^T y`` with ``y = A0^-1 v``,
-``W = A0^-1 G`` and ``H = G^T W``, so a new modification costs one triangular-solve pair
-(its column of ``W``) and the Newton step that restores equilibrium after it costs none:
-the new out-of-balance force lies in the span of ``G``, and ``K^-1 G = W (I + S H)^-1``.
-After ``refactor_period`` modifications the matrix is refactorized (numeric phase only: the
-pattern never changes). The regularization ``eps`` of :mod:`lemsim.solver` is proximal here
-too: each Newton step is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the
-breaks stay put and the converged forces carry no bias; the out-of-balance force is checked
-after every event against ``params.tolerance`` and one more step is taken where it is above.
+Speed: every matrix of the run is the matrix of the last factorization plus a rank-r
+change, one column per bond whose stiffness changed since (broken bonds, teeth, contacts
+opened or closed), applied by :class:`lemsim.lowrank.LowRankSolver` with the held
+factorization: a new modification costs one triangular-solve pair and the Newton step that
+restores equilibrium after it none. After ``refactor_period`` modifications the matrix is
+refactorized (numeric phase only: the pattern never changes). The intact solve and the
+event loop share one :class:`lemsim.linear.Factorization` (one backend, one symbolic
+analysis). The regularization ``eps`` of :mod:`lemsim.solver` is proximal here too: each
+Newton step is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the breaks stay
+put and the converged forces carry no bias; the out-of-balance force is checked after every
+event against ``params.tolerance`` and one more step is taken where it is above.
 
 Phases: :func:`_set_up` (intact solve, factorization, the fixed :class:`_Setup`),
 :func:`_next_break` (the criterion), :func:`_break` and :func:`_settle` (the equilibrium
-after a change), :func:`_result`; :func:`fracture` runs the loop and its stopping rules.
-:func:`teeth_of` is the saw-tooth law on plain arrays.
+after a change: :func:`lemsim.newton.iterate` on :class:`_Settling`), :func:`_result`;
+:func:`fracture` runs the loop and its stopping rules (:func:`_stop`). The saw-tooth law is
+:mod:`lemsim.sawtooth`, the file :mod:`lemsim.fracture_file`.
 """
 
 from __future__ import annotations
@@ -55,29 +55,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
-import xarray as xr
-from scipy.optimize import brentq
 
 from lemsim.averaging import averaged, averaging_weights
-from lemsim.contract import plain
-from lemsim.lattice import BOND_NAMES, BOND_PP, Lattice
-from lemsim.linear import EXACT_ORDER, Factorization, SolverError
+from lemsim.lattice import BOND_PP, Lattice
+from lemsim.linear import Factorization
+from lemsim.lowrank import LowRankSolver
+from lemsim.newton import HYSTERESIS, iterate, step_length
 from lemsim.params import FractureParams, SolveParams
-from lemsim.run import FORCE_UNITS, STRESS_UNITS, lattice_base
-from lemsim.solver import (
-    HYSTERESIS,
-    STALL_FACTOR,
-    STALL_STEPS,
-    LatticeSystem,
-    Solution,
-    active_set_cycle,
-    connected_to_both,
-    cycling_error,
-    solve,
-    step_length,
-)
+from lemsim.sawtooth import check_crack_opening, equivalent_end, teeth_of
+from lemsim.solver import LatticeSystem, Solution, connected_to_both, solve
 
 log = logging.getLogger(__name__)
 
@@ -160,7 +147,7 @@ class FractureResult:
 
     @property
     def peak_event(self) -> int:
-        """Index of the event at the largest |stress| (-1 without events)."""
+        """Index of the event at the largest ``|stress|`` (-1 without events)."""
         return int(np.argmax(np.abs(self.stress))) if self.stress.size else -1
 
     @property
@@ -172,217 +159,6 @@ class FractureResult:
     def peak_strain(self) -> float:
         """Strain of the peak event (signed), 0 without events."""
         return float(self.strain[self.peak_event]) if self.stress.size else 0.0
-
-
-class LowRankSolver:
-    """Inverse of ``A0 + G S G^T`` from a factorization of ``A0`` and r held columns.
-
-    ``G`` has one column per modified bond: its row of the elongation operator restricted
-    to the free dofs; ``S`` holds the stiffness changes (any sign, zero allowed).
-
-    Parameters
-    ----------
-    factorization
-        Exact factorization whose pattern is the system's.
-    elongation
-        ``B`` with the columns of the dofs that are not free zeroed, CSR.
-    capacity
-        Columns held before :meth:`add` asks for a refactorization.
-    """
-
-    def __init__(self, factorization: Factorization, elongation: sp.csr_matrix, capacity: int):
-        self._f = factorization
-        self._b = elongation
-        self.capacity = capacity
-        self._w = np.empty((elongation.shape[1], capacity), order="F")
-        self._h = np.zeros((capacity, capacity))
-        self.bonds = np.zeros(0, dtype=np.int64)
-        self.s = np.zeros(0)
-        self._lu = None
-        self.factorizations = 0
-        self.pairs = 0
-
-    @property
-    def rank(self) -> int:
-        """Columns held."""
-        return self.bonds.size
-
-    def reset(self, data: np.ndarray) -> None:
-        """Factorize ``A0`` (CSR values) and drop every held column."""
-        self._f.factor(data)
-        self.factorizations += 1
-        self.bonds = np.zeros(0, dtype=np.int64)
-        self.s = np.zeros(0)
-        self._lu = None
-
-    def fits(self, bonds: np.ndarray) -> bool:
-        """Whether modifying ``bonds`` stays within the capacity."""
-        return self.rank + np.setdiff1d(bonds, self.bonds).size <= self.capacity
-
-    def add(self, bonds: np.ndarray, dk: np.ndarray) -> np.ndarray:
-        """Add the stiffness changes ``dk`` of ``bonds``; returns their column positions."""
-        pos = np.full(bonds.size, -1)
-        old = np.isin(bonds, self.bonds)
-        if old.any():
-            order = np.argsort(self.bonds)
-            where = order[np.searchsorted(self.bonds[order], bonds[old])]
-            np.add.at(self.s, where, dk[old])
-            pos[old] = where
-        new = bonds[~old]
-        r, m = self.rank, new.size
-        if m:
-            g = self._b[new].T.toarray(order="F")
-            w = self._f.solve(g if m > 1 else g[:, 0])
-            self.pairs += m
-            self._w[:, r : r + m] = w.reshape(-1, m)
-            self.bonds = np.concatenate([self.bonds, new])
-            self.s = np.concatenate([self.s, dk[~old]])
-            rows = self._gtw(new, r + m)
-            self._h[r : r + m, : r + m] = rows
-            self._h[: r + m, r : r + m] = rows.T
-            pos[~old] = np.arange(r, r + m)
-        n = self.rank
-        self._lu = sla.lu_factor(np.eye(n) + self.s[:, None] * self._h[:n, :n])
-        return pos
-
-    def _gtw(self, bonds: np.ndarray, r: int) -> np.ndarray:
-        """``G_bonds^T W[:, :r]`` from the four entries of each row of ``B`` (no copy of W)."""
-        b = self._b
-        start = b.indptr[bonds]
-        nnz = b.indptr[bonds + 1] - start
-        where = start[:, None] + np.arange(nnz.max(initial=0))[None, :]
-        valid = np.arange(where.shape[1])[None, :] < nnz[:, None]
-        where = np.where(valid, where, 0)
-        cols, vals = b.indices[where], np.where(valid, b.data[where], 0.0)
-        return np.einsum("bk,bkr->br", vals, self._w[cols, :r])
-
-    def solve(self, v: np.ndarray) -> np.ndarray:
-        """``(A0 + G S G^T)^-1 v`` (one triangular-solve pair)."""
-        y = self._f.solve(v)
-        self.pairs += 1
-        if self.rank == 0:
-            return y
-        t = sla.lu_solve(self._lu, self.s * (self._b[self.bonds] @ y))
-        return y - self._w[:, : self.rank] @ t
-
-    def solve_columns(self, pos: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """``(A0 + G S G^T)^-1 G_J c`` for the held columns ``pos`` (no triangular solve)."""
-        e = np.zeros(self.rank)
-        np.add.at(e, pos, c)
-        return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
-
-
-def tooth_corner(
-    limit: np.ndarray | float, end: np.ndarray | float, x: np.ndarray | float, spacing: str
-) -> tuple[np.ndarray, np.ndarray]:
-    """Elongation of a tooth's corner on the softening line, and its share of ``F_t``.
-
-    The line runs from ``(limit, 1)`` to ``(end, 0)`` (forces per ``F_t``); ``x = i /
-    teeth`` for tooth ``i``. The corner's elongation is ``limit + x (end - limit)`` for
-    ``"uniform"`` teeth and ``limit (end / limit)^x`` for ``"geometric"`` ones
-    (:attr:`lemsim.params.FractureParams.tooth_spacing`): both ``limit`` at ``x = 0`` and
-    ``end`` at ``x = 1``, lengths in the unit of ``limit`` and ``end``. Its share is
-    ``(end - delta) / (end - limit)``: ``1 - x`` for uniform teeth, and 1 at tooth 0
-    (also for bonds that never soften, whose ``end`` may equal ``limit``).
-    """
-    if spacing == "uniform":
-        return end - (1.0 - x) * (end - limit), 1.0 - x
-    if spacing != "geometric":
-        allowed = " or ".join(FractureParams.CHOICES["tooth_spacing"])
-        raise ValueError(f"tooth_spacing: expected {allowed}, got {spacing!r}")
-    delta = limit * (end / limit) ** x
-    span = end - limit
-    return delta, np.where(x == 0, 1.0, (end - delta) / np.where(span == 0, 1.0, span))
-
-
-def teeth_of(
-    k: np.ndarray,
-    f_t: np.ndarray,
-    tooth: np.ndarray,
-    teeth: int,
-    end: np.ndarray | float,
-    spacing: str = "uniform",
-) -> tuple[np.ndarray, np.ndarray]:
-    """Tensile threshold and secant stiffness of bonds at a tooth of the saw-tooth law.
-
-    Tooth ``i`` (``0 ... teeth - 1``) of a bond of stiffness ``k`` and tensile threshold
-    ``F_t`` has its corner ``(delta_i, F_i)`` on the teeth's line, from the elastic limit
-    ``(F_t / k, F_t)`` to ``(end, 0)``: ``delta_i`` is :func:`tooth_corner`'s at
-    ``x = i / teeth``, the threshold ``F_i = F_t (end - delta_i) / (end - F_t / k)``
-    (``F_t (1 - i / teeth)`` for uniform teeth) and the secant stiffness ``F_i / delta_i``.
-    Tooth 0 is the intact bond (stiffness ``k`` exactly). ``end`` is :func:`equivalent_end`
-    of the crack opening.
-
-    Parameters
-    ----------
-    k, f_t
-        Intact stiffnesses (k_m) and tensile thresholds (forces, k_m mean diameters).
-    tooth
-        Teeth stepped down so far, each below ``teeth``.
-    teeth, end
-        The number of teeth, and the elongation where the teeth's line reaches zero force
-        (mean diameters, above every ``F_t / k``).
-    spacing
-        :attr:`lemsim.params.FractureParams.tooth_spacing`.
-
-    Returns
-    -------
-    threshold, secant
-        Per bond, the force at which it steps down next, and its stiffness now.
-    """
-    reach, left = tooth_corner(f_t / k, end, tooth / teeth, spacing)
-    threshold = f_t * left
-    secant = np.where(tooth == 0, k, threshold / np.where(tooth == 0, 1.0, reach))
-    return threshold, secant
-
-
-def sawtooth_dissipation(limit: float, end: float, teeth: int, spacing: str = "uniform") -> float:
-    """Energy one bond dissipates down its teeth at fixed elongation, per unit threshold.
-
-    With the teeth of :func:`teeth_of` between ``(limit, 1)`` and ``(end, 0)`` (limit
-    ``F_t / k``; forces per ``F_t``), each step down at ``delta_i`` releases
-    ``delta_i^2 (k_i - k_{i+1}) / 2``, the last to ``k_teeth = 0``. In units of ``F_t``
-    times the length unit of ``limit`` and ``end``. ``teeth = 1``: ``limit / 2``.
-    """
-    x = np.arange(teeth + 1) / teeth
-    delta, left = tooth_corner(limit, end, x, spacing)
-    secant = left / delta
-    return float(0.5 * np.sum(delta[:-1] ** 2 * (secant[:-1] - secant[1:])))
-
-
-def equivalent_end(
-    limit: np.ndarray, crack_opening: float, teeth: int, spacing: str = "uniform"
-) -> np.ndarray:
-    """Where the teeth's line must end for each bond to dissipate ``F_t crack_opening / 2``.
-
-    The teeth of a line ending at the crack opening ``w_c`` dissipate less than the area
-    ``F_t w_c / 2`` under it (the saw-tooth cuts corners), and by a fraction that depends
-    on ``w_c / limit``, so on the spacing. The end is stretched until
-    :func:`sawtooth_dissipation` equals that area: each bond dissipates exactly the
-    linear-softening energy at every resolution and for any number of teeth (the energy
-    equivalence of sequentially linear analysis). One root per distinct ``limit``.
-
-    Parameters
-    ----------
-    limit
-        Elastic limits ``F_t / k`` (mean diameters), each below ``crack_opening``.
-    crack_opening, teeth, spacing
-        :class:`lemsim.params.FractureParams` ``crack_opening`` (mean diameters),
-        ``teeth`` (>= 2) and ``tooth_spacing``.
-    """
-    values, where = np.unique(limit, return_inverse=True)
-    ends = np.empty(values.size)
-    target = 0.5 * crack_opening
-
-    def gap(e: float, lim: float) -> float:
-        return sawtooth_dissipation(lim, e, teeth, spacing) - target
-
-    for n, lim in enumerate(values):
-        hi = 2.0 * crack_opening
-        while gap(hi, lim) < 0.0:
-            hi *= 2.0
-        ends[n] = brentq(gap, crack_opening, hi, args=(lim,), xtol=1e-15 * hi, rtol=1e-14)
-    return ends[where.reshape(np.shape(limit))]
 
 
 @dataclass(frozen=True)
@@ -462,13 +238,12 @@ def _set_up(
     if params.solver == "amg":
         raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
                          "pardiso, cholmod or superlu), got 'amg'")  # fmt: skip
-    backend = params.solver if params.solver in EXACT_ORDER else "direct"
-    params = replace(params, solver=backend)
     sign = 1.0 if params.loading == "tension" else -1.0
     cls = lattice.bond_class
     k = params.class_stiffness()[cls]
     system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
-    intact = solve(lattice, params, name=name, system=system)
+    factorization = Factorization(system.pattern, params.solver)
+    intact = solve(lattice, params, name=name, system=system, factorization=factorization)
     unilateral = (cls == BOND_PP) & (params.contact_law == "unilateral")
     t_cls, c_cls = fparams.thresholds()
     unit = params.k_m * lattice.spacing
@@ -483,7 +258,7 @@ def _set_up(
     tooth_end = np.full(k.size, w_c)
     if fparams.teeth > 1:
         softens = ~unilateral
-        _check_crack_opening(fparams, f_t / k, softens, cls, lattice.spacing)
+        check_crack_opening(fparams, f_t / k, softens, cls, lattice.spacing)
         tooth_end[softens] = equivalent_end((f_t / k)[softens], w_c, fparams.teeth,
                                           fparams.tooth_spacing)  # fmt: skip
     setup = _Setup(
@@ -509,8 +284,7 @@ def _set_up(
     closed = unilateral & intact.bond_active
     keff = np.where(unilateral & ~closed, 0.0, k)
     free = system.free
-    lowrank = LowRankSolver(Factorization(system.pattern, backend),
-                            (system.B @ sp.diags(free.astype(float))).tocsr(),
+    lowrank = LowRankSolver(factorization, (system.B @ sp.diags(free.astype(float))).tocsr(),
                             fparams.refactor_period)  # fmt: skip
     lowrank.reset(system.values(keff, setup.eps))
     u = intact.u.ravel().copy()
@@ -523,42 +297,85 @@ def _set_up(
     return setup, intact, lowrank, state
 
 
-def _check_crack_opening(
-    fparams: FractureParams,
-    limit: np.ndarray,
-    softens: np.ndarray,
-    cls: np.ndarray,
-    spacing: float,
-) -> None:
-    """Refuse a crack opening ``w_c`` at or below a softening bond's elastic limit ``F_t / k``.
-
-    The message names the parameter that set ``w_c``: ``crack_opening`` or ``crack_strain``.
-    """
-    w_c = fparams.crack_opening_at(spacing)
-    worst = int(np.argmax(np.where(softens, limit, -np.inf)))
-    if not (softens[worst] and limit[worst] >= w_c):
-        return
-    where = f"{BOND_NAMES[cls[worst]]} bonds at the spacing {spacing:.4g}"
-    if fparams.crack_opening > 0.0:
-        raise ValueError(
-            f"crack_opening: expected a length above the elastic limit F_t / k of every bond "
-            f"that softens, up to {limit[worst]:.4g} mean diameters here ({where}), got "
-            f"{fparams.crack_opening!r} (raise it, or refine the lattice)"
-        )
-    raise ValueError(
-        f"crack_strain: expected a multiple of the spacing above the elastic strain "
-        f"F_t / (k a) of every bond that softens, up to {limit[worst] / spacing:.4g} here "
-        f"({where}), got {fparams.crack_strain!r} (raise it: the elastic strain does not "
-        f"change with the spacing)"
-    )
-
-
 def _out_of_balance(setup: _Setup, full: np.ndarray) -> tuple[np.ndarray, float]:
     """The force on the free dofs of the nodal forces ``full``, and its relative norm."""
     free, cons = setup.system.free, setup.system.constrained
     g = np.where(free, full, 0.0)
     scale = max(float(np.linalg.norm(full[cons])), setup.floor, 1e-300)
     return g, float(np.linalg.norm(g)) / scale
+
+
+class _Settling:
+    """The equilibrium after an event (an :class:`lemsim.newton.ActiveSet`).
+
+    It starts from the state before the event's stiffness changes ``dk`` of ``bonds``
+    (whose ``keff`` has them already): elongations, nodal forces and residual. Contacts
+    open and close as Newton's method goes; each change joins the low-rank update, and the
+    nodal forces follow the changes incrementally until a step is taken.
+    """
+
+    def __init__(self, setup: _Setup, lowrank: LowRankSolver, state: _State,
+                 bonds: np.ndarray, dk: np.ndarray, event: int) -> None:  # fmt: skip
+        self.setup, self.lowrank, self.state = setup, lowrank, state
+        self.what = f"{setup.what}: after event {event}"
+        self.contacts = setup.contacts
+        self.closed = state.closed.copy()
+        self.bonds, self.dk = bonds, dk
+        self.u, self.d, self.full, self.res = state.u, state.d, state.full, state.res
+        self.g = np.where(setup.system.free, self.full, 0.0)
+        self.keff = state.keff
+        self.uni = setup.unilateral & ~state.broken
+        self.live = setup.contacts[~state.broken[setup.contacts]]  # closed False off these
+        self.changed = 0
+        self.total = 0
+        self.cheap = False
+
+    def update(self, iteration: int) -> tuple[float, bool]:
+        setup, lowrank, d, closed, keff = self.setup, self.lowrank, self.d, self.closed, self.keff
+        live = self.live
+        dc, cc = d[live], closed[live]
+        flip = live[np.where(np.abs(dc) <= setup.band, cc, dc < 0.0) != cc]
+        self.changed = flip.size
+        self.total += flip.size
+        closed[flip] = ~closed[flip]
+        if flip.size:
+            step_dk = np.where(closed[flip], setup.k[flip], -keff[flip])
+            keff[flip] += step_dk
+            self.bonds = np.concatenate([self.bonds, flip])
+            self.dk = np.concatenate([self.dk, step_dk])
+        self.cheap = False
+        if not self.bonds.size:
+            return self.res, True
+        # The previous state's out-of-balance force g, plus the changed bonds' forces.
+        self.c = self.dk * d[self.bonds]
+        self.full = self.full + setup.system.B[self.bonds].T @ self.c
+        res_before = self.res
+        self.g, self.res = _out_of_balance(setup, self.full)
+        if lowrank.fits(self.bonds):
+            self.pos = lowrank.add(self.bonds, self.dk)
+            self.cheap = res_before <= setup.params.tolerance
+        else:
+            lowrank.reset(setup.system.values(keff, setup.eps))
+        return self.res, False
+
+    def direction(self, iteration: int, residual: float) -> np.ndarray:
+        lowrank = self.lowrank
+        step = -lowrank.solve_columns(self.pos, self.c) if self.cheap else -lowrank.solve(self.g)
+        self.bonds, self.dk = np.zeros(0, dtype=np.int64), np.zeros(0)
+        return step
+
+    def advance(self, step: np.ndarray, damped: bool) -> float:
+        setup = self.setup
+        # Armijo on the true energy; the elongations are linear in the step.
+        dstep = setup.system.B @ step
+        t = 1.0
+        if damped:
+            t = step_length(self.d, dstep, self.state.stiffness, self.uni, float(self.g @ step))
+        self.u = self.u + t * step
+        self.d = self.d + t * dstep
+        self.full = setup.system.BT @ (self.keff * self.d)
+        self.g, self.res = _out_of_balance(setup, self.full)
+        return t
 
 
 def _settle(
@@ -569,85 +386,15 @@ def _settle(
     dk: np.ndarray,
     event: int,
 ) -> tuple[_State, int, int]:
-    """Restore equilibrium after the stiffness changes ``dk`` of ``bonds``.
+    """Restore equilibrium after the stiffness changes ``dk`` of ``bonds`` (:class:`_Settling`).
 
-    ``state`` holds the elongations, nodal forces and residual from before the changes (its
-    ``keff`` already has them). Contacts open and close as Newton's method goes; each change
-    joins the low-rank update. Returns the new state, the Newton steps and the contacts
-    changed; ``event`` names the equilibrium in error messages.
+    Returns the new state, the Newton steps and the contacts changed; ``event`` names the
+    equilibrium in error messages.
     """
-    params, B, BT = setup.params, setup.system.B, setup.system.BT
-    k, keff, broken = setup.k, state.keff, state.broken
-    u, d, full, res = state.u, state.d, state.full, state.res
-    changed = 0
-    alive = state.stiffness
-    uni = setup.unilateral & ~broken
-    live = setup.contacts[~broken[setup.contacts]]  # closed is False off these (invariant)
-    closed = state.closed.copy()
-    g = np.where(setup.system.free, full, 0.0)
-    previous, stalled, t = np.inf, 0, 1.0
-    states: list[bytes] = []
-    residuals: list[float] = []
-    for iteration in range(1, params.max_active_set_iterations + 1):
-        dc, cc = d[live], closed[live]
-        flip = live[np.where(np.abs(dc) <= setup.band, cc, dc < 0.0) != cc]
-        changed += flip.size
-        closed[flip] = ~closed[flip]
-        if flip.size:
-            step_dk = np.where(closed[flip], k[flip], -keff[flip])
-            keff[flip] += step_dk
-            bonds = np.concatenate([bonds, flip])
-            dk = np.concatenate([dk, step_dk])
-        if bonds.size:
-            # The previous state's out-of-balance force g, plus the changed bonds' forces.
-            c = dk * d[bonds]
-            full = full + B[bonds].T @ c
-            res_before = res
-            g, res = _out_of_balance(setup, full)
-            if lowrank.fits(bonds):
-                pos = lowrank.add(bonds, dk)
-                cheap = res_before <= params.tolerance
-            else:
-                lowrank.reset(setup.system.values(keff, setup.eps))
-                cheap = False
-        elif res <= params.tolerance:
-            new = replace(state, u=u, d=d, full=full, res=res, closed=closed)
-            return new, iteration, changed
-        else:
-            cheap = False
-            stuck = t == 1.0 and res > STALL_FACTOR * previous  # round-off, see solve
-            stalled = stalled + 1 if stuck else 0
-            if stalled >= STALL_STEPS:
-                raise SolverError(
-                    f"{setup.what}: after event {event} the contact set has settled but "
-                    f"the residual stagnates at {res:.3e} > tolerance "
-                    f"{params.tolerance:.1e} (round-off floor; raise the tolerance)"
-                )
-        states.append(np.packbits(closed[setup.contacts]).tobytes())
-        residuals.append(res)
-        period = active_set_cycle(states, residuals)
-        if period:
-            raise cycling_error(
-                f"{setup.what}: after event {event}", period, states, res, setup.damped
-            )
-        previous = res
-        step = -lowrank.solve_columns(pos, c) if cheap else -lowrank.solve(g)
-        bonds, dk = np.zeros(0, dtype=np.int64), np.zeros(0)
-        # Armijo on the true energy; the elongations are linear in the step.
-        dstep = B @ step
-        if setup.damped:
-            t = step_length(d, dstep, alive, uni, float(g @ step))
-        u = u + t * step
-        d = d + t * dstep
-        log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g, rank %d",
-                  setup.what, iteration, flip.size, res, t, lowrank.rank)  # fmt: skip
-        full = BT @ (keff * d)
-        g, res = _out_of_balance(setup, full)
-    raise SolverError(
-        f"{setup.what}: the equilibrium after event {event} did not settle in "
-        f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations): "
-        f"relative residual {res:.3e}"
-    )
+    s = _Settling(setup, lowrank, state, bonds, dk, event)
+    iterations, _ = iterate(s, setup.params)
+    new = replace(state, u=s.u, d=s.d, full=s.full, res=s.res, closed=s.closed)
+    return new, iterations, s.total
 
 
 def _next_break(setup: _Setup, state: _State) -> tuple[int, float, float]:
@@ -758,52 +505,102 @@ def fracture(
         steps, with the residual.
     """
     setup, intact, lowrank, state = _set_up(lattice, params, fparams, name)
-    sign = setup.sign
     top = setup.system.top
     f0 = float(state.full[2 * top + 1].sum())
-    n0 = float(np.abs(state.keff * state.d).max())
-    rows: list[tuple] = []
+    watch = _Watch(fparams, f0, float(np.abs(state.keff * state.d).max()))
+    events: list[_Event] = []
     break_event = np.full(setup.k.size, -1, dtype=np.int64)
-    held_strain = fparams.softening == "held_strain"
-    peak, held, status = 0.0, 0.0, "max_events"
     while True:
         f_top = float(state.full[2 * top + 1].sum())
         sigma = f_top / lattice.width
-        if rows:
-            rows[-1] = (*rows[-1][:3], rows[-1][0] * sigma, *rows[-1][4:])
-        if abs(f_top) <= DISCONNECTED * abs(f0) and _disconnected(setup, state, n0):
-            status = "disconnected"
-            break
-        if held_strain and rows and abs(held * sigma) < fparams.stop_fraction * peak:
-            status = "softened"
+        if events:
+            events[-1] = replace(events[-1], stress_after=events[-1].load_factor * sigma)
+        status = watch.before_break(setup, state, f_top, sigma, len(events))
+        if status:
             break
         b, lam, seen = _next_break(setup, state)
-        if not np.isfinite(lam):
-            status = "disconnected"
+        status = watch.at_break(lam, sigma, len(events))
+        if status:
             break
-        stress = lam * sigma
-        peak = max(peak, abs(stress))
-        if not held_strain and abs(stress) < fparams.stop_fraction * peak:
-            status = "softened"
-            break
-        held = max(held, lam)
-        if len(rows) >= fparams.max_events:
-            status = "max_events"
-            break
-        event = len(rows)
+        event = len(events)
         state, its, changed = _break(setup, lowrank, state, b, seen < 0.0, event + 1)
         if state.broken[b]:
             break_event[b] = event
-        rows.append((lam, lam * sign * params.strain, stress, np.nan, seen, changed, its,
-                     state.res, b, state.tooth[b]))  # fmt: skip
+        strain = lam * setup.sign * params.strain
+        events.append(_Event(load_factor=lam, strain=strain, stress=lam * sigma,
+                             criterion_force=seen, contacts_changed=changed,
+                             newton_iterations=its, residual=state.res, bond=b,
+                             tooth=int(state.tooth[b])))  # fmt: skip
         if callback is not None:
             callback(event, state.keff * state.d, state.broken.copy(), state.d.copy(),
                      state.stiffness.copy())  # fmt: skip
         if event % 100 == 0:
             log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d",
-                     setup.what, event, lam * sign * params.strain, stress, peak,
+                     setup.what, event, strain, lam * sigma, watch.peak,
                      lowrank.rank)  # fmt: skip
-    return _result(setup, lowrank, intact, state, rows, break_event, f0, status, lattice)
+    return _result(setup, lowrank, intact, state, events, break_event, f0, status, lattice)
+
+
+@dataclass(frozen=True)
+class _Event:
+    """One row of the event log (the state just before the break, forces signed).
+
+    ``criterion_force`` is the force the criterion saw at the unit strain (its own or the
+    averaged one); ``stress_after`` is filled in once the next equilibrium is known.
+    """
+
+    load_factor: float
+    strain: float
+    stress: float
+    criterion_force: float
+    contacts_changed: int
+    newton_iterations: int
+    residual: float
+    bond: int
+    tooth: int
+    stress_after: float = np.nan
+
+
+class _Watch:
+    """The stopping rules of a fracture run, in the order they are checked (module).
+
+    Before each break: ``disconnected`` when the top platen's force has (nearly) vanished
+    and no path of load-carrying bonds joins the platens; with ``softening =
+    "held_strain"``, ``softened`` when the stress held at the largest strain reached falls
+    below ``stop_fraction`` of the peak. At the break: ``disconnected`` when no intact bond
+    is loaded; with ``"next_break"``, ``softened`` when the next break's stress falls below
+    ``stop_fraction`` of the peak; ``max_events`` when the log is full.
+    """
+
+    def __init__(self, fparams: FractureParams, f0: float, n0: float) -> None:
+        self.fparams, self.f0, self.n0 = fparams, f0, n0
+        self.held_strain = fparams.softening == "held_strain"
+        self.peak = 0.0  # the largest |stress| at a break so far
+        self.held = 0.0  # the largest load factor reached so far
+
+    def before_break(
+        self, setup: _Setup, state: _State, f_top: float, sigma: float, n: int
+    ) -> str | None:
+        """The rule that ends the run before the next break, if any (``n`` events so far)."""
+        if abs(f_top) <= DISCONNECTED * abs(self.f0) and _disconnected(setup, state, self.n0):
+            return "disconnected"
+        stop = self.fparams.stop_fraction * self.peak
+        if self.held_strain and n and abs(self.held * sigma) < stop:
+            return "softened"
+        return None
+
+    def at_break(self, lam: float, sigma: float, n: int) -> str | None:
+        """The rule that ends the run at the next break's load factor ``lam``, if any."""
+        if not np.isfinite(lam):
+            return "disconnected"
+        stress = lam * sigma
+        self.peak = max(self.peak, abs(stress))
+        if not self.held_strain and abs(stress) < self.fparams.stop_fraction * self.peak:
+            return "softened"
+        self.held = max(self.held, lam)
+        if n >= self.fparams.max_events:
+            return "max_events"
+        return None
 
 
 def _result(
@@ -811,28 +608,32 @@ def _result(
     lowrank: LowRankSolver,
     intact: Solution,
     state: _State,
-    rows: list[tuple],
+    events: list[_Event],
     break_event: np.ndarray,
     f0: float,
     status: str,
     lattice: Lattice,
 ) -> FractureResult:
     """The run's log as a :class:`FractureResult`."""
-    table = np.array(rows, dtype=float).reshape(-1, 10)
-    bonds = table[:, 8].astype(np.int64)
+
+    def column(name: str, dtype: type = float) -> np.ndarray:
+        return np.array([getattr(e, name) for e in events], dtype=dtype)
+
+    bonds = column("bond", np.int64)
+    load_factor, seen = column("load_factor"), column("criterion_force")
     return FractureResult(
-        load_factor=table[:, 0],
-        strain=table[:, 1],
-        stress=table[:, 2],
-        stress_after=table[:, 3],
+        load_factor=load_factor,
+        strain=column("strain"),
+        stress=column("stress"),
+        stress_after=column("stress_after"),
         bond=bonds,
         bond_class=lattice.bond_class[bonds],
-        compressive=table[:, 4] < 0,
-        tooth=table[:, 9].astype(np.int64),
-        force=table[:, 4] * table[:, 0],
-        contacts_changed=table[:, 5].astype(np.int64),
-        newton_iterations=table[:, 6].astype(np.int64),
-        residual=table[:, 7],
+        compressive=seen < 0,
+        tooth=column("tooth", np.int64),
+        force=seen * load_factor,
+        contacts_changed=column("contacts_changed", np.int64),
+        newton_iterations=column("newton_iterations", np.int64),
+        residual=column("residual"),
         broken=state.broken,
         break_event=break_event,
         bond_tooth=state.tooth.astype(np.int64),
@@ -843,152 +644,3 @@ def _result(
         factorizations=lowrank.factorizations,
         triangular_solves=lowrank.pairs,
     )
-
-
-def to_dataset(
-    lattice_ds: xr.Dataset, result: FractureResult, params: SolveParams, fparams: FractureParams
-) -> xr.Dataset:
-    """The ``fracture`` file: the lattice's phases and particles, the event log, the summary.
-
-    Like a run file it holds no geometry (:func:`lemsim.run.lattice_base`): node positions,
-    bond ends and bond classes, in the order of the ``bond`` dimension, are rebuilt by
-    :func:`lemsim.run.geometry`. Dims ``event`` (one per break or tooth, in order) and
-    ``bond_class`` (p, m, pm, pp) join the lattice's ``node``, ``bond`` and ``particle``.
-    """
-    ds = lattice_base(lattice_ds)
-    cls = lattice_ds["bond_class"].values
-    total = np.bincount(cls, minlength=len(BOND_NAMES))
-    broken = np.bincount(cls[result.broken], minlength=len(BOND_NAMES))
-    fraction = np.divide(broken, total, out=np.zeros(len(BOND_NAMES)), where=total > 0)
-    stress = {"units": STRESS_UNITS}
-    force = {"units": FORCE_UNITS}
-    one = {"units": "1"}
-    x, y = lattice_ds["node_x"].values, lattice_ds["node_y"].values
-    i, j = lattice_ds["bond_i"].values[result.bond], lattice_ds["bond_j"].values[result.bond]
-    ev, mode_flags = "event", {"flag_values": np.array([0, 1], dtype=np.int8),
-                               "flag_meanings": "tension compression"}  # fmt: skip
-    ds = ds.assign_coords(bond_class_name=("bond_class", list(BOND_NAMES)))
-    ds = ds.assign(
-        {
-            "event_load_factor": (ev, result.load_factor, {**one, "long_name":
-                                  "load factor lambda: multiple of the unit strain at the break"}),
-            "event_strain": (ev, result.strain, {**one, "long_name":
-                             "macroscopic strain at the break, tension positive"}),
-            "event_stress": (ev, result.stress, {**stress, "long_name":
-                             "macroscopic stress F_top / W at the break, tension positive"}),
-            "event_stress_after": (ev, result.stress_after, {**stress, "long_name":
-                                   "macroscopic stress at the same strain once the bond broke"}),
-            "event_bond": (ev, result.bond.astype(np.int32), {**one, "long_name":
-                           "index of the bond that broke or stepped down a tooth"}),
-            "event_tooth": (ev, result.tooth.astype(np.int16), {**one, "long_name":
-                            "teeth the bond has stepped down after the event (teeth: broken)"}),
-            "event_class": (ev, result.bond_class.astype(np.int8), {
-                **one, "flag_values": np.arange(len(BOND_NAMES), dtype=np.int8),
-                "flag_meanings": " ".join(BOND_NAMES), "long_name": "class of the broken bond"}),
-            "event_mode": (ev, result.compressive.astype(np.int8), {**one, **mode_flags,
-                           "long_name": "threshold reached: tension or compression"}),
-            "event_force": (ev, result.force, {**force, "long_name":
-                            "axial force of the bond at the break, tension positive"}),
-            "event_x": (ev, 0.5 * (x[i] + x[j]), {"units": "d_mean",
-                        "long_name": "bond midpoint x"}),
-            "event_y": (ev, 0.5 * (y[i] + y[j]), {"units": "d_mean",
-                        "long_name": "bond midpoint y"}),
-            "event_contacts_changed": (ev, result.contacts_changed.astype(np.int32), {**one,
-                                       "long_name": "contacts opened or closed by the break"}),
-            "event_residual": (ev, result.residual, {**one, "long_name": "out-of-balance "
-                               "force over the norm of the platen reactions after the break"}),
-            "bond_broken": ("bond", result.broken.astype(np.int8), {
-                **one, "flag_values": np.array([0, 1], dtype=np.int8),
-                "flag_meanings": "intact broken", "long_name": "bond broken by the end"}),
-            "bond_break_event": ("bond", result.break_event.astype(np.int32), {
-                **one, "long_name": "event that broke the bond, -1 if intact"}),
-            "bond_tooth": ("bond", result.bond_tooth.astype(np.int16), {**one, "long_name":
-                           "teeth the bond has stepped down by the end (teeth: broken)"}),
-            "broken_fraction": ("bond_class", fraction, {**one, "long_name":
-                                "fraction of the bonds of each class broken by the end"}),
-            "broken_count": ("bond_class", broken.astype(np.int32), {**one, "long_name":
-                             "broken bonds of each class"}),
-            "peak_stress": ((), result.peak_stress, {**stress, "long_name":
-                            "strength: stress at the peak of the response, signed"}),
-            "peak_strain": ((), result.peak_strain, {**one, "long_name":
-                            "strain at the peak of the response, signed"}),
-            "effective_modulus": ((), result.effective_modulus, {**stress, "long_name":
-                                  "initial modulus F_top / (W strain) of the intact sample"}),
-        }
-    )  # fmt: skip
-    ds.attrs.update(
-        {
-            **params.as_attrs(),
-            **fparams.as_attrs(),
-            "crack_opening_used": fparams.crack_opening_at(float(lattice_ds.attrs["spacing"])),
-            "status": result.status,
-            "n_events": int(result.bond.size),
-            "peak_event": result.peak_event,
-            "factorizations": result.factorizations,
-            "triangular_solves": result.triangular_solves,
-            "max_event_residual": float(result.residual.max()) if result.residual.size else 0.0,
-        }
-    )
-    return ds
-
-
-#: Attributes a fracture study's runs share (the model and the criterion, not a grid dim):
-#: the study records them, and refuses runs that differ in one.
-STUDY_MODEL_ATTRS = ("nodes_per_diameter", "contact_gap", "kp_over_km", "contact_law",
-                     "critical_distance", "average_over", "softening", "stop_fraction",
-                     "teeth", "crack_opening", "crack_strain", "tooth_spacing")  # fmt: skip
-
-
-def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
-    """One fracture run's scalars with length-1 grid dims, for :func:`aggregate`.
-
-    Grid dims: ``rho_m`` (as requested, a string like the stress study's), ``tension_pm``
-    (the interface strength), ``loading`` and ``seed``. The attributes are the run's
-    :data:`STUDY_MODEL_ATTRS` that it records.
-    """
-    keep = ["broken_fraction", "broken_count", "peak_stress", "peak_strain",
-            "effective_modulus"]  # fmt: skip
-    out = ds[keep].reset_coords(drop=False)
-    out["n_events"] = ((), np.int32(ds.attrs["n_events"]), {"units": "1",
-                       "long_name": "events: breaks and teeth"})  # fmt: skip
-    out["rho_m_obtained"] = ((), float(ds.attrs["rho_m"]), {"units": "1",
-                             "long_name": "matrix fraction of the lattice"})  # fmt: skip
-    out["strength_over_modulus"] = ((), float(ds["peak_stress"]) / float(
-        ds["effective_modulus"]), {"units": "1", "long_name": "peak stress over the "
-                                   "initial modulus (an equivalent peak strain)"})  # fmt: skip
-    grid = {"rho_m": [rho_m], "tension_pm": [float(ds.attrs["tension_pm"])],
-            "loading": [str(ds.attrs["loading"])], "seed": [int(seed)]}  # fmt: skip
-    out = out.expand_dims(grid)
-    out.attrs = {k: plain(ds.attrs[k]) for k in STUDY_MODEL_ATTRS if k in ds.attrs}
-    if out.attrs.get("teeth", 1) == 1:  # no softening line: the crack opening is unused
-        out.attrs.pop("crack_opening", None)
-        out.attrs.pop("crack_strain", None)
-        out.attrs.pop("tooth_spacing", None)
-    if out.attrs.get("critical_distance", 0.0) == 0.0:  # no average: nothing to average over
-        out.attrs.pop("average_over", None)
-    return out
-
-
-def aggregate(summaries: list[xr.Dataset]) -> xr.Dataset:
-    """The fracture study: the summaries combined over their grid dims.
-
-    Its attributes are the model attributes the summaries share.
-
-    Raises
-    ------
-    ValueError
-        If two summaries differ in one of :data:`STUDY_MODEL_ATTRS` (runs of different
-        models or criteria would be mixed in one cell of the grid's dims).
-    """
-    attrs = dict(summaries[0].attrs) if summaries else {}
-    for i, s in enumerate(summaries[1:], start=2):
-        differ = [k for k in sorted(set(attrs) | set(s.attrs)) if attrs.get(k) != s.attrs.get(k)]
-        if differ:
-            what = ", ".join(f"{k!r} ({attrs.get(k)!r} against {s.attrs.get(k)!r})" for k in differ)
-            raise ValueError(f"fracture runs 1 and {i} differ in {what}; a fracture study "
-                             "holds the runs of one model")  # fmt: skip
-    ds = xr.combine_by_coords(summaries, combine_attrs="drop")
-    ds.attrs.update(attrs)
-    ds["rho_m"].attrs.update(long_name="matrix fraction as requested", units="1")
-    ds["tension_pm"].attrs.update(long_name="interface tensile threshold", units="k_m a")
-    return ds

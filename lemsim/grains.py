@@ -240,8 +240,9 @@ def node_surfaces(
 
     Returns
     -------
-    The tuple of :func:`lemsim.lattice._nearest_surfaces`: ``(inside, particle, d1, d2,
-    pair, nearest)``, particle ids ``label - 1`` (module docstring for the distances).
+    The tuple of :func:`lemsim.lattice._nearest_surfaces`:
+    ``(inside, particle, d1, d2, pair, nearest)``, particle ids ``label - 1`` (module
+    docstring for the distances).
     """
     from scipy.spatial import cKDTree
 

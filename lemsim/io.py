@@ -13,8 +13,10 @@ byte-identical) and ``lemsim_kind`` (``packing``, ``lattice``, ...), which reade
 from __future__ import annotations
 
 import errno
+import glob
 import hashlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -137,17 +139,31 @@ def _write_fault(
     return error
 
 
+def stale_temporaries(path: Path) -> list[Path]:
+    """The temporaries of ``path`` that :func:`atomic_path` made and a killed writer left.
+
+    They are named as :func:`tempfile.mkstemp` names them: ``.NAME.`` then 8 characters
+    of ``[a-z0-9_]`` then the suffix, in the same directory.
+    """
+    name = re.compile(re.escape(f".{path.name}.") + r"[a-z0-9_]{8}" + re.escape(path.suffix))
+    return [p for p in path.parent.glob(f".{glob.escape(path.name)}.*") if name.fullmatch(p.name)]
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike, need: int | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it to ``path`` only on success.
 
     On any exception (an interrupt included) the temporary file is removed and ``path``
-    is left as it was. A failure for want of storage (``STORAGE_ERRNOS``: raised as such,
-    or found by :func:`storage_fault` behind a library's own error) becomes an
-    :class:`OutputWriteError` naming the file, the cause, ``need`` (bytes, the most the
-    file could take, where known) and the space left.
+    is left as it was. A temporary that a writer of ``path`` killed outright (``kill -9``,
+    a lost node) could not remove is removed by the next writer of ``path``
+    (:func:`stale_temporaries`): the rerun of the killed job. A failure for want of storage
+    (``STORAGE_ERRNOS``: raised as such, or found by :func:`storage_fault` behind a
+    library's own error) becomes an :class:`OutputWriteError` naming the file, the cause,
+    ``need`` (bytes, the most the file could take, where known) and the space left.
     """
     path = check_output_path(path)
+    for stale in stale_temporaries(path):
+        stale.unlink(missing_ok=True)
     free = free_bytes(path.parent)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)

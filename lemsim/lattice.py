@@ -21,6 +21,10 @@ matrix fills only gaps of at least g (docs/model.md, "Contact zones"). Bonds joi
 node to its six neighbours (each bond once) unless an end is void; their class is ``p``
 (both ends in one particle), ``m`` (both matrix), ``pm`` (particle-matrix) or ``pp`` (two
 different particles: a contact).
+
+Run and fracture files do not repeat the geometry: :func:`lattice_base` is the part of a
+lattice file they start from, and :func:`geometry_of` rebuilds node positions, bonds and
+bond classes from it, exactly.
 """
 
 from __future__ import annotations
@@ -584,3 +588,35 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
         n_contact_zone_nodes=int(ds.attrs.get("n_contact_zone_nodes", 0)),
         grain_shape=str(ds.attrs.get("grain_shape", "disk")),
     )
+
+
+#: Global attributes of an input file that describe that file, not the run.
+_PROVENANCE = ("Conventions", "title", "source", "history", "lemsim_kind")
+
+
+def lattice_base(lattice_ds: xr.Dataset) -> xr.Dataset:
+    """The lattice's variables and parameters that a run or fracture file starts from.
+
+    Only :data:`RUN_LATTICE_VARS` (node phases and particles), no geometry: :func:`geometry_of`
+    rebuilds it. The lattice file's own provenance is dropped and its
+    input (the packing) kept as ``packing_file`` and ``packing_sha256``.
+    """
+    ds = lattice_ds[[name for name in RUN_LATTICE_VARS if name in lattice_ds]]
+    ds.attrs = {k: v for k, v in lattice_ds.attrs.items() if k not in _PROVENANCE}
+    for key in ("input_file", "input_sha256"):
+        if key in ds.attrs:
+            ds.attrs["packing_" + key.removeprefix("input_")] = ds.attrs.pop(key)
+    return ds
+
+
+def geometry_of(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Node positions ``(n, 2)``, bond ends ``i``, ``j`` and bond classes of a run or fracture file.
+
+    Rebuilt from the attributes ``nx``, ``ny``, ``spacing`` and the node phases and
+    particles, exactly as :func:`build_lattice` made them: the nearest-neighbour pairs with no
+    void end (:func:`solid_bonds`), classed by their end nodes (:func:`bond_classes`).
+    """
+    nx, ny, spacing = int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds.attrs["spacing"])
+    phase, particle = ds["node_phase"].values, ds["node_particle"].values
+    bi, bj = solid_bonds(nx, ny, phase)
+    return node_positions(nx, ny, spacing), bi, bj, bond_classes(phase, particle, bi, bj)

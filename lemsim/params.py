@@ -456,7 +456,7 @@ class DemParams:
         (one sparse solve, valid while nothing slides or breaks).
     force_tolerance
         Equilibrium of the dynamics: largest net force (or torque over radius) on a free
-        dof over the mean |f_n|.
+        dof over the mean ``|f_n|``.
     max_steps
         Cap on the dynamics steps of one increment; exceeding it raises.
     increments
@@ -582,7 +582,7 @@ class FractureParams:
         n - 1``) has the threshold ``F_t (1 - i / n)`` and the secant stiffness that puts
         it on a straight softening line from ``(F_t / k, F_t)`` down to zero force (force
         against elongation); reaching the threshold of tooth ``n - 1`` breaks it for good.
-        Compressive breaks stay brittle (:func:`lemsim.fracture.teeth_of`). Where on the
+        Compressive breaks stay brittle (:func:`lemsim.sawtooth.teeth_of`). Where on the
         line the teeth lie is ``tooth_spacing``.
     tooth_spacing
         Where the teeth's corners ``(delta_i, F_i)`` lie on the softening line, tooth ``i``
@@ -599,7 +599,7 @@ class FractureParams:
         mean diameters, the same for every class and at every resolution: each bond
         dissipates ``F_t w_c / 2`` down its teeth at fixed elongation (proportional to the
         spacing: a fracture energy per unit crack length), the teeth's line being stretched
-        past ``w_c`` until it does (:func:`lemsim.fracture.equivalent_end`). Must exceed
+        past ``w_c`` until it does (:func:`lemsim.sawtooth.equivalent_end`). Must exceed
         every softening bond's elastic limit ``F_t / k`` (checked against the lattice); 0
         (unused) when ``teeth = 1``, or when ``crack_strain`` gives ``w_c`` instead.
     crack_strain

@@ -44,7 +44,6 @@ iterations); otherwise the matrix is refactorized (numeric phase only).
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,23 +52,17 @@ from scipy.sparse.csgraph import connected_components
 
 from lemsim.lattice import BOND_PP, VOID, Lattice
 from lemsim.linear import Factorization, SolverError, full_matrix, pcg, upper_matrix
+from lemsim.newton import HYSTERESIS, iterate, step_length
 from lemsim.params import SolveParams
 
 log = logging.getLogger(__name__)
 
 #: Lateral contraction of the initial guess (a typical Poisson ratio of the lattice).
 POISSON_GUESS = 0.3
-#: Settled iterations that reduce the residual by less than STALL_FACTOR after which the
-#: solve gives up (at a degenerate contact, touching with zero force, Newton converges
-#: only linearly, with ratios up to about 0.9).
-STALL_FACTOR = 0.95
-STALL_STEPS = 4
 #: Response to an eps-scaled unit random load above which a dof counts as floppy, and the
 #: accuracy that probe needs (it separates order one from order 1e-5).
 FLOPPY_THRESHOLD = 1e-3
 PROBE_TOLERANCE = 1e-2
-#: Contacts with |elongation| below this times strain x spacing keep their state.
-HYSTERESIS = 1e-7
 #: Relative residual of the linear solve of each Newton step.
 NEWTON_TOLERANCE = 1e-7
 
@@ -192,99 +185,6 @@ def connected_to_both(
     _, label = connected_components(graph, directed=False)
     both = np.intersect1d(label[bottom], label[top])
     return np.isin(label, both)
-
-
-def active_set_cycle(states: list[bytes], residuals: list[float], repeats: int = 2) -> int:
-    """The period of a contact iteration that has begun to cycle, 0 if it has not.
-
-    Parameters
-    ----------
-    states
-        The contact state of each Newton step so far (any byte encoding, one per step).
-    residuals
-        The relative residual of each step.
-    repeats
-        How many times a period must have run in a row.
-
-    Returns
-    -------
-    int
-        The smallest ``p >= 2`` such that the last ``repeats * p`` states are ``repeats``
-        copies of one sequence of ``p`` states, not all the same, over which the residual
-        has not halved; 0 if there is none. A settled state (period 1) is not a cycle.
-    """
-    n = len(states)
-    for p in range(2, n // repeats + 1):
-        tail = states[n - repeats * p :]
-        if (
-            all(tail[i] == tail[i + p] for i in range(len(tail) - p))
-            and len(set(tail[-p:])) > 1
-            and residuals[-1] > 0.5 * residuals[-1 - p]
-        ):
-            return p
-    return 0
-
-
-def cycling_error(
-    what: str, period: int, states: list[bytes], residual: float, damped: bool
-) -> SolverError:
-    """The error of a contact iteration caught cycling with ``period`` (see active_set_cycle)."""
-    bits = np.unpackbits(np.frombuffer(b"".join(states[-period:]), dtype=np.uint8))
-    alternate = int(np.any(bits.reshape(period, -1) != bits.reshape(period, -1)[0], axis=0).sum())
-    hint = "the line search did not break it" if damped else "damp the steps (line_search: armijo)"
-    return SolverError(
-        f"{what}: active-set cycling: the contact state repeats every {period} Newton steps "
-        f"({alternate} contacts alternate) and the relative residual stays at "
-        f"{residual:.3e}; {hint}"
-    )
-
-
-def bond_energy(delta: np.ndarray, k: np.ndarray, unilateral: np.ndarray) -> float:
-    """Elastic energy ``sum 1/2 k d^2``, with ``d = min(delta, 0)`` on the unilateral bonds."""
-    d = np.where(unilateral, np.minimum(delta, 0.0), delta)
-    return float(0.5 * np.sum(k * d * d))
-
-
-def step_length(
-    delta: np.ndarray, step: np.ndarray, k: np.ndarray, unilateral: np.ndarray, slope: float
-) -> float:
-    """The damping of a Newton step by Armijo backtracking on the bond energy.
-
-    Parameters
-    ----------
-    delta, step
-        Bond elongations and their change per unit step length (length units).
-    k
-        Bond stiffness (force per length; 0 for broken bonds).
-    unilateral
-        The bonds that carry compression only.
-    slope
-        The energy's directional derivative at ``t = 0`` (negative for a descent step).
-
-    Returns
-    -------
-    float
-        The largest ``t = 2^-j <= 1`` (down to 1e-10) whose energy decrease is at least
-        1e-4 of the linear prediction ``t slope``.
-    """
-    # E(t) = Q(t) - sum over the unilateral bonds of 1/2 k max(delta + t step, 0)^2, with Q
-    # the quadratic energy of every bond taken as bilateral: Q(t) - Q(0) = b t + c t^2 / 2
-    # from two sums over all bonds, and only the unilateral bonds (a few percent) per trial.
-    kd, ks = k * delta, k * step
-    b, c = float(kd @ step), float(ks @ step)
-    uni = np.flatnonzero(unilateral)
-    du, su, ku = delta[uni], step[uni], k[uni]
-    open0 = np.maximum(du, 0.0)
-    w0 = 0.5 * (float(kd @ delta) - float(ku @ (open0 * open0)))
-    slack = 1e-13 * abs(w0)  # energy differences below round-off decide nothing
-    t = 1.0
-    while t > 1e-10:
-        open_t = np.maximum(du + t * su, 0.0)
-        change = b * t + 0.5 * c * t * t - 0.5 * float(ku @ (open_t * open_t - open0 * open0))
-        if change <= 1e-4 * t * slope + slack:
-            break
-        t *= 0.5
-    return t
 
 
 class LatticeSystem:
@@ -648,8 +548,9 @@ def _set_up(
     name: str,
     bond_stiffness: np.ndarray | None,
     system: LatticeSystem | None,
+    factorization: Factorization | None,
 ) -> tuple[_Problem, Factorization]:
-    """The system, the unilateral bonds, eps and the factorization's backend."""
+    """The system, the unilateral bonds, eps and the factorization (the caller's, or new)."""
     sign = 1.0 if params.loading == "tension" else -1.0
     k = _stiffness(lattice, params, bond_stiffness)
     if system is None:
@@ -672,6 +573,12 @@ def _set_up(
         band=HYSTERESIS * params.strain * lattice.spacing,
         what=f"{name} ({params.loading})",
     )
+    if factorization is not None:
+        if factorization.pattern.shape != system.pattern.shape or not np.array_equal(
+            factorization.pattern.indices, system.pattern.indices
+        ):
+            raise ValueError(f"factorization: made for another pattern than the system of {name}")
+        return problem, factorization
     near_null = None
     if params.solver == "amg":
         xy = np.column_stack([lattice.node_x, lattice.node_y]).ravel()
@@ -683,64 +590,61 @@ def _set_up(
     return problem, Factorization(system.pattern, params.solver, near_null)
 
 
+class _Contacts:
+    """The contact iteration of one solve (an :class:`lemsim.newton.ActiveSet`).
+
+    Each update recomputes the elongations from the displacements and the contact state
+    from them; each step is solved by :class:`_NewtonMatrices`. It starts from the
+    bilateral problem (every contact closed) and the system's initial displacements.
+    """
+
+    def __init__(self, problem: _Problem, newton: _NewtonMatrices) -> None:
+        self.problem = problem
+        self.newton = newton
+        self.what = problem.what
+        self.contacts = problem.contacts
+        self.u = problem.system.initial()
+        self.closed = problem.unilateral.copy()
+        self.changed = 0
+        self.history: list[int] = []
+
+    def update(self, iteration: int) -> tuple[float, bool]:
+        problem, system = self.problem, self.problem.system
+        self.d = system.elongation(self.u)
+        new = problem.state(self.d, self.closed)
+        self.changed = int(np.sum(new != self.closed))
+        self.history.append(self.changed)
+        self.closed = new
+        full = system.BT @ problem.forces(self.d, self.closed)
+        self.g = np.where(system.free, full, 0.0)
+        scale = float(np.linalg.norm(full[system.constrained])) or 1.0
+        del full  # n-length vectors that outlive their use sit beside the factor
+        self.residual = float(np.linalg.norm(self.g)) / scale
+        return self.residual, self.changed == 0 and iteration > 1
+
+    def direction(self, iteration: int, residual: float) -> np.ndarray:
+        return self.newton.solve(self.closed, -self.g, NEWTON_TOLERANCE, iteration, residual)
+
+    def advance(self, step: np.ndarray, damped: bool) -> float:
+        t = 1.0
+        if damped:
+            t = step_length(self.d, self.problem.system.elongation(step), self.problem.k,
+                            self.problem.unilateral, float(self.g @ step))  # fmt: skip
+        self.u = self.u + t * step
+        return t
+
+
 def _iterate(problem: _Problem, params: SolveParams, newton: _NewtonMatrices) -> _Equilibrium:
-    """Damped semismooth Newton on the true energy: p = -(K_closed + eps I)^-1 grad E(u).
+    """Damped semismooth Newton on the true energy (:func:`lemsim.newton.iterate`).
 
     The eps term is a proximal one (centred on the current iterate), so it biases no
     converged solution; along floppy modes the gradient vanishes and nothing moves.
     Raises on a cycle of contact states, a stagnating residual or the iteration cap.
     """
-    system, what = problem.system, problem.what
-    free, BT, cons = system.free, system.BT, system.constrained
-    u = system.initial()
-    closed = problem.unilateral.copy()  # the bilateral problem: every contact closed
-    changed: list[int] = []
-    states: list[bytes] = []
-    residuals: list[float] = []
-    residual = previous = math.inf
-    stalled = 0
-    t = 1.0
-    damped = params.line_search == "armijo"
-    for iteration in range(1, params.max_active_set_iterations + 1):
-        d = system.elongation(u)
-        new = problem.state(d, closed)
-        changed.append(int(np.sum(new != closed)))
-        closed = new
-        full = BT @ problem.forces(d, closed)
-        g = np.where(free, full, 0.0)
-        scale = float(np.linalg.norm(full[cons])) or 1.0
-        del full  # n-length vectors that outlive their use sit beside the factor
-        residual = float(np.linalg.norm(g)) / scale
-        settled = changed[-1] == 0 and iteration > 1
-        if residual <= params.tolerance and settled:
-            return _Equilibrium(u, d, closed, iteration, tuple(changed), residual)
-        states.append(np.packbits(closed[problem.contacts]).tobytes())
-        residuals.append(residual)
-        period = active_set_cycle(states, residuals)
-        if period:
-            raise cycling_error(what, period, states, residual, damped)
-        # Only full steps stagnate at round-off; a shortened one is still on its way.
-        stuck = settled and t == 1.0 and residual > STALL_FACTOR * previous
-        stalled = stalled + 1 if stuck else 0
-        previous = residual
-        if stalled >= STALL_STEPS:
-            raise SolverError(
-                f"{what}: the contact set has settled but the residual stagnates at "
-                f"{residual:.3e} > tolerance {params.tolerance:.1e} (round-off floor; "
-                "raise the tolerance)"
-            )
-        step = newton.solve(closed, -g, NEWTON_TOLERANCE, iteration, residual)
-        if damped:
-            t = step_length(d, system.elongation(step), problem.k, problem.unilateral,
-                            float(g @ step))  # fmt: skip
-        u = u + t * step
-        log.debug("%s: Newton %d, %d contacts changed, residual %.2e, step %.3g", what,
-                  iteration, changed[-1], residual, t)  # fmt: skip
-    raise SolverError(
-        f"{what}: the contact iteration did not settle in "
-        f"{params.max_active_set_iterations} Newton steps (max_active_set_iterations); "
-        f"{changed[-1]} contacts changed in the last one, relative residual {residual:.3e}"
-    )
+    state = _Contacts(problem, newton)
+    iterations, residual = iterate(state, params)
+    return _Equilibrium(state.u, state.d, state.closed, iterations, tuple(state.history),
+                        residual)  # fmt: skip
 
 
 def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Solution:
@@ -797,6 +701,7 @@ def solve(
     name: str = "lattice",
     bond_stiffness: np.ndarray | None = None,
     system: LatticeSystem | None = None,
+    factorization: Factorization | None = None,
 ) -> Solution:
     """Solve the elastic equilibrium of a lattice under uniaxial tension or compression.
 
@@ -818,6 +723,11 @@ def solve(
     system
         The :class:`LatticeSystem` of this lattice, loading and stiffness, when the caller
         has built it already (it is read, not modified).
+    factorization
+        A :class:`lemsim.linear.Factorization` of the system's pattern to use (and leave
+        holding the last matrix factorized) instead of a new one of ``params.solver``: a
+        fracture run hands its own down, so that the intact solve and the event loop share
+        one backend and one symbolic analysis.
 
     Returns
     -------
@@ -831,6 +741,6 @@ def solve(
     SolverError
         If a linear solve or the contact iteration does not converge, with the residual.
     """
-    problem, solver = _set_up(lattice, params, name, bond_stiffness, system)
+    problem, solver = _set_up(lattice, params, name, bond_stiffness, system, factorization)
     newton = _NewtonMatrices(problem, params, solver)
     return _finish(problem, newton, _iterate(problem, params, newton))

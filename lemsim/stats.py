@@ -2,7 +2,7 @@
 
 Pdfs are histograms on fixed bins (so that runs and methods share them), normalized to
 integrate to 1 over the bins. The lattice-versus-DEM force comparison (docs/model.md §8, item
-6) uses the pairs both methods share: f_n / <f_n>, f_t / <f_n> and |f_t| / f_n (pairs in
+6) uses the pairs both methods share: f_n / <f_n>, f_t / <f_n> and ``|f_t| / f_n`` (pairs in
 compression), each with the Kolmogorov-Smirnov distance between the two methods.
 """
 

@@ -68,7 +68,7 @@ def balance(
 
 def run_file_balance(ds) -> tuple[float, float, float]:
     """:func:`balance` of a run file, its lattice rebuilt from the file's attributes."""
-    from lemsim.run import geometry
+    from lemsim.lattice import geometry_of as geometry
 
     pos, bi, bj, _ = geometry(ds)
     return balance(pos, bi, bj, ds["bond_force"].values, int(ds.attrs["nx"]),

@@ -1,6 +1,8 @@
+import shutil
+
 import pytest
 from filelock import FileLock
-from snakerun import CI_CONFIG, snakemake
+from snakerun import CI_CONFIG, snakemake, unavailable
 
 from lemsim.packing import make_packing
 from lemsim.params import PackingParams
@@ -59,3 +61,26 @@ def ci_grid(tmp_path_factory, worker_id):
             (done if proc.returncode == 0 else failed).write_text(proc.stderr[-3000:])
     assert not failed.exists(), failed.read_text()
     return workdir
+
+
+#: Chromium flags for a root, offline, headless machine (no sandbox, no background traffic).
+CHROMIUM_FLAGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Headless Chromium (Debian's) driven by playwright: the report and the docs site."""
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        unavailable("no chromium on this machine (Debian package chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        unavailable("playwright is not installed (the test extra)")
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=chromium, args=CHROMIUM_FLAGS)
+        yield b
+        b.close()

@@ -277,7 +277,7 @@ def test_solve_writes_a_byte_identical_run_file_of_the_data_contract(tmp_path, l
 def test_a_run_file_holds_no_geometry_and_rebuilds_the_lattices_exactly(tmp_path, lattice_file,
                                                                         command):  # fmt: skip
     """Run and fracture files alike: the lattice's geometry is rebuilt, never stored."""
-    from lemsim.run import geometry
+    from lemsim.lattice import geometry_of as geometry
 
     out = tmp_path / "run.nc"
     extra = ["--max-events", "12"] if command == "fracture" else []

@@ -33,8 +33,8 @@ def _two_disks(dx, dy, th_p, th_q, k_n=2.0, k_t=1.5, mu=0.4, cohesion=np.inf,
     slip, sliding = np.zeros(1), np.zeros(1, dtype=bool)
     f_n, f_t = np.zeros(1), np.zeros(1)
     force, torque = np.zeros((2, 2)), np.zeros(2)
-    energy = dk.bonded_forces(u, theta, p, q, n, rp, rq, k_n, k_t, mu, cohesion, strength,
-                              bonded, slip, sliding, f_n, f_t, force, torque)  # fmt: skip
+    energy = dk.bonded_forces(u, theta, (p, q, n, rp, rq), (k_n, k_t, mu, cohesion, strength),
+                              (bonded, slip, sliding, f_n, f_t), force, torque)  # fmt: skip
     return f_n[0], f_t[0], force, torque, energy, bonded[0], sliding[0]
 
 
@@ -74,13 +74,13 @@ def test_energy_is_conserved_without_damping(lattice_80):
     mass = math.pi * net.radius**2
     inertia = 0.5 * mass * net.radius**2
     dt = 5e-4 * math.sqrt(mass.min() / 1.0)  # (omega dt)^2 ~ 1e-6: Verlet error below it
-    args = (free, free, free, mass, inertia, net.radius, net.p, net.q, net.normal, net.rp,
-            net.rq, 1.0, 1.0, 0.4, np.inf, np.inf)  # fmt: skip
+    args = (free, free, free, mass, inertia, net.radius, (net.p, net.q, net.normal, net.rp,
+            net.rq), (1.0, 1.0, 0.4, np.inf, np.inf))  # fmt: skip
     state = (np.ones(m, dtype=bool), np.zeros(m), np.zeros(m, dtype=bool), np.zeros(m),
              np.zeros(m))  # fmt: skip
-    _, _, _, e0 = dk.bonded_relax(u, theta, v, w, *args, *state, dt, False, 1e-6, 0, 0,
+    _, _, _, e0 = dk.bonded_relax(u, theta, v, w, *args, state, dt, False, 1e-6, 0, 0,
                                   np.zeros(1))  # fmt: skip
-    _, steps, _, e1 = dk.bonded_relax(u, theta, v, w, *args, *state, dt, False, 1e-6,
+    _, steps, _, e1 = dk.bonded_relax(u, theta, v, w, *args, state, dt, False, 1e-6,
                                       10_000, 0, np.zeros(1))  # fmt: skip
     assert steps == 10_000
     assert abs(e1 - e0) <= 1e-6 * e0
@@ -106,9 +106,9 @@ def test_platens_balance_and_the_contact_virial_is_the_platen_work(lattice_80):
     # Net force of the contacts on each disk; the layers' reactions are minus it.
     force, torque = np.zeros((net.radius.size, 2)), np.zeros(net.radius.size)
     m = net.p.size
-    dk.bonded_forces(st.u, st.theta, net.p, net.q, net.normal, net.rp, net.rq, 1.0, 1.0, 0.4,
-                     np.inf, np.inf, np.ones(m, dtype=bool), np.zeros(m),
-                     np.zeros(m, dtype=bool), np.zeros(m), np.zeros(m), force,
+    dk.bonded_forces(st.u, st.theta, (net.p, net.q, net.normal, net.rp, net.rq),
+                     (1.0, 1.0, 0.4, np.inf, np.inf), (np.ones(m, dtype=bool), np.zeros(m),
+                     np.zeros(m, dtype=bool), np.zeros(m), np.zeros(m)), force,
                      torque)  # fmt: skip
     layers = np.concatenate([net.bottom, net.top])
     inner = np.setdiff1d(np.arange(net.radius.size), layers)

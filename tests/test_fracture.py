@@ -11,7 +11,7 @@ from checks import balance
 from test_solver import homogeneous_lattice
 
 from lemsim import cli
-from lemsim.fracture import LowRankSolver, equivalent_end, fracture, sawtooth_dissipation
+from lemsim.fracture import fracture
 from lemsim.lattice import (
     BOND_M,
     BOND_P,
@@ -23,8 +23,10 @@ from lemsim.lattice import (
     build_lattice,
 )
 from lemsim.linear import Factorization, SolverError
+from lemsim.lowrank import LowRankSolver
 from lemsim.packing import make_packing
 from lemsim.params import FractureParams, PackingParams, SolveParams
+from lemsim.sawtooth import equivalent_end, sawtooth_dissipation
 from lemsim.solver import LatticeSystem, bond_geometry, connected_to_both, solve
 
 STRONG = 1.0  # a threshold no bond of these samples reaches

@@ -199,8 +199,8 @@ def _check_final_state(lattice_path, ds):
     import dataclasses
 
     from lemsim.contract import plain
-    from lemsim.fracture import equivalent_end, teeth_of
     from lemsim.lattice import BOND_PP, from_dataset
+    from lemsim.sawtooth import equivalent_end, teeth_of
     from lemsim.solver import solve
 
     with xr.open_dataset(lattice_path) as lat_ds:

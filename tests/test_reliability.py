@@ -76,3 +76,44 @@ def test_killed_pipeline_resumes_and_outputs_do_not_depend_on_directory_or_cores
     assert sorted(b) == ONE_LATTICE_FILES
     differing = [str(k) for k in b if a[k] != b[k]]
     assert differing == []
+
+
+@pytest.mark.xdist_group("cluster")
+def test_a_hard_kill_resumes_after_unlock_and_leaves_no_temporary_file(tmp_path, request):
+    # kill -9 of the whole pipeline (Snakemake and its jobs, as a lost node or an OOM
+    # killer does it) while a solve runs; a job killed while writing leaves its hidden
+    # temporary beside the output, planted here for the solve that was running.
+    workdir = tmp_path / "killed"
+    workdir.mkdir()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir),
+         "--configfile", str(ROOT / "config/ci.yaml"), "-c1", *ONE_LATTICE],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV,
+        start_new_session=True,
+    )  # fmt: skip
+    runs = workdir / "results/runs/n200_s1/nd10_rho_m0.05"
+    logs = workdir / "logs/solve"
+    deadline = time.monotonic() + 300
+    while not (logs.exists() and any(logs.iterdir())):
+        assert time.monotonic() < deadline and run.poll() is None
+        time.sleep(0.05)
+    os.killpg(run.pid, signal.SIGKILL)
+    run.communicate(timeout=60)
+    runs.mkdir(parents=True, exist_ok=True)
+    target = next(p for p in (runs / Path(t).name for t in ONE_LATTICE) if not p.exists())
+    stale = runs / f".{target.name}.k1lled_x{target.suffix}"
+    stale.write_bytes(b"half a file")
+
+    # The directory is still locked: Snakemake says so and what to do.
+    again = _snakemake(workdir, "-c1", *ONE_LATTICE)
+    log = again.communicate(timeout=120)[0]
+    assert again.returncode != 0 and "--unlock" in log, log[-2000:]
+    unlock = _snakemake(workdir, "--unlock", *ONE_LATTICE)
+    assert unlock.communicate(timeout=120) and unlock.returncode == 0
+    resume = _snakemake(workdir, "-c1", *ONE_LATTICE)
+    log = resume.communicate(timeout=600)[0]
+    assert resume.returncode == 0, log[-3000:]
+    assert not [p for p in (workdir / "results").rglob("*") if p.name.startswith(".")]
+    a, b = _outputs(request.getfixturevalue("ci_grid")), _outputs(workdir)
+    assert sorted(b) == ONE_LATTICE_FILES
+    assert [str(k) for k in b if a[k] != b[k]] == []

@@ -1,15 +1,6 @@
 """`snakemake --report` on the CI grid, opened in a real headless browser (Debian chromium)."""
 
-import shutil
-
-import pytest
-from snakerun import CI_CONFIG, artifacts_dir, snakemake, unavailable
-
-#: Chromium flags for a root, offline, headless machine (no sandbox, no background traffic).
-FLAGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]  # fmt: skip
+from snakerun import CI_CONFIG, artifacts_dir, snakemake
 
 #: (category, subcategory) -> {file listed: the caption's first words}.
 EXPECTED = {
@@ -24,21 +15,6 @@ EXPECTED = {
         "results/figures/cracks/n100_s1/nd8_rho_m0.05/tension_kp25_pm0.001.png": "Crack map.",
     },
 }
-
-
-@pytest.fixture(scope="module")
-def browser():
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    if chromium is None:
-        unavailable("no chromium on this machine (Debian package chromium)")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        unavailable("playwright is not installed (the test extra)")
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=chromium, args=FLAGS)
-        yield b
-        b.close()
 
 
 def test_the_report_renders_with_its_landing_page_figures_and_captions(ci_grid, browser):

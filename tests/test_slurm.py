@@ -64,14 +64,15 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, re
     workdir = tmp_path / "cluster_run"
     start = time.monotonic()
     # One lattice of the grid and its stress runs (packing, lattice, solves, summaries):
-    # 10 jobs, each submitted with sbatch (tests/snakerun.py, ONE_LATTICE).
+    # 10 rule jobs (tests/snakerun.py, ONE_LATTICE) in 2 SLURM jobs, the packing and the
+    # profile's group of the lattice with everything made from it.
     proc = profile_run(workdir, *ONE_LATTICE)
     wall = time.monotonic() - start
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-4000:]
     submitted = set(re.findall(r"SLURM jobid (\d+)", out))
     total = int(re.search(r"^total\s+(\d+)", out, flags=re.M).group(1))
-    assert len(submitted) == total == len(ONE_LATTICE_FILES), (len(submitted), total)
+    assert total == len(ONE_LATTICE_FILES) and len(submitted) == 2, (len(submitted), total)
     states = subprocess.run(["squeue", "-h", "-t", "all", "-o", "%i %T"], capture_output=True,
                             text=True, check=True).stdout.split("\n")  # fmt: skip
     completed = {line.split()[0] for line in states if line.endswith("COMPLETED")}
@@ -90,16 +91,19 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, re
     print(f"{len(submitted)} SLURM jobs in {wall:.0f} s, {len(files)} files identical")
 
     # A failing job: a corrupted lattice makes its solve fail on the cluster; snakemake
-    # reports the rule, exits non-zero and keeps no output of that job.
+    # reports the rule, exits non-zero, keeps no output of that job and, the failure being
+    # deterministic, does not submit it again (the profile's retries: 0).
     lattice = workdir / "results/lattices/n200_s1/nd10_rho_m0.05.nc"
     run = "results/runs/n200_s1/nd10_rho_m0.05/tension_kp25.nc"
     with xr.open_dataset(lattice) as ds:
         ds = ds.load()
     ds["bond_j"].values[0] = ds.sizes["node"]
     ds.to_netcdf(lattice)
-    proc = profile_run(workdir, run, "--retries", "0")  # the profile retries once
+    proc = profile_run(workdir, run)
+    out = proc.stdout + proc.stderr
     assert proc.returncode != 0
-    assert "Error in rule solve" in proc.stdout + proc.stderr
+    assert "rule solve" in out and "Error in" in out, out[-3000:]
+    assert len(set(re.findall(r"SLURM jobid (\d+)", out))) == 1, out[-3000:]
     log = (workdir / "logs/solve/n200_s1_nd10_rho_m0.05_tension_kp25.log").read_text()
     assert "bond_j" in log and "node indices" in log, log
     assert not (workdir / run).exists()
@@ -108,9 +112,9 @@ def test_the_ci_grid_through_slurm_is_byte_identical_to_a_local_run(tmp_path, re
 @pytest.mark.xdist_group("cluster")
 def test_a_job_cancelled_on_the_cluster_resumes_with_the_same_command(tmp_path, request,
                                                                      test_cluster):  # fmt: skip
-    # scancel of a running job, as a preemption or a user does it: the run ends (or the
-    # profile's retry runs the job again), nothing partial is left, and the same command
-    # then completes the targets byte for byte as a local run.
+    # scancel of a running job, as a preemption or a user does it: the run ends (the
+    # profile does not retry), nothing partial is left, and the same command then
+    # completes the targets byte for byte as a local run.
     workdir = tmp_path / "cancelled"
     workdir.mkdir()
     run = subprocess.Popen([*SNAKEMAKE, "-d", str(workdir), *profile_args(*ONE_LATTICE)],

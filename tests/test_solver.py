@@ -21,18 +21,11 @@ from lemsim.lattice import (
     lattice_nodes,
 )
 from lemsim.linear import SolverError
+from lemsim.newton import active_set_cycle, bond_energy, step_length
 from lemsim.packing import make_packing
 from lemsim.params import PackingParams, SolveParams
 from lemsim.run import run
-from lemsim.solver import (
-    LatticeSystem,
-    active_set_cycle,
-    bond_energy,
-    bond_geometry,
-    elongation_operator,
-    solve,
-    step_length,
-)
+from lemsim.solver import LatticeSystem, bond_geometry, elongation_operator, solve
 from lemsim.stress import cell_area
 
 # Every exact backend the machine has; x86-64 CI installs lemsim[fast], so PARDISO is

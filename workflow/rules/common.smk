@@ -17,8 +17,7 @@ def fmt(value):
 
 def packing_params(n_particles, seed):
     """Validated packing parameters of one sample, from the config."""
-    keys = ("diameter_ratio", "pressure", "contact_stiffness", "friction", "force_tolerance", "max_steps")
-    given = {k: config["packing"][k] for k in keys if k in config["packing"]}
+    given = {k: config["packing"][k] for k in PACK_KEYS if k in config["packing"]}
     return PackingParams(n_particles=int(n_particles), seed=int(seed), **given)
 
 
@@ -78,13 +77,25 @@ def dem_params(loading):
     return DemParams(loading=loading, **given)
 
 
+def options(values):
+    """Settings as lemsim options: ``--key-name value`` for each (None left out: the CLI's
+    default). Every rule's options from the config go through it."""
+    return " ".join(f"--{k.replace('_', '-')} {v}" for k, v in values.items() if v is not None)
+
+
+PACK_KEYS = ("diameter_ratio", "pressure", "contact_stiffness", "friction", "force_tolerance",
+             "max_steps")  # fmt: skip
+
+
+def pack_options(wildcards):
+    """The config's packing settings as lemsim pack options (size and seed: wildcards)."""
+    return options({k: config["packing"].get(k) for k in PACK_KEYS})
+
+
 def dem_options(wildcards):
     """The config's DEM settings as lemsim dem options."""
-    return " ".join(
-        f"--{k.replace('_', '-')} {v}"
-        for k, v in dataclasses.asdict(dem_params(wildcards.loading)).items()
-        if k != "loading" and v is not None
-    )
+    values = dataclasses.asdict(dem_params(wildcards.loading))
+    return options({k: v for k, v in values.items() if k != "loading"})
 
 
 def solve_params(loading, kp_over_km):
@@ -95,11 +106,7 @@ def solve_params(loading, kp_over_km):
 
 def solve_options(wildcards):
     """The config's solve settings as lemsim solve options (the grid values are wildcards)."""
-    return " ".join(
-        f"--{k.replace('_', '-')} {config['solve'][k]}"
-        for k in SOLVE_KEYS
-        if config["solve"].get(k) is not None
-    )
+    return options({k: config["solve"].get(k) for k in SOLVE_KEYS})
 
 
 FRACTURE_KEYS = tuple(
@@ -119,8 +126,7 @@ def fracture_option_string(wildcards, override):
     the dict ``override`` replacing the config's."""
     values = {k: config["fracture"][k] for k in FRACTURE_KEYS if k in config["fracture"]}
     values.update(override)
-    fracture = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in values.items())
-    return f"{solve_options(wildcards)} {fracture}"
+    return f"{solve_options(wildcards)} {options(values)}"
 
 
 def fracture_options(wildcards):
@@ -145,29 +151,39 @@ def convergence_fracture_options(wildcards):
                                               "teeth": wildcards.teeth})  # fmt: skip
 
 
-def fracture_files(pattern, seeds=None):
-    """Every fracture run (or per-run output): lattice x loading x interface threshold."""
-    sample = config["packing"]["samples"]["fracture"]
-    grid = config["lattice"]["fracture"]
-    return sorted(
-        expand(
-            pattern,
+def grid_files(pattern, *studies, seeds=None):
+    """``pattern`` over the grid of the config's ``studies`` (stress, dem, fracture), sorted.
+
+    Each study's samples (n, seed: ``seeds`` replaces the config's) and lattices (nd, rho),
+    and its runs: loading and kp (the fracture study's own loadings and k_p / k_m, and its
+    interface thresholds pm). Wildcards the pattern does not name are left out.
+    """
+    files = set()
+    for study in studies:
+        sample = config["packing"]["samples"][study]
+        lattice = config["lattice"][study]
+        values = dict(
             n=sample["n_particles"],
             seed=sample["seeds"] if seeds is None else seeds,
-            nd=grid["nodes_per_diameter"],
-            rho=[fmt(r) for r in grid["rho_m"]],
-            loading=config["fracture"]["loadings"],
-            kp=fmt(config["fracture"]["kp_over_km"]),
-            pm=[fmt(p) for p in config["fracture"]["tension_pm"]],
+            nd=lattice["nodes_per_diameter"],
+            rho=[fmt(r) for r in lattice["rho_m"]],
         )
-    )
+        if study == "fracture":
+            frac = config["fracture"]
+            values.update(loading=frac["loadings"], kp=fmt(frac["kp_over_km"]),
+                          pm=[fmt(p) for p in frac["tension_pm"]])  # fmt: skip
+        else:
+            values.update(loading=config["solve"]["loadings"],
+                          kp=[fmt(k) for k in config["solve"][study]["kp_over_km"]])  # fmt: skip
+        files.update(expand(pattern, **values))
+    return sorted(files)
 
 
 def fracture_outputs():
     """Every fracture run, crack map, the fracture study and its two figures."""
     return [
-        *fracture_files(FRACTURE_RUN),
-        *fracture_files(CRACK_MAP),
+        *grid_files(FRACTURE_RUN, "fracture"),
+        *grid_files(CRACK_MAP, "fracture"),
         "results/fracture_study.nc",
         *[f"results/figures/{f}.{e}" for f in ("strength", "response") for e in ("png", "pdf")],
     ]
@@ -177,85 +193,13 @@ FRACTURE_RUN = "results/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}
 CRACK_MAP = "results/figures/cracks/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.png"
 
 
-def packing_files():
-    """Every packing the config asks for."""
-    files = []
-    for study in STUDIES:
-        sample = config["packing"]["samples"][study]
-        files += expand(
-            "results/packings/n{n}_s{seed}.nc", n=sample["n_particles"], seed=sample["seeds"]
-        )
-    return sorted(set(files))
-
-
-def lattice_files(pattern="results/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"):
-    """Every lattice (or, with another pattern, every per-lattice output) of the grid."""
-    files = []
-    for study in STUDIES:
-        sample = config["packing"]["samples"][study]
-        grid = config["lattice"][study]
-        files += expand(
-            pattern,
-            n=sample["n_particles"],
-            seed=sample["seeds"],
-            nd=grid["nodes_per_diameter"],
-            rho=[fmt(r) for r in grid["rho_m"]],
-        )
-    return sorted(set(files))
-
-
-def run_files(pattern="results/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"):
-    """Every solve of the grid: each lattice x loading x k_p / k_m of its study."""
-    files = []
-    for study in ("stress", "dem"):
-        sample = config["packing"]["samples"][study]
-        grid = config["lattice"][study]
-        files += expand(
-            pattern,
-            n=sample["n_particles"],
-            seed=sample["seeds"],
-            nd=grid["nodes_per_diameter"],
-            rho=[fmt(r) for r in grid["rho_m"]],
-            loading=config["solve"]["loadings"],
-            kp=[fmt(k) for k in config["solve"][study]["kp_over_km"]],
-        )
-    return sorted(set(files))
-
-
-def dem_files(pattern):
-    """Every DEM-comparison output: each dem-study lattice x loading (x k_p / k_m)."""
-    sample = config["packing"]["samples"]["dem"]
-    grid = config["lattice"]["dem"]
-    return sorted(
-        set(
-            expand(
-                pattern,
-                n=sample["n_particles"],
-                seed=sample["seeds"],
-                nd=grid["nodes_per_diameter"],
-                rho=[fmt(r) for r in grid["rho_m"]],
-                loading=config["solve"]["loadings"],
-                kp=[fmt(k) for k in config["solve"]["dem"]["kp_over_km"]],
-            )
-        )
-    )
-
-
-def stress_run_files(pattern):
-    """Every stress-study run (or per-run output): the grid of study.nc."""
-    sample = config["packing"]["samples"]["stress"]
-    grid = config["lattice"]["stress"]
-    return sorted(
-        expand(
-            pattern,
-            n=sample["n_particles"],
-            seed=sample["seeds"],
-            nd=grid["nodes_per_diameter"],
-            rho=[fmt(r) for r in grid["rho_m"]],
-            loading=config["solve"]["loadings"],
-            kp=[fmt(k) for k in config["solve"]["stress"]["kp_over_km"]],
-        )
-    )
+PACKING = "results/packings/n{n}_s{seed}.nc"
+LATTICE = "results/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"
+PHASES = "results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"
+RUN = "results/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+SUMMARY = "results/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+COMPARISON = "results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"
+FORCES = "results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"
 
 
 def map_run():
@@ -362,12 +306,12 @@ def check_convergence():
 def paper_outputs():
     """Every output of the paper's grid and the fracture study (all but the convergence)."""
     return [
-        *packing_files(),
-        *lattice_files(),
-        *lattice_files("results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png"),
-        *run_files(),
-        *dem_files("results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"),
-        *dem_files("results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png"),
+        *grid_files(PACKING, *STUDIES),
+        *grid_files(LATTICE, *STUDIES),
+        *grid_files(PHASES, *STUDIES),
+        *grid_files(RUN, "stress", "dem"),
+        *grid_files(COMPARISON, "dem"),
+        *grid_files(FORCES, "dem"),
         "results/study.nc",
         *figure_files(),
         "results/figures/grains.png",
@@ -400,27 +344,22 @@ def gravel_section(part):
     return config["gravel"][part]
 
 
-def gravel_options(values):
-    """A dict of settings as lemsim options (None values left out: the CLI's default)."""
-    return " ".join(f"--{k.replace('_', '-')} {v}" for k, v in values.items() if v is not None)
-
-
 def gravel_segment_options(wildcards):
     """lemsim segment options of the gravel section."""
-    return gravel_options(gravel_section("segment"))
+    return options(gravel_section("segment"))
 
 
 def gravel_lattice_options(wildcards):
     """lemsim discretize options of the gravel stress lattices."""
     lat = gravel_section("lattice")
-    return gravel_options({k: lat.get(k) for k in ("contact_gap", "width", "height")})
+    return options({k: lat.get(k) for k in ("contact_gap", "width", "height")})
 
 
 def gravel_fracture_lattice_options(wildcards):
     """lemsim discretize options of the gravel fracture lattice (its corner)."""
     frac = gravel_section("fracture")
     gap = gravel_section("lattice").get("contact_gap")
-    return gravel_options({"contact_gap": gap, "width": frac.get("width"),
+    return options({"contact_gap": gap, "width": frac.get("width"),
                            "height": frac.get("height")})
 
 

@@ -2,13 +2,6 @@
 # their own paths, one tree per contact-zone gap contact_gap (results/convergence/g{gap}/).
 
 
-wildcard_constraints:
-    gap=r"[0-9.e+-]+",
-    cd=r"[0-9.e+-]+",
-    teeth=r"[0-9]+",
-    observable=r"[a-z_]+",
-
-
 CONV_LATTICE = "results/convergence/g{gap}/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"
 CONV_RUN = "results/convergence/g{gap}/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
 CONV_DEM = "results/convergence/g{gap}/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}.nc"

@@ -8,12 +8,6 @@ rule dem:
         "logs/dem/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}.log",
     benchmark:
         "results/benchmarks/dem/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}.tsv"
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
     params:
         options=dem_options,
     threads: 1
@@ -37,13 +31,6 @@ rule compare_forces:
         "results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc",
     log:
         "logs/compare_forces/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}.log",
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
     resources:
         mem_mb=2000,
         runtime=5,
@@ -62,13 +49,6 @@ rule force_figure:
         "results/figures/forces/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.png",
     log:
         "logs/force_figure/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}.log",
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
     resources:
         mem_mb=2000,
         runtime=5,

@@ -7,14 +7,6 @@ rule fracture:
         "logs/fracture/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
     benchmark:
         "results/benchmarks/fracture/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.tsv"
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
-        pm=r"[0-9.e+-]+",
     params:
         options=fracture_options,
     # One thread per job, as for solve: the same bytes whatever -c is.
@@ -40,14 +32,6 @@ rule crack_figure:
                subcategory="Crack maps"),
     log:
         "logs/crack_figure/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
-        pm=r"[0-9.e+-]+",
     resources:
         mem_mb=2000,
         runtime=5,
@@ -61,7 +45,7 @@ rule crack_figure:
 
 rule fracture_summary:
     input:
-        fracture_files(FRACTURE_RUN),
+        grid_files(FRACTURE_RUN, "fracture"),
     output:
         "results/fracture_study.nc",
     log:
@@ -99,7 +83,8 @@ rule strength_figure:
 
 rule response_figure:
     input:
-        fracture_files(FRACTURE_RUN, seeds=config["packing"]["samples"]["fracture"]["seeds"][:1]),
+        grid_files(FRACTURE_RUN, "fracture",
+                   seeds=config["packing"]["samples"]["fracture"]["seeds"][:1]),
     output:
         png=report("results/figures/response.png", caption="../report/fracture.rst",
                    category="Fracture", subcategory="Response curves"),

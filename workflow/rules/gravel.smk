@@ -27,9 +27,6 @@ rule gravel_discretize:
         GRAVEL_LATTICE,
     log:
         "logs/gravel/discretize_nd{nd}_rho_m{rho}.log",
-    wildcard_constraints:
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
     params:
         options=gravel_lattice_options,
     resources:
@@ -51,11 +48,6 @@ rule gravel_solve:
         GRAVEL_RUN,
     log:
         "logs/gravel/solve_nd{nd}_rho_m{rho}_{loading}_kp{kp}.log",
-    wildcard_constraints:
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
     params:
         options=solve_options,
     threads: 1
@@ -79,11 +71,6 @@ rule gravel_summarize:
         GRAVEL_SUMMARY,
     log:
         "logs/gravel/summarize_nd{nd}_rho_m{rho}_{loading}_kp{kp}.log",
-    wildcard_constraints:
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
     params:
         bins=sigma_bins_option,
     resources:
@@ -122,9 +109,6 @@ rule gravel_fracture_discretize:
         GRAVEL_FRACTURE_LATTICE,
     log:
         "logs/gravel/fracture_discretize_nd{nd}_rho_m{rho}.log",
-    wildcard_constraints:
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
     params:
         options=gravel_fracture_lattice_options,
     resources:
@@ -146,12 +130,6 @@ rule gravel_fracture:
         GRAVEL_FRACTURE,
     log:
         "logs/gravel/fracture_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
-    wildcard_constraints:
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
-        pm=r"[0-9.e+-]+",
     params:
         options=gravel_fracture_options,
     threads: 1
@@ -215,8 +193,6 @@ rule gravel_stress_figure:
                category="Gravel"),
     log:
         "logs/gravel/stress_figure_{loading}.log",
-    wildcard_constraints:
-        loading=r"tension|compression",
     resources:
         mem_mb=2000,
         runtime=5,
@@ -236,8 +212,6 @@ rule gravel_grains_figure:
                category="Gravel"),
     log:
         "logs/gravel/grains_figure_{loading}.log",
-    wildcard_constraints:
-        loading=r"tension|compression",
     resources:
         mem_mb=2000,
         runtime=5,
@@ -257,8 +231,6 @@ rule gravel_crack_figure:
                category="Gravel"),
     log:
         "logs/gravel/crack_figure_{loading}.log",
-    wildcard_constraints:
-        loading=r"tension|compression",
     resources:
         mem_mb=2000,
         runtime=5,

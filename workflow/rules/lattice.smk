@@ -7,11 +7,6 @@ rule discretize:
         "logs/discretize/n{n}_s{seed}_nd{nd}_rho_m{rho}.log",
     benchmark:
         "results/benchmarks/discretize/n{n}_s{seed}_nd{nd}_rho_m{rho}.tsv"
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
     params:
         contact_gap=config["lattice"].get("contact_gap", 0.0),
     threads: 2
@@ -34,11 +29,6 @@ rule phases_figure:
         "results/figures/phases/n{n}_s{seed}/nd{nd}_rho_m{rho}.png",
     log:
         "logs/phases_figure/n{n}_s{seed}_nd{nd}_rho_m{rho}.log",
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
     resources:
         mem_mb=2000,
         runtime=5,

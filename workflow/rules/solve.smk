@@ -7,13 +7,6 @@ rule solve:
         "logs/solve/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}.log",
     benchmark:
         "results/benchmarks/solve/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}.tsv"
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
     params:
         options=solve_options,
     # One thread per job: the results are then the same whatever -c is, and a grid of

@@ -5,13 +5,6 @@ rule summarize:
         "results/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc",
     log:
         "logs/summarize/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}.log",
-    wildcard_constraints:
-        n=r"\d+",
-        seed=r"\d+",
-        nd=r"\d+",
-        rho=r"max|[0-9.e+-]+",
-        loading=r"tension|compression",
-        kp=r"[0-9.e+-]+",
     params:
         bins=sigma_bins_option,
     resources:
@@ -27,12 +20,8 @@ rule summarize:
 
 rule aggregate:
     input:
-        summaries=stress_run_files(
-            "results/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
-        ),
-        comparisons=dem_files(
-            "results/dem/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_comparison.nc"
-        ),
+        summaries=grid_files(SUMMARY, "stress"),
+        comparisons=grid_files(COMPARISON, "dem"),
     output:
         "results/study.nc",
     log:
@@ -64,8 +53,6 @@ rule figure:
         pdf="results/figures/{fig}.pdf",
     log:
         "logs/figure/{fig}.log",
-    wildcard_constraints:
-        fig=r"fig[1-6]",
     resources:
         mem_mb=4000,
         runtime=5,
