@@ -229,23 +229,25 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
 
 
 def _read_lattice(
-    path: str, refactor_period: int | None = None, solver: str = "auto"
-) -> tuple[xr.Dataset, llat.Lattice, str]:
-    """A lattice file, the lattice in it, and the file's name (naming the sample).
+    path: str, params: SolveParams, refactor_period: int | None = None
+) -> tuple[xr.Dataset, llat.Lattice, str, SolveParams]:
+    """A lattice file, its lattice and name, and ``params`` with the backend resolved.
 
-    Refuses a lattice whose solve (a fracture run with ``refactor_period``) would not fit
-    in the memory available.
+    The backend that ``params.solver`` resolves to for the lattice's dofs is chosen here,
+    once for the command: the solve (or the fracture run, with ``refactor_period``) gets
+    the resolved name, and the file records the requested one. The file's name names the
+    sample. Refuses a lattice whose solve would not fit in the memory available.
     """
     ds = lio.read(path, "lattice")
     dofs = 2 * int(np.count_nonzero(ds["node_phase"].values))
-    backend = choose_backend(solver, dofs)
+    backend = choose_backend(params.solver, dofs)
     estimate = (resources.solve_estimate(dofs, backend) if refactor_period is None
                 else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
                       "coarsen the lattice (lemsim discretize --nodes-per-diameter)",
                       solver=True)  # fmt: skip
     ds = ds.drop_vars("node_d2", errors="ignore")  # the matrix placement: no output keeps it
-    return ds, llat.from_dataset(ds), Path(path).name
+    return ds, llat.from_dataset(ds), Path(path).name, dataclasses.replace(params, solver=backend)
 
 
 def _cmd_solve(args: argparse.Namespace) -> None:
@@ -254,8 +256,8 @@ def _cmd_solve(args: argparse.Namespace) -> None:
     params = _dataclass_from_args(SolveParams, args)
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
-    ds, lattice, name = _read_lattice(args.lattice, solver=params.solver)
-    result = lrun.run(lattice, params, name=name)
+    ds, lattice, name, resolved = _read_lattice(args.lattice, params)
+    result = lrun.run(lattice, resolved, name=name)
     run_ds = lrun.to_dataset(ds, result, params)
     run_ds.attrs.update(lio.input_attrs(args.lattice))
     lio.write_output(
@@ -282,8 +284,8 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
     fparams = _dataclass_from_args(FractureParams, args)
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
-    ds, lattice, name = _read_lattice(args.lattice, fparams.refactor_period)
-    result = fracture.fracture(lattice, params, fparams, name=name)
+    ds, lattice, name, resolved = _read_lattice(args.lattice, params, fparams.refactor_period)
+    result = fracture.fracture(lattice, resolved, fparams, name=name)
     frac_ds = fracture_file.to_dataset(ds, result, params, fparams)
     frac_ds.attrs.update(lio.input_attrs(args.lattice))
     lio.write_output(

@@ -79,7 +79,8 @@ class Var:
     dims
         Its dimensions, in order.
     dtype
-        ``"f"`` floating or ``"i"`` integer.
+        ``"f"`` a number (floating, or integer where no cell can be missing) or ``"i"``
+        integer.
     finite
         Floating values must be finite (``False``: NaN allowed, where a grid has no run).
     lo, hi
@@ -158,25 +159,33 @@ def _i(*dims: str, **kw) -> Var:
     return Var(tuple(dims), "i", **kw)
 
 
+_LENGTH = {"units": "d_mean"}
+
 LATTICE_VARS: dict[str, Var] = {
-    "node_x": _f("node"),
-    "node_y": _f("node"),
-    "node_phase": _i("node", codes=PHASES),
-    "node_particle": _i("node", index_of="particle", none=True),
-    "node_bridge": _i("node", "pair", index_of="particle", none=True),
-    "bond_i": _i("bond", index_of="node"),
-    "bond_j": _i("bond", index_of="node"),
-    "bond_class": _i("bond", codes=BOND_CLASSES),
-    "particle_x": _f("particle"),
-    "particle_y": _f("particle"),
-    "particle_radius": _f("particle", positive=True),
-    "particle_source": _i("particle", lo=0, optional=True),
-}
+    "node_x": _f("node", **_LENGTH, long_name="node x"),
+    "node_y": _f("node", **_LENGTH, long_name="node y"),
+    "node_phase": _i("node", codes=PHASES, flags=" ".join(PHASE_NAMES), long_name="node phase"),
+    "node_particle": _i("node", index_of="particle", none=True, store="int32",
+                        long_name="particle id of particle nodes, -1 for others"),
+    "node_bridge": _i("node", "pair", index_of="particle", none=True, store="int32",
+                      long_name="bridge (p, q), p < q, of matrix nodes (their two nearest "
+                      "particles), -1 for others"),
+    "node_d2": _f("node", finite=False, optional=True, **_LENGTH, long_name="distance to the "
+                  "second-nearest particle surface (void candidates)"),
+    "bond_i": _i("bond", index_of="node", store="int32", long_name="first node of the bond"),
+    "bond_j": _i("bond", index_of="node", store="int32", long_name="second node of the bond"),
+    "bond_class": _i("bond", codes=BOND_CLASSES, flags=" ".join(BOND_NAMES),
+                     long_name="bond class"),
+    "particle_x": _f("particle", **_LENGTH, long_name="centre x"),
+    "particle_y": _f("particle", **_LENGTH, long_name="centre y"),
+    "particle_radius": _f("particle", positive=True, **_LENGTH, long_name="radius"),
+    "particle_source": _i("particle", lo=0, optional=True, store="int32",
+                          long_name="packing particle it is an image of"),
+}  # fmt: skip
 LATTICE_ATTRS = ("spacing", "rho_m", "width", "height", "nx", "ny")
 
 _STRESS = {"units": STRESS_UNITS}
 _FORCE = {"units": FORCE_UNITS}
-_LENGTH = {"units": "d_mean"}
 _GRAIN_SIGMA = {
     **{c: f"grain-averaged stress {c}, tension positive" for c in ("xx", "yy", "xy")},
     "1": "larger principal grain stress",
@@ -278,77 +287,176 @@ FRACTURE_VARS: dict[str, Var] = {
 }  # fmt: skip
 
 PACKING_VARS: dict[str, Var] = {
-    "x": _f("particle"),
-    "y": _f("particle"),
-    "radius": _f("particle", positive=True),
-    "rattler": _i("particle", codes=FLAG, optional=True),
-    "n_contacts": _i("particle", lo=0, optional=True),
-}
+    "x": _f("particle", **_LENGTH, long_name="centre x"),
+    "y": _f("particle", **_LENGTH, long_name="centre y"),
+    "radius": _f("particle", positive=True, **_LENGTH, long_name="radius"),
+    "rattler": _i("particle", codes=FLAG, optional=True, store="int8",
+                  flags="load_bearing rattler",
+                  long_name="rattler flag (too few contacts to be stable)"),
+    "n_contacts": _i("particle", lo=0, optional=True, store="int32",
+                     long_name="number of contacts (overlap > 0)"),
+}  # fmt: skip
 
+#: Steps between two entries of a dem file's ``convergence`` record.
+REPORT_EVERY = 1000
+_DEM_FORCE = {"units": "k_n d_mean"}
 DEM_VARS: dict[str, Var] = {
-    "contact_p": _i("contact", index_of="particle"),
-    "contact_q": _i("contact", index_of="particle"),
-    "branch_x": _f("contact", optional=True),
-    "branch_y": _f("contact", optional=True),
-    "f_n": _f("contact"),
-    "f_t": _f("contact"),
-    "contact_bonded": _i("contact", codes=FLAG, optional=True),
-    "contact_sliding": _i("contact", codes=FLAG, optional=True),
-    "particle_x": _f("particle", optional=True),
-    "particle_y": _f("particle", optional=True),
-    "particle_radius": _f("particle", positive=True, optional=True),
-    "u_x": _f("particle", optional=True),
-    "u_y": _f("particle", optional=True),
-    "theta": _f("particle", optional=True),
-    "macro_stress_yy": _f(),
-    "macro_strain_yy": _f(),
-    "effective_modulus": _f(optional=True),
-    "unbalanced_force_ratio": _f(lo=0.0, optional=True),
-}
+    "contact_p": _i("contact", index_of="particle", store="int32",
+                    long_name="first particle of the pair (p < q)"),
+    "contact_q": _i("contact", index_of="particle", store="int32",
+                    long_name="second particle of the pair"),
+    "branch_x": _f("contact", optional=True, **_LENGTH, long_name="c_q - c_p, x"),
+    "branch_y": _f("contact", optional=True, **_LENGTH, long_name="c_q - c_p, y"),
+    "f_n": _f("contact", **_DEM_FORCE, long_name="normal force of q on p, compression positive"),
+    "f_t": _f("contact", **_DEM_FORCE, long_name="tangential force of q on p along the normal "
+              "turned by +90 degrees"),
+    "contact_bonded": _i("contact", codes=FLAG, optional=True, store="int8",
+                         long_name="bond intact"),
+    "contact_sliding": _i("contact", codes=FLAG, optional=True, store="int8",
+                          long_name="reached the Coulomb limit at some step"),
+    "particle_x": _f("particle", optional=True, **_LENGTH, long_name="centre x"),
+    "particle_y": _f("particle", optional=True, **_LENGTH, long_name="centre y"),
+    "particle_radius": _f("particle", positive=True, optional=True, **_LENGTH,
+                          long_name="radius"),
+    "u_x": _f("particle", optional=True, **_LENGTH, long_name="displacement x"),
+    "u_y": _f("particle", optional=True, **_LENGTH, long_name="displacement y"),
+    "theta": _f("particle", optional=True, units="rad", long_name="rotation"),
+    "convergence": _f("report", finite=False, optional=True,
+                      long_name=f"unbalanced-force ratio every {REPORT_EVERY} steps"),
+    "macro_stress_yy": _f(units="k_n", long_name="F_top / W"),
+    "macro_strain_yy": _f(long_name="imposed strain, tension positive"),
+    "effective_modulus": _f(optional=True, units="k_n", long_name="F_top / (W strain)"),
+    "unbalanced_force_ratio": _f(lo=0.0, optional=True, long_name="largest net force on a "
+                                 "free dof over the mean |f_n| (static: relative residual)"),
+}  # fmt: skip
 
 GRAINS_VARS: dict[str, Var] = {
-    "label": _i("row", "col", lo=0),
-    "image": _i("row", "col", optional=True),  # gray levels, drawn by the figures only
-    "grain_area": _f("grain", positive=True),
-    "grain_x": _f("grain"),
-    "grain_y": _f("grain"),
-    "grain_diameter": _f("grain", positive=True),
-    "grain_aspect_ratio": _f("grain", lo=1.0 - 1e-9, optional=True),
-    "grain_on_edge": _i("grain", codes=FLAG, optional=True),
-    "grain_n_contacts": _i("grain", lo=0, optional=True),
-    "grain_source_label": _i("grain", lo=1, optional=True),
-}
+    "label": _i("row", "col", lo=0, store="int32", long_name="grain label of each pixel, 0 "
+                "pore (row 0 at the top of the image)"),
+    # gray levels, drawn by the figures only
+    "image": _i("row", "col", optional=True, long_name="the segmented image, gray"),
+    "grain_area": _f("grain", positive=True, units="d_mean2", long_name="grain area"),
+    "grain_x": _f("grain", **_LENGTH, long_name="centroid x"),
+    "grain_y": _f("grain", **_LENGTH, long_name="centroid y (up)"),
+    "grain_diameter": _f("grain", positive=True, **_LENGTH,
+                         long_name="equivalent diameter sqrt(4 A / pi)"),
+    "grain_aspect_ratio": _f("grain", lo=1.0 - 1e-9, optional=True,
+                             long_name="major over minor axis of the inertia ellipse"),
+    "grain_on_edge": _i("grain", codes=FLAG, optional=True, store="int8",
+                        flags="inside cut_by_border", long_name="grain touches the image border"),
+    "grain_n_contacts": _i("grain", lo=0, optional=True, store="int32",
+                           long_name="grains sharing a pixel edge with it"),
+    "grain_source_label": _i("grain", lo=1, optional=True, store="int64",
+                             long_name="the grain's label in the input image"),
+}  # fmt: skip
 
 _STUDY_GRID = ("rho_m", "kp_over_km", "loading", "seed")
+#: The grain-stress pdf of a summary merges this many sigma_yy bins into one (hundreds of
+#: grains, not hundreds of thousands of nodes).
+GRAIN_BIN_MERGE = 4
+_FORCE_RATIOS = ("f_n", "f_t", "f_t_over_f_n")
 SUMMARY_VARS: dict[str, Var] = {
-    "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0),
-    "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment"),
-    "effective_modulus": _f(*_STUDY_GRID),
-    "pdf_grain_sigma_yy": _f(*_STUDY_GRID, "bin_grain_sigma_yy", lo=0.0, optional=True),
-}
+    "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0,
+                       long_name="pdf of sigma_yy / sigma_bar over the non-void nodes of each "
+                       "class (integrates to the fraction inside the bins)"),
+    "count_sigma_yy": _f(*_STUDY_GRID, "node_class", lo=0, optional=True,
+                         long_name="nodes of each class"),
+    "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment", long_name="mean, standard "
+                          "deviation, skewness of sigma_yy / sigma_bar, and the fraction above 3"),
+    "effective_modulus": _f(*_STUDY_GRID, **_STRESS, long_name="F_top / (W strain)"),
+    "macro_stress_yy": _f(*_STUDY_GRID, optional=True, **_STRESS, long_name="F_top / W"),
+    "sigma_bar_over_macro": _f(*_STUDY_GRID, optional=True,
+                               long_name="lattice mean stress over F_top / W"),
+    "rho_m_obtained": _f(*_STUDY_GRID, lo=0.0, hi=1.0, optional=True,
+                         long_name="matrix fraction of the lattice"),
+    "pdf_grain_sigma_yy": _f(*_STUDY_GRID, "bin_grain_sigma_yy", lo=0.0, optional=True,
+                             long_name="pdf of the grain-averaged sigma^p_yy over its mean over "
+                             f"the grains (bins of {GRAIN_BIN_MERGE} sigma_yy bins: grains are "
+                             "few)"),
+    "moment_grain_sigma_yy": _f(*_STUDY_GRID, "moment", optional=True, long_name="mean, "
+                                "standard deviation, skewness of sigma^p_yy / <sigma^p_yy>, "
+                                "and the fraction above 3"),
+    **{f"pdf_{n}": _f(*_STUDY_GRID, f"bin_{n}", finite=False, optional=True,
+                      long_name=f"pdf of the lattice pair forces, {n} (normalized by <f_n>)")
+       for n in _FORCE_RATIOS},
+}  # fmt: skip
 STUDY_VARS: dict[str, Var] = {
     name: dataclasses.replace(var, finite=False) for name, var in SUMMARY_VARS.items()
 }
+_METHOD = ("method",)
 COMPARISON_VARS: dict[str, Var] = {
-    **{f"pdf_{n}": _f("method", f"bin_{n}", lo=0.0) for n in ("f_n", "f_t", "f_t_over_f_n")},
-    **{f"ks_{n}": _f(lo=0.0, hi=1.0) for n in ("f_n", "f_t", "f_t_over_f_n")},
-}
+    **{key: var for n in _FORCE_RATIOS for key, var in (
+        (f"pdf_{n}", _f("method", f"bin_{n}", lo=0.0,
+                        long_name=f"pdf of {n} (normalized by <f_n>)")),
+        (f"ks_{n}", _f(lo=0.0, hi=1.0, long_name=f"Kolmogorov-Smirnov distance, {n}")),
+        (f"ks_pvalue_{n}", _f(lo=0.0, hi=1.0, optional=True,
+                              long_name=f"two-sample KS p-value, {n}")),
+    )},
+    "mean_ft_over_fn": _f(*_METHOD, optional=True,
+                          long_name="mean |f_t| / f_n over pairs in compression"),
+    "median_ft_over_fn": _f(*_METHOD, optional=True,
+                            long_name="median |f_t| / f_n over pairs in compression"),
+    "correlation_f_n": _f(finite=False, optional=True,
+                          long_name="Pearson correlation of f_n, pair by pair"),
+    "tail_beta": _f(*_METHOD, finite=False, optional=True, long_name="beta of P(f) ~ "
+                    "exp(-beta f/<f>) on [1, 3] <f>, pairs in compression normalized by their "
+                    "mean"),
+    "tension_fraction": _f(*_METHOD, lo=0.0, hi=1.0, optional=True,
+                           long_name="fraction of the shared pairs in tension (f_n < 0)"),
+    "tail_r2": _f(*_METHOD, finite=False, optional=True,
+                  long_name="r^2 of the exponential tail fit"),
+}  # fmt: skip
 _FRACTURE_GRID = ("rho_m", "tension_pm", "loading", "seed")
+#: The fracture study: the fracture files' scalars (:data:`FRACTURE_VARS`) on the grid, and
+#: three of its own.
 FRACTURE_STUDY_VARS: dict[str, Var] = {
     "peak_stress": _f(*_FRACTURE_GRID, finite=False),
     "broken_fraction": _f(*_FRACTURE_GRID, "bond_class", finite=False, lo=0.0, hi=1.0),
     "effective_modulus": _f(*_FRACTURE_GRID, finite=False),
-}
+    "n_events": _f(*_FRACTURE_GRID, finite=False, optional=True, store="int32",
+                   long_name="events: breaks and teeth"),
+    "rho_m_obtained": _f(*_FRACTURE_GRID, finite=False, optional=True,
+                         long_name="matrix fraction of the lattice"),
+    "strength_over_modulus": _f(*_FRACTURE_GRID, finite=False, optional=True,
+                                long_name="peak stress over the initial modulus (an "
+                                "equivalent peak strain)"),
+}  # fmt: skip
 
 _LADDER = ("contact_gap", "nodes_per_diameter")
+_FRACTURE_LADDER = (*_LADDER, "critical_distance", "teeth", *_FRACTURE_GRID)
+_DEM_LADDER = (*_LADDER, "comparison_loading")
+#: The observables of ``convergence.nc`` (each with its ``_seed_mean``, ``_seed_std``,
+#: ``_last_change``, ``_limit`` and ``_order``, named after it: :mod:`lemsim.convergence`).
 CONVERGENCE_VARS: dict[str, Var] = {
-    "effective_modulus": _f(*_LADDER, *_STUDY_GRID, finite=False, optional=True),
-    "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True),
-    "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True),
-    "fracture_peak_stress": _f(*_LADDER, "critical_distance", "teeth", *_FRACTURE_GRID,
-                               finite=False, optional=True),
-    **{f"dem_ks_{n}": _f(*_LADDER, "comparison_loading", finite=False, lo=0.0, hi=1.0,
-                         optional=True) for n in ("f_n", "f_t", "f_t_over_f_n")},
+    "effective_modulus": _f(*_LADDER, *_STUDY_GRID, finite=False, optional=True, **_STRESS,
+                            long_name="effective modulus F_top / (W eps)"),
+    "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True,
+                         long_name="standard deviation of sigma_yy / sigma_bar, non-void nodes"),
+    "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True,
+                        long_name="fraction of non-void nodes with sigma_yy above 3 sigma_bar"),
+    "fracture_peak_stress": _f(*_FRACTURE_LADDER, finite=False, optional=True, **_STRESS,
+                               long_name="strength: |macroscopic stress| at the peak"),
+    "fracture_peak_strain": _f(*_FRACTURE_LADDER, finite=False, optional=True,
+                               long_name="|macroscopic strain| at the peak stress"),
+    "fracture_n_events": _f(*_FRACTURE_LADDER, finite=False, lo=0.0, optional=True,
+                            long_name="events: bonds broken or stepped down a tooth"),
+    "fracture_broken_fraction": _f(*_FRACTURE_LADDER, "bond_class", finite=False, lo=0.0,
+                                   hi=1.0, optional=True,
+                                   long_name="broken fraction of each bond class"),
+    "fracture_debonded_grains": _f(*_FRACTURE_LADDER, finite=False, lo=0.0, hi=1.0,
+                                   optional=True, long_name="fraction of the grains with a "
+                                   "broken interface bond"),
+    "dem_ks_f_n": _f(*_DEM_LADDER, finite=False, lo=0.0, hi=1.0, optional=True,
+                     long_name="KS distance lattice-DEM, f_n / <f_n>"),
+    "dem_ks_f_t": _f(*_DEM_LADDER, finite=False, lo=0.0, hi=1.0, optional=True,
+                     long_name="KS distance lattice-DEM, f_t / <f_n>"),
+    "dem_ks_f_t_over_f_n": _f(*_DEM_LADDER, finite=False, lo=0.0, hi=1.0, optional=True,
+                              long_name="KS distance lattice-DEM, |f_t| / f_n"),
+    "dem_tail_beta": _f(*_DEM_LADDER, "method", finite=False, optional=True,
+                        long_name="beta of P(f_n) ~ exp(-beta f_n / <f_n>) on [1, 3]"),
+    "dem_tension_fraction": _f(*_DEM_LADDER, "method", finite=False, lo=0.0, hi=1.0,
+                               optional=True, long_name="fraction of the shared pairs in "
+                               "tension"),
 }  # fmt: skip
 
 

@@ -33,6 +33,7 @@ import numpy as np
 import xarray as xr
 
 from lemsim import fracture_file as lfracture
+from lemsim.contract import CONVERGENCE_VARS
 from lemsim.lattice import BOND_PM, geometry_of
 from lemsim.params import FractureParams
 
@@ -51,22 +52,6 @@ OBSERVABLES = {
     "dem": tuple(f"dem_{v}" for v in DEM),
 }
 LADDER = "nodes_per_diameter"
-#: Units and long names of the observables, set once they are combined.
-ATTRS = {
-    "effective_modulus": ("k_m d_mean-1", "effective modulus F_top / (W eps)"),
-    "sigma_yy_width": ("1", "standard deviation of sigma_yy / sigma_bar, non-void nodes"),
-    "sigma_yy_tail": ("1", "fraction of non-void nodes with sigma_yy above 3 sigma_bar"),
-    "fracture_peak_stress": ("k_m d_mean-1", "strength: |macroscopic stress| at the peak"),
-    "fracture_peak_strain": ("1", "|macroscopic strain| at the peak stress"),
-    "fracture_n_events": ("1", "events: bonds broken or stepped down a tooth"),
-    "fracture_broken_fraction": ("1", "broken fraction of each bond class"),
-    "fracture_debonded_grains": ("1", "fraction of the grains with a broken interface bond"),
-    "dem_ks_f_n": ("1", "KS distance lattice-DEM, f_n / <f_n>"),
-    "dem_ks_f_t": ("1", "KS distance lattice-DEM, f_t / <f_n>"),
-    "dem_ks_f_t_over_f_n": ("1", "KS distance lattice-DEM, |f_t| / f_n"),
-    "dem_tail_beta": ("1", "beta of P(f_n) ~ exp(-beta f_n / <f_n>) on [1, 3]"),
-    "dem_tension_fraction": ("1", "fraction of the shared pairs in tension"),
-}
 #: The smallest convergence order whose extrapolation is reported: on three points a slower
 #: apparent order cannot be told from a divergence, and its limit lies far off.
 MIN_ORDER = 0.5
@@ -233,9 +218,9 @@ def assemble(
     if not parts:
         raise ValueError("convergence: no run summaries, fracture runs or comparisons given")
     ds = xr.merge(parts, combine_attrs="drop", join="outer")
-    for name, (units, long_name) in ATTRS.items():
+    for name, var in CONVERGENCE_VARS.items():
         if name in ds:
-            ds[name].attrs = {"units": units, "long_name": long_name}
+            ds[name].attrs = var.attrs()
     ds = ds.sortby(LADDER)
     if ds.sizes[LADDER] < 2:
         raise ValueError(

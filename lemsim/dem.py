@@ -38,6 +38,7 @@ import scipy.sparse as sp
 import xarray as xr
 
 from lemsim import dem_kernel as dk
+from lemsim.contract import DEM_VARS, REPORT_EVERY, layout
 from lemsim.lattice import BOND_PM, BOND_PP, Lattice, contact_ends, interface_ends
 from lemsim.linear import Factorization, SolverError
 from lemsim.params import DemParams
@@ -46,8 +47,6 @@ log = logging.getLogger(__name__)
 
 #: Regularizing stiffness of the static solve (times k_n) for floppy disks.
 STATIC_EPS = 1e-10
-#: Progress records of the dynamics (one unbalanced-force ratio every this many steps).
-REPORT_EVERY = 1000
 
 
 @dataclass(frozen=True)
@@ -386,44 +385,34 @@ def contact_virial(net: Network, result: DemResult) -> np.ndarray:
 
 def to_dataset(net: Network, result: DemResult, params: DemParams) -> xr.Dataset:
     """The ``dem`` file of the data contract: per-contact forces, per-disk motion, scalars."""
-    force = {"units": "k_n d_mean"}
-    length = {"units": "d_mean"}
     branch = net.x[net.q] - net.x[net.p]
     macro = result.f_top / net.width
     ds = xr.Dataset(
-        {
-            "contact_p": ("contact", net.p.astype(np.int32), {"units": "1",
-                          "long_name": "first particle of the pair (p < q)"}),
-            "contact_q": ("contact", net.q.astype(np.int32), {"units": "1",
-                          "long_name": "second particle of the pair"}),
-            "branch_x": ("contact", branch[:, 0], {**length, "long_name": "c_q - c_p, x"}),
-            "branch_y": ("contact", branch[:, 1], {**length, "long_name": "c_q - c_p, y"}),
-            "f_n": ("contact", result.f_n, {**force, "long_name": "normal force of q on p, "
-                    "compression positive"}),
-            "f_t": ("contact", result.f_t, {**force, "long_name": "tangential force of q on "
-                    "p along the normal turned by +90 degrees"}),
-            "contact_bonded": ("contact", result.bonded.astype(np.int8), {"units": "1",
-                               "long_name": "bond intact"}),
-            "contact_sliding": ("contact", result.sliding.astype(np.int8), {"units": "1",
-                                "long_name": "reached the Coulomb limit at some step"}),
-            "particle_x": ("particle", net.x[:, 0], {**length, "long_name": "centre x"}),
-            "particle_y": ("particle", net.x[:, 1], {**length, "long_name": "centre y"}),
-            "particle_radius": ("particle", net.radius, {**length, "long_name": "radius"}),
-            "u_x": ("particle", result.u[:, 0], {**length, "long_name": "displacement x"}),
-            "u_y": ("particle", result.u[:, 1], {**length, "long_name": "displacement y"}),
-            "theta": ("particle", result.theta, {"units": "rad", "long_name": "rotation"}),
-            "convergence": ("report", result.history, {"units": "1", "long_name":
-                            f"unbalanced-force ratio every {REPORT_EVERY} steps"}),
-            "macro_stress_yy": ((), macro, {"units": "k_n", "long_name": "F_top / W"}),
-            "macro_strain_yy": ((), result.strain, {"units": "1",
-                                "long_name": "imposed strain, tension positive"}),
-            "effective_modulus": ((), macro / result.strain, {"units": "k_n",
-                                  "long_name": "F_top / (W strain)"}),
-            "unbalanced_force_ratio": ((), result.ratio, {"units": "1", "long_name":
-                                       "largest net force on a free dof over the mean |f_n| "
-                                       "(static: relative residual)"}),
-        }
-    )  # fmt: skip
+        layout(
+            DEM_VARS,
+            {
+                "contact_p": net.p,
+                "contact_q": net.q,
+                "branch_x": branch[:, 0],
+                "branch_y": branch[:, 1],
+                "f_n": result.f_n,
+                "f_t": result.f_t,
+                "contact_bonded": result.bonded,
+                "contact_sliding": result.sliding,
+                "particle_x": net.x[:, 0],
+                "particle_y": net.x[:, 1],
+                "particle_radius": net.radius,
+                "u_x": result.u[:, 0],
+                "u_y": result.u[:, 1],
+                "theta": result.theta,
+                "convergence": result.history,
+                "macro_stress_yy": macro,
+                "macro_strain_yy": result.strain,
+                "effective_modulus": macro / result.strain,
+                "unbalanced_force_ratio": result.ratio,
+            },
+        )
+    )
     ds.attrs.update(
         {
             **params.as_attrs(),

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from lemsim.contract import FRACTURE_VARS, layout, plain
+from lemsim.contract import FRACTURE_STUDY_VARS, FRACTURE_VARS, layout, plain
 from lemsim.fracture import FractureResult
 from lemsim.lattice import BOND_NAMES, lattice_base
 from lemsim.params import FractureParams, SolveParams
@@ -98,13 +98,15 @@ def summarize(ds: xr.Dataset, seed: int, rho_m: str) -> xr.Dataset:
     keep = ["broken_fraction", "broken_count", "peak_stress", "peak_strain",
             "effective_modulus"]  # fmt: skip
     out = ds[keep].reset_coords(drop=False)
-    out["n_events"] = ((), np.int32(ds.attrs["n_events"]), {"units": "1",
-                       "long_name": "events: breaks and teeth"})  # fmt: skip
-    out["rho_m_obtained"] = ((), float(ds.attrs["rho_m"]), {"units": "1",
-                             "long_name": "matrix fraction of the lattice"})  # fmt: skip
-    out["strength_over_modulus"] = ((), float(ds["peak_stress"]) / float(
-        ds["effective_modulus"]), {"units": "1", "long_name": "peak stress over the "
-                                   "initial modulus (an equivalent peak strain)"})  # fmt: skip
+    # The study's own variables (FRACTURE_STUDY_VARS): scalars here, on the grid below.
+    own = {
+        "n_events": ds.attrs["n_events"],
+        "rho_m_obtained": float(ds.attrs["rho_m"]),
+        "strength_over_modulus": float(ds["peak_stress"]) / float(ds["effective_modulus"]),
+    }
+    for name, value in own.items():
+        _, data, attrs = FRACTURE_STUDY_VARS[name].variable(value)
+        out[name] = ((), data, attrs)
     grid = {"rho_m": [rho_m], "tension_pm": [float(ds.attrs["tension_pm"])],
             "loading": [str(ds.attrs["loading"])], "seed": [int(seed)]}  # fmt: skip
     out = out.expand_dims(grid)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from lemsim.contract import GRAINS_VARS, layout
 from lemsim.segment import border_lengths
 
 #: Nearest boundary pixels queried at first per pore node; doubled where all are of one grain.
@@ -129,35 +130,21 @@ def to_dataset(
     stats = grain_stats(label)
     measured = mean_diameter_px(stats)
     pixel_d = pixel_size if unit == "d_mean" else 1.0 / measured
-    length = {"units": "d_mean"}
-    data = {
-        "label": (("row", "col"), label.astype(np.int32),
-                  {"units": "1", "long_name": "grain label of each pixel, 0 pore (row 0 at "
-                   "the top of the image)"}),
-        "grain_area": ("grain", stats.area * pixel_d**2, {"units": "d_mean2",
-                       "long_name": "grain area"}),
-        "grain_x": ("grain", stats.x * pixel_d, {**length, "long_name": "centroid x"}),
-        "grain_y": ("grain", stats.y * pixel_d, {**length, "long_name": "centroid y (up)"}),
-        "grain_diameter": ("grain", stats.diameter * pixel_d, {**length, "long_name":
-                           "equivalent diameter sqrt(4 A / pi)"}),
-        "grain_aspect_ratio": ("grain", stats.aspect_ratio, {"units": "1", "long_name":
-                               "major over minor axis of the inertia ellipse"}),
-        "grain_on_edge": ("grain", stats.on_edge.astype(np.int8), {"units": "1",
-                          "flag_values": np.array([0, 1], dtype=np.int8),
-                          "flag_meanings": "inside cut_by_border",
-                          "long_name": "grain touches the image border"}),
-        "grain_n_contacts": ("grain", stats.n_contacts.astype(np.int32), {"units": "1",
-                             "long_name": "grains sharing a pixel edge with it"}),
-    }  # fmt: skip
+    values = {
+        "label": label,
+        "grain_area": stats.area * pixel_d**2,
+        "grain_x": stats.x * pixel_d,
+        "grain_y": stats.y * pixel_d,
+        "grain_diameter": stats.diameter * pixel_d,
+        "grain_aspect_ratio": stats.aspect_ratio,
+        "grain_on_edge": stats.on_edge,
+        "grain_n_contacts": stats.n_contacts,
+    }
     if source_label is not None:
-        data["grain_source_label"] = (
-            "grain",
-            source_label.astype(np.int64),
-            {"units": "1", "long_name": "the grain's label in the input image"},
-        )
+        values["grain_source_label"] = source_label
     if image is not None:
-        data["image"] = (("row", "col"), image, {"units": "1", "long_name": "the segmented "
-                         "image, gray"})  # fmt: skip
+        values["image"] = image
+    data = layout(GRAINS_VARS, values)
     ds = xr.Dataset(data, coords={"grain": np.arange(1, stats.area.size + 1, dtype=np.int32)})
     ds.attrs.update(
         {

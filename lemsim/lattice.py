@@ -485,45 +485,31 @@ def pair_counts(lattice: Lattice) -> tuple[int, int, int]:
     return contact.size, bridged.size, int(np.setdiff1d(contact, bridged).size)
 
 
-def _flags(names: tuple[str, ...]) -> dict:
-    return {
-        "flag_values": np.arange(len(names), dtype=np.int8),
-        "flag_meanings": " ".join(names),
-        "units": "1",
-    }
-
-
 def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
     """The lattice as the ``lattice`` file of the data contract (:mod:`lemsim.contract`)."""
-    node, bond, part = "node", "bond", "particle"
-    length = {"units": "d_mean"}
+    # The contract imports this module's names: its declarations are imported here.
+    from lemsim.contract import LATTICE_VARS, layout
+
     ds = xr.Dataset(
-        {
-            "node_x": (node, lattice.node_x, {**length, "long_name": "node x"}),
-            "node_y": (node, lattice.node_y, {**length, "long_name": "node y"}),
-            "node_phase": (node, lattice.node_phase, {**_flags(PHASE_NAMES),
-                                                      "long_name": "node phase"}),
-            "node_particle": (node, lattice.node_particle.astype(np.int32),
-                              {"units": "1",
-                               "long_name": "particle id of particle nodes, -1 for others"}),
-            "node_bridge": ((node, "pair"), lattice.node_bridge.astype(np.int32),
-                            {"units": "1", "long_name": "bridge (p, q), p < q, of matrix "
-                             "nodes (their two nearest particles), -1 for others"}),
-            "node_d2": (node, lattice.node_d2, {**length, "long_name": "distance to the "
-                        "second-nearest particle surface (void candidates)"}),
-            "bond_i": (bond, lattice.bond_i.astype(np.int32),
-                       {"units": "1", "long_name": "first node of the bond"}),
-            "bond_j": (bond, lattice.bond_j.astype(np.int32),
-                       {"units": "1", "long_name": "second node of the bond"}),
-            "bond_class": (bond, lattice.bond_class, {**_flags(BOND_NAMES),
-                                                      "long_name": "bond class"}),
-            "particle_x": (part, lattice.particles.x[:, 0], {**length, "long_name": "centre x"}),
-            "particle_y": (part, lattice.particles.x[:, 1], {**length, "long_name": "centre y"}),
-            "particle_radius": (part, lattice.particles.radius, {**length, "long_name": "radius"}),
-            "particle_source": (part, lattice.particles.source.astype(np.int32),
-                                {"units": "1", "long_name": "packing particle it is an image of"}),
-        }
-    )  # fmt: skip
+        layout(
+            LATTICE_VARS,
+            {
+                "node_x": lattice.node_x,
+                "node_y": lattice.node_y,
+                "node_phase": lattice.node_phase,
+                "node_particle": lattice.node_particle,
+                "node_bridge": lattice.node_bridge,
+                "node_d2": lattice.node_d2,
+                "bond_i": lattice.bond_i,
+                "bond_j": lattice.bond_j,
+                "bond_class": lattice.bond_class,
+                "particle_x": lattice.particles.x[:, 0],
+                "particle_y": lattice.particles.x[:, 1],
+                "particle_radius": lattice.particles.radius,
+                "particle_source": lattice.particles.source,
+            },
+        )
+    )
     ds.attrs.update(
         {
             "spacing": lattice.spacing,

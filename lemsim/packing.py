@@ -21,6 +21,7 @@ import xarray as xr
 from scipy.spatial import cKDTree
 
 from lemsim import dem_kernel as dk
+from lemsim.contract import PACKING_VARS, layout
 from lemsim.errors import PackingError
 from lemsim.params import PACKING_SKIN as SKIN
 from lemsim.params import PackingParams
@@ -310,27 +311,10 @@ _QUALITY = (
 
 def to_dataset(packing: Packing) -> xr.Dataset:
     """The packing as the ``packing`` file of the data contract (:mod:`lemsim.contract`)."""
+    values = {"x": packing.x[:, 0], "y": packing.x[:, 1], "radius": packing.radius,
+              "rattler": packing.rattler, "n_contacts": packing.n_contacts}  # fmt: skip
     ds = xr.Dataset(
-        {
-            "x": ("particle", packing.x[:, 0], {"units": "d_mean", "long_name": "centre x"}),
-            "y": ("particle", packing.x[:, 1], {"units": "d_mean", "long_name": "centre y"}),
-            "radius": ("particle", packing.radius, {"units": "d_mean", "long_name": "radius"}),
-            "rattler": (
-                "particle",
-                packing.rattler.astype(np.int8),
-                {
-                    "units": "1",
-                    "long_name": "rattler flag (too few contacts to be stable)",
-                    "flag_values": np.array([0, 1], dtype=np.int8),
-                    "flag_meanings": "load_bearing rattler",
-                },
-            ),
-            "n_contacts": (
-                "particle",
-                packing.n_contacts.astype(np.int32),
-                {"units": "1", "long_name": "number of contacts (overlap > 0)"},
-            ),
-        },
+        layout(PACKING_VARS, values),
         coords={"particle": np.arange(packing.x.shape[0], dtype=np.int64)},
     )
     ds["particle"].attrs.update(units="1", long_name="particle index")

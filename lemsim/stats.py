@@ -12,6 +12,8 @@ import numpy as np
 import xarray as xr
 from scipy import stats as sps
 
+from lemsim.contract import COMPARISON_VARS
+
 #: Bin edges of the force comparison.
 BINS = {
     "f_n": np.linspace(-2.0, 6.0, 81),
@@ -77,53 +79,37 @@ def compare_forces(
     lat = force_samples(lattice_fn[il], lattice_ft[il])
     dem = force_samples(dem_fn[idm], dem_ft[idm])
     data = {}
+
+    def declared(name: str, values: object, coords: dict | None = None) -> xr.DataArray:
+        var = COMPARISON_VARS[name]
+        return xr.DataArray(values, dims=var.dims, coords=coords, attrs=var.attrs())
+
     for name, edges in BINS.items():
         centres = 0.5 * (edges[1:] + edges[:-1])
-        dim = f"bin_{name}"
-        data[f"pdf_{name}"] = xr.DataArray(
+        data[f"pdf_{name}"] = declared(
+            f"pdf_{name}",
             np.stack([pdf(lat[name], edges), pdf(dem[name], edges)]),
-            dims=("method", dim),
-            coords={"method": ["lattice", "dem"], dim: centres},
-            attrs={"units": "1", "long_name": f"pdf of {name} (normalized by <f_n>)"},
+            {"method": ["lattice", "dem"], f"bin_{name}": centres},
         )
         test = sps.ks_2samp(lat[name], dem[name])
-        data[f"ks_{name}"] = xr.DataArray(
-            test.statistic,
-            attrs={"units": "1", "long_name": f"Kolmogorov-Smirnov distance, {name}"},
-        )
-        data[f"ks_pvalue_{name}"] = xr.DataArray(
-            test.pvalue, attrs={"units": "1", "long_name": f"two-sample KS p-value, {name}"}
-        )
+        data[f"ks_{name}"] = declared(f"ks_{name}", test.statistic)
+        data[f"ks_pvalue_{name}"] = declared(f"ks_pvalue_{name}", test.pvalue)
     ratio = [lat["f_t_over_f_n"], dem["f_t_over_f_n"]]
-    data["mean_ft_over_fn"] = xr.DataArray(
-        [float(np.mean(r)) for r in ratio], dims="method",
-        attrs={"units": "1", "long_name": "mean |f_t| / f_n over pairs in compression"},
-    )  # fmt: skip
-    data["median_ft_over_fn"] = xr.DataArray(
-        [float(np.median(r)) for r in ratio], dims="method",
-        attrs={"units": "1", "long_name": "median |f_t| / f_n over pairs in compression"},
-    )  # fmt: skip
-    data["correlation_f_n"] = xr.DataArray(
-        float(np.corrcoef(lattice_fn[il], dem_fn[idm])[0, 1]),
-        attrs={"units": "1", "long_name": "Pearson correlation of f_n, pair by pair"},
+    data["mean_ft_over_fn"] = declared("mean_ft_over_fn", [float(np.mean(r)) for r in ratio])
+    data["median_ft_over_fn"] = declared("median_ft_over_fn",
+                                         [float(np.median(r)) for r in ratio])  # fmt: skip
+    data["correlation_f_n"] = declared(
+        "correlation_f_n", float(np.corrcoef(lattice_fn[il], dem_fn[idm])[0, 1])
     )
     betas = []
     for fn in (lattice_fn[il], dem_fn[idm]):
         push = fn[fn > 0]
         betas.append(exponential_tail(push / push.mean()))
-    data["tail_beta"] = xr.DataArray(
-        [b[0] for b in betas], dims="method",
-        attrs={"units": "1", "long_name": "beta of P(f) ~ exp(-beta f/<f>) on [1, 3] <f>, "
-               "pairs in compression normalized by their mean"},
-    )  # fmt: skip
-    data["tension_fraction"] = xr.DataArray(
-        [float(np.mean(lattice_fn[il] < 0)), float(np.mean(dem_fn[idm] < 0))], dims="method",
-        attrs={"units": "1", "long_name": "fraction of the shared pairs in tension (f_n < 0)"},
-    )  # fmt: skip
-    data["tail_r2"] = xr.DataArray(
-        [b[1] for b in betas], dims="method",
-        attrs={"units": "1", "long_name": "r^2 of the exponential tail fit"},
-    )  # fmt: skip
+    data["tail_beta"] = declared("tail_beta", [b[0] for b in betas])
+    data["tension_fraction"] = declared(
+        "tension_fraction", [float(np.mean(lattice_fn[il] < 0)), float(np.mean(dem_fn[idm] < 0))]
+    )
+    data["tail_r2"] = declared("tail_r2", [b[1] for b in betas])
     ds = xr.Dataset(data)
     ds.attrs.update(
         n_shared_pairs=int(shared.size),

@@ -20,11 +20,9 @@ import xarray as xr
 from scipy import stats as sps
 
 from lemsim import stats as lstats
+from lemsim.contract import GRAIN_BIN_MERGE, SUMMARY_VARS
 from lemsim.stress import NODE_CLASSES
 
-#: The grain-stress pdf merges this many sigma_yy bins into one (hundreds of grains, not
-#: hundreds of thousands of nodes).
-GRAIN_BIN_MERGE = 4
 #: Node classes of the sigma_yy pdfs: every non-void node, then each class.
 CLASSES = ("all", *NODE_CLASSES[1:])
 
@@ -69,53 +67,31 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
     forces = lstats.force_samples(run["f_n"].values, run["f_t"].values)
     grid = {"rho_m": [rho_label], "kp_over_km": [float(run.attrs["kp_over_km"])],
             "loading": [run.attrs["loading"]], "seed": [int(seed)]}  # fmt: skip
-    g = tuple(grid)
 
-    def field(values, dims, attrs):
-        return (g + dims, np.asarray(values)[(None,) * 4], attrs)
+    def field(name: str, values: object) -> tuple:
+        var = SUMMARY_VARS[name]
+        return var.dims, np.asarray(values)[(None,) * 4], var.attrs()
 
     data = {
-        "pdf_sigma_yy": field(pdfs, ("node_class", "bin_sigma_yy"), {
-            "units": "1", "long_name": "pdf of sigma_yy / sigma_bar over the non-void nodes "
-            "of each class (integrates to the fraction inside the bins)"}),
-        "count_sigma_yy": field(counts, ("node_class",), {
-            "units": "1", "long_name": "nodes of each class"}),
-        "moment_sigma_yy": field(moments, ("node_class", "moment"), {
-            "units": "1", "long_name": "mean, standard deviation, skewness of sigma_yy / "
-            "sigma_bar, and the fraction above 3"}),
-        "effective_modulus": field(float(run["effective_modulus"]), (), {
-            "units": "k_m d_mean-1", "long_name": "F_top / (W strain)"}),
-        "macro_stress_yy": field(float(run["macro_stress_yy"]), (), {
-            "units": "k_m d_mean-1", "long_name": "F_top / W"}),
-        "sigma_bar_over_macro": field(bar / float(run["macro_stress_yy"]), (), {
-            "units": "1", "long_name": "lattice mean stress over F_top / W"}),
-        "rho_m_obtained": field(float(run.attrs["rho_m"]), (), {
-            "units": "1", "long_name": "matrix fraction of the lattice"}),
+        "pdf_sigma_yy": field("pdf_sigma_yy", pdfs),
+        "count_sigma_yy": field("count_sigma_yy", counts),
+        "moment_sigma_yy": field("moment_sigma_yy", moments),
+        "effective_modulus": field("effective_modulus", float(run["effective_modulus"])),
+        "macro_stress_yy": field("macro_stress_yy", float(run["macro_stress_yy"])),
+        "sigma_bar_over_macro": field("sigma_bar_over_macro",
+                                      bar / float(run["macro_stress_yy"])),
+        "rho_m_obtained": field("rho_m_obtained", float(run.attrs["rho_m"])),
     }  # fmt: skip
     if "grain_sigma_yy" in run:
         gs = grain_sigma(run)
-        data["pdf_grain_sigma_yy"] = field(
-            lstats.pdf(gs, edges[::GRAIN_BIN_MERGE]),
-            ("bin_grain_sigma_yy",),
-            {
-                "units": "1",
-                "long_name": "pdf of the grain-averaged sigma^p_yy over its mean "
-                f"over the grains (bins of {GRAIN_BIN_MERGE} sigma_yy bins: grains are few)",
-            },
-        )
+        data["pdf_grain_sigma_yy"] = field("pdf_grain_sigma_yy",
+                                           lstats.pdf(gs, edges[::GRAIN_BIN_MERGE]))  # fmt: skip
         data["moment_grain_sigma_yy"] = field(
+            "moment_grain_sigma_yy",
             [gs.mean(), gs.std(), sps.skew(gs), np.mean(gs > 3.0)] if gs.size > 2 else [0.0] * 4,
-            ("moment",),
-            {
-                "units": "1",
-                "long_name": "mean, standard deviation, skewness of "
-                "sigma^p_yy / <sigma^p_yy>, and the fraction above 3",
-            },
         )
     for name, fedges in lstats.BINS.items():
-        data[f"pdf_{name}"] = field(lstats.pdf(forces[name], fedges), (f"bin_{name}",), {
-            "units": "1", "long_name": f"pdf of the lattice pair forces, {name} "
-            "(normalized by <f_n>)"})  # fmt: skip
+        data[f"pdf_{name}"] = field(f"pdf_{name}", lstats.pdf(forces[name], fedges))
     coords = {
         **grid,
         "node_class": list(CLASSES),
