@@ -359,7 +359,7 @@ SUMMARY_VARS: dict[str, Var] = {
     "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0,
                        long_name="pdf of sigma_yy / sigma_bar over the non-void nodes of each "
                        "class (integrates to the fraction inside the bins)"),
-    "count_sigma_yy": _f(*_STUDY_GRID, "node_class", lo=0, optional=True,
+    "count_sigma_yy": _f(*_STUDY_GRID, "node_class", lo=0, finite=False, optional=True,
                          long_name="nodes of each class"),
     "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment", long_name="mean, standard "
                           "deviation, skewness of sigma_yy / sigma_bar, and the fraction above 3"),
@@ -410,9 +410,11 @@ _FRACTURE_GRID = ("rho_m", "tension_pm", "loading", "seed")
 #: The fracture study: the fracture files' scalars (:data:`FRACTURE_VARS`) on the grid, and
 #: three of its own.
 FRACTURE_STUDY_VARS: dict[str, Var] = {
-    "peak_stress": _f(*_FRACTURE_GRID, finite=False),
-    "broken_fraction": _f(*_FRACTURE_GRID, "bond_class", finite=False, lo=0.0, hi=1.0),
-    "effective_modulus": _f(*_FRACTURE_GRID, finite=False),
+    **{name: dataclasses.replace(FRACTURE_VARS[name], dims=(*_FRACTURE_GRID,
+                                 *FRACTURE_VARS[name].dims), dtype="f", finite=False,
+                                 optional=name in ("broken_count", "peak_strain"))
+       for name in ("broken_fraction", "broken_count", "peak_stress", "peak_strain",
+                    "effective_modulus")},
     "n_events": _f(*_FRACTURE_GRID, finite=False, optional=True, store="int32",
                    long_name="events: breaks and teeth"),
     "rho_m_obtained": _f(*_FRACTURE_GRID, finite=False, optional=True,

@@ -117,6 +117,50 @@ def test_every_file_of_the_ci_grid_satisfies_its_contract(results):
     assert kinds == set(contract.KINDS), kinds
 
 
+#: What a study or convergence file derives from declared variables, by name.
+DERIVED_SUFFIXES = ("_seed_mean", "_seed_std", "_last_change", "_limit", "_order")
+
+
+def _declaration(kind, name):
+    """The contract's declaration a variable of a ``kind`` file was written from, or None."""
+    spec = contract.KINDS[kind].variables
+    if name in spec:
+        return spec[name]
+    if kind in ("run", "fracture") and name in contract.LATTICE_VARS:  # the lattice base
+        return contract.LATTICE_VARS[name]
+    if kind == "study" and name.startswith("comparison_"):
+        return contract.COMPARISON_VARS.get(name.removeprefix("comparison_"))
+    return None
+
+
+def test_every_variable_written_is_declared_once_with_its_attributes(results):
+    # Each variable of each file has one declaration in lemsim.contract, whose units, long
+    # name and flags it carries; what studies derive (seed means, comparisons renamed) is
+    # named after a declared one.
+    undeclared, differing = [], []
+    for path in sorted(results.rglob("*.nc")):
+        with xr.open_dataset(path, decode_cf=False) as ds:
+            kind = ds.attrs["lemsim_kind"]
+            for name, da in ds.data_vars.items():
+                base = name
+                if kind == "convergence":
+                    base = next((name.removesuffix(s) for s in DERIVED_SUFFIXES
+                                 if name.endswith(s)), name)  # fmt: skip
+                var = _declaration(kind, base)
+                if var is None:
+                    if (kind, name) != ("study", "comparison_n_shared_pairs"):  # an attribute
+                        undeclared.append(f"{path.name}: {kind} {name}")
+                    continue
+                if base != name:
+                    continue  # derived: its own long name says from what
+                want = var.attrs()
+                got = {k: da.attrs.get(k) for k in want}
+                if any(not np.array_equal(np.asarray(got[k]), np.asarray(want[k])) for k in want):
+                    differing.append(f"{path.name}: {kind} {name}: {got} != {want}")
+    assert not undeclared, undeclared
+    assert not differing, differing
+
+
 # --- generic rules: one case per variable and check, derived from the contract's table ---
 
 
