@@ -13,9 +13,9 @@ rerun-incomplete: true
 retries: 0
 # Job groups: one SLURM job per lattice runs it and everything made from it (its solves,
 # fracture runs, DEM twin, summaries and per-run figures), and one job makes the studies
-# and their figures. A group's jobs run two at a time (cores), so its request is at most
-# two of its jobs' memory and the sum of their runtimes over two.
-cores: 2
+# and their figures. The executor runs a group's jobs one after another, so a group asks
+# for one core (cores), the largest memory of its jobs and the sum of their runtimes.
+cores: 1
 groups:
   - discretize=lattice
   - phases_figure=lattice
@@ -32,12 +32,11 @@ groups:
   - convergence_fracture=lattice
   - convergence_dem=lattice
   - convergence_compare_forces=lattice
-  - gravel_segment=gravel
-  - gravel_segmentation_figure=gravel
+  - gravel_segmentation_figure=lattice
   - gravel_discretize=lattice
   - gravel_solve=lattice
   - gravel_summarize=lattice
-  - gravel_stress_figure=lattice
+  - gravel_stress_figure=study
   - gravel_grains_figure=lattice
   - gravel_fracture_discretize=lattice
   - gravel_fracture=lattice
