@@ -380,9 +380,6 @@ SUMMARY_VARS: dict[str, Var] = {
                       long_name=f"pdf of the lattice pair forces, {n} (normalized by <f_n>)")
        for n in _FORCE_RATIOS},
 }  # fmt: skip
-STUDY_VARS: dict[str, Var] = {
-    name: dataclasses.replace(var, finite=False) for name, var in SUMMARY_VARS.items()
-}
 _METHOD = ("method",)
 COMPARISON_VARS: dict[str, Var] = {
     **{key: var for n in _FORCE_RATIOS for key, var in (
@@ -405,6 +402,16 @@ COMPARISON_VARS: dict[str, Var] = {
                            long_name="fraction of the shared pairs in tension (f_n < 0)"),
     "tail_r2": _f(*_METHOD, finite=False, optional=True,
                   long_name="r^2 of the exponential tail fit"),
+}  # fmt: skip
+#: The study: the summaries on the grid (NaN where it has no run) and the force comparisons
+#: on their loadings, ``comparison_`` names.
+STUDY_VARS: dict[str, Var] = {
+    **{name: dataclasses.replace(var, finite=False) for name, var in SUMMARY_VARS.items()},
+    **{f"comparison_{name}": dataclasses.replace(var, dims=("comparison_loading", *var.dims),
+                                                 finite=False, optional=True)
+       for name, var in COMPARISON_VARS.items()},
+    "comparison_n_shared_pairs": _f("comparison_loading", lo=0, optional=True,
+                                    long_name="pairs shared by the lattice and the DEM run"),
 }  # fmt: skip
 _FRACTURE_GRID = ("rho_m", "tension_pm", "loading", "seed")
 #: The fracture study: the fracture files' scalars (:data:`FRACTURE_VARS`) on the grid, and
@@ -973,7 +980,7 @@ KINDS: dict[str, Kind] = {
                     (Rule("packing", _packing_consistency),)),
     "grains": Kind(GRAINS_VARS, ("pixel_size", "unit", "pixel_size_d_mean", "width", "height",
                    "n_grains"), (Rule("grains", _grains_consistency),)),
-    "lattice": Kind({**LATTICE_VARS, "node_d2": _f("node", finite=False, optional=True)},
+    "lattice": Kind(LATTICE_VARS,
                     LATTICE_ATTRS, (*_LATTICE_RULES, Rule("parameters", _lattice_params))),
     "run": Kind({**{k: LATTICE_VARS[k] for k in RUN_LATTICE_VARS}, **RUN_VARS},
                 (*LATTICE_ATTRS, "loading", "kp_over_km", "contact_law"),

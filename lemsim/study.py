@@ -20,7 +20,7 @@ import xarray as xr
 from scipy import stats as sps
 
 from lemsim import stats as lstats
-from lemsim.contract import GRAIN_BIN_MERGE, SUMMARY_VARS
+from lemsim.contract import GRAIN_BIN_MERGE, STUDY_VARS, SUMMARY_VARS
 from lemsim.stress import NODE_CLASSES
 
 #: Node classes of the sigma_yy pdfs: every non-void node, then each class.
@@ -129,6 +129,8 @@ def aggregate(summaries: list[xr.Dataset], comparisons: list[xr.Dataset]) -> xr.
         cmp = xr.combine_by_coords(entries, combine_attrs="drop")
         cmp = cmp.rename({"loading": "comparison_loading"})
         study = xr.merge([study, cmp], combine_attrs="drop")
+    for name in study.data_vars:  # combining drops them: each variable's declared ones
+        study[name].attrs = STUDY_VARS[name].attrs()
     study["rho_m"].attrs.update(long_name="matrix fraction requested (max: filled pores)")
     study["kp_over_km"].attrs.update(units="1", long_name="k_p / k_m")
     return study

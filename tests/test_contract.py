@@ -128,18 +128,16 @@ def _declaration(kind, name):
         return spec[name]
     if kind in ("run", "fracture") and name in contract.LATTICE_VARS:  # the lattice base
         return contract.LATTICE_VARS[name]
-    if kind == "study" and name.startswith("comparison_"):
-        return contract.COMPARISON_VARS.get(name.removeprefix("comparison_"))
     return None
 
 
 def test_every_variable_written_is_declared_once_with_its_attributes(results):
     # Each variable of each file has one declaration in lemsim.contract, whose units, long
-    # name and flags it carries; what studies derive (seed means, comparisons renamed) is
-    # named after a declared one.
+    # name and flags it carries (studies too, whose combining drops them); what the
+    # convergence study derives (seed means, changes, limits) is named after a declared one.
     undeclared, differing = [], []
     for path in sorted(results.rglob("*.nc")):
-        with xr.open_dataset(path, decode_cf=False) as ds:
+        with xr.open_dataset(path) as ds:
             kind = ds.attrs["lemsim_kind"]
             for name, da in ds.data_vars.items():
                 base = name
@@ -148,8 +146,7 @@ def test_every_variable_written_is_declared_once_with_its_attributes(results):
                                  if name.endswith(s)), name)  # fmt: skip
                 var = _declaration(kind, base)
                 if var is None:
-                    if (kind, name) != ("study", "comparison_n_shared_pairs"):  # an attribute
-                        undeclared.append(f"{path.name}: {kind} {name}")
+                    undeclared.append(f"{path.name}: {kind} {name}")
                     continue
                 if base != name:
                     continue  # derived: its own long name says from what
