@@ -139,6 +139,8 @@ def aggregate(summaries: list[xr.Dataset]) -> xr.Dataset:
             raise ValueError(f"fracture runs 1 and {i} differ in {what}; a fracture study "
                              "holds the runs of one model")  # fmt: skip
     ds = xr.combine_by_coords(summaries, combine_attrs="drop")
+    if "bond_class_name" in ds.data_vars:  # the labels of the bond_class dim
+        ds = ds.set_coords("bond_class_name")
     for name in ds.data_vars:  # combining drops them: each variable's declared ones
         ds[name].attrs = FRACTURE_STUDY_VARS[name].attrs()
     ds.attrs.update(attrs)
