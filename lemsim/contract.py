@@ -410,7 +410,7 @@ STUDY_VARS: dict[str, Var] = {
     **{f"comparison_{name}": dataclasses.replace(var, dims=("comparison_loading", *var.dims),
                                                  finite=False, optional=True)
        for name, var in COMPARISON_VARS.items()},
-    "comparison_n_shared_pairs": _f("comparison_loading", lo=0, optional=True,
+    "comparison_n_shared_pairs": _f("comparison_loading", lo=0, finite=False, optional=True,
                                     long_name="pairs shared by the lattice and the DEM run"),
 }  # fmt: skip
 _FRACTURE_GRID = ("rho_m", "tension_pm", "loading", "seed")
