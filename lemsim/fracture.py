@@ -174,8 +174,8 @@ class _Setup:
         loading's sign (+1 tension, -1 compression).
     k, unilateral, contacts
         Bond stiffnesses; which bonds are unilateral contacts, and their indices.
-    eps, band, damped
-        Proximal regularization, contact hysteresis band (length), Armijo line search.
+    eps, band
+        Proximal regularization, and the contact hysteresis band (length).
     f_t, f_c
         Tensile and compressive thresholds per bond (forces, magnitudes), intact.
     teeth, tooth_spacing, tooth_end
@@ -198,7 +198,6 @@ class _Setup:
     contacts: np.ndarray
     eps: float
     band: float
-    damped: bool
     f_t: np.ndarray
     f_c: np.ndarray
     teeth: int
@@ -271,7 +270,6 @@ def _set_up(
         contacts=np.flatnonzero(unilateral),
         eps=params.regularization * float(k.min()),
         band=HYSTERESIS * params.strain * lattice.spacing,
-        damped=params.line_search == "armijo",
         f_t=f_t,
         f_c=c_cls[cls] * unit,
         teeth=fparams.teeth,

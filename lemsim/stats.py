@@ -81,8 +81,8 @@ def compare_forces(
     data = {}
 
     def declared(name: str, values: object, coords: dict | None = None) -> xr.DataArray:
-        var = COMPARISON_VARS[name]
-        return xr.DataArray(values, dims=var.dims, coords=coords, attrs=var.attrs())
+        dims, data, attrs = COMPARISON_VARS[name].variable(values)
+        return xr.DataArray(data, dims=dims, coords=coords, attrs=attrs)
 
     for name, edges in BINS.items():
         centres = 0.5 * (edges[1:] + edges[:-1])

@@ -69,8 +69,7 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
             "loading": [run.attrs["loading"]], "seed": [int(seed)]}  # fmt: skip
 
     def field(name: str, values: object) -> tuple:
-        var = SUMMARY_VARS[name]
-        return var.dims, np.asarray(values)[(None,) * 4], var.attrs()
+        return SUMMARY_VARS[name].variable(np.asarray(values)[(None,) * 4])
 
     data = {
         "pdf_sigma_yy": field("pdf_sigma_yy", pdfs),
