@@ -11,6 +11,7 @@ import argparse
 import dataclasses
 import inspect
 import logging
+import math
 import re
 import signal
 import sys
@@ -105,7 +106,8 @@ def _cmd_pack(args: argparse.Namespace) -> None:
         to_dataset(packing),
         out,
         kind="packing",
-        title="Jammed disk packing by discrete-element isotropic compression",
+        title=f"Jammed {('disk', 'sphere')[params.dimension - 2]} packing by discrete-element "
+        "isotropic compression",
         command="pack",
     )
     log.info(
@@ -175,20 +177,21 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
         rho_m=args.rho_m,
         width=args.width,
         height=args.height,
+        depth=args.depth,
         contact_gap=args.contact_gap,
     )
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     sample = lio.read(args.packing, ("packing", "grains"))
     image = sample.attrs["lemsim_kind"] == "grains"
-    box_w = float(sample.attrs["width"])
-    box_h = float(sample.attrs["height"])
-    nx, ny = llat.lattice_shape(params.width or box_w, params.height or box_h,
-                                1.0 / params.nodes_per_diameter)  # fmt: skip
+    sides = ("width", "depth", "height") if "depth" in sample.attrs else ("width", "height")
+    n_nodes = math.prod(llat.lattice_shape(
+        tuple(getattr(params, side) or float(sample.attrs[side]) for side in sides),
+        1.0 / params.nodes_per_diameter))  # fmt: skip
     pixels = sample.sizes["row"] * sample.sizes["col"] if image else 0
     resources.require(
-        resources.lattice_estimate(nx * ny) + resources.image_estimate(pixels),
-        f"{nx * ny:.3g} lattice nodes at nodes_per_diameter={params.nodes_per_diameter}",
+        resources.lattice_estimate(n_nodes) + resources.image_estimate(pixels),
+        f"{n_nodes:.3g} lattice nodes at nodes_per_diameter={params.nodes_per_diameter}",
         "lower --nodes-per-diameter or cut a smaller --width/--height",
     )
     if image:
@@ -208,8 +211,9 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
                   "image_rows": int(sample.sizes["row"]),
                   "image_cols": int(sample.sizes["col"])}  # fmt: skip
     else:
-        x = np.column_stack([sample["x"].values, sample["y"].values])
-        lattice = llat.build_lattice(x, sample["radius"].values, box_w, params)
+        x = np.column_stack([sample[a].values for a in "xyz" if a in sample])
+        lattice = llat.build_lattice(x, sample["radius"].values, float(sample.attrs["width"]),
+                                     params)  # fmt: skip
         origin = {"packing_seed": sample.attrs["seed"],
                   "packing_n_particles": sample.sizes["particle"]}  # fmt: skip
     ds = llat.to_dataset(lattice, params)
@@ -218,7 +222,8 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
         ds,
         out,
         kind="lattice",
-        title="Packing discretized on a triangular lattice: particles, matrix, voids",
+        title=f"Packing discretized on {('a triangular', 'an FCC')[lattice.dimension - 2]} "
+        "lattice: particles, matrix, voids",
         command="discretize",
     )
     log.info(
@@ -277,6 +282,13 @@ def _cmd_solve(args: argparse.Namespace) -> None:
     )  # fmt: skip
 
 
+def _two_dimensional(path: str, dimension: int, what: str) -> None:
+    """Refuse a 3D file where ``what`` (a sentence's subject) takes 2D ones only."""
+    if dimension != 2:
+        raise ValueError(f"{path}: a 3D file; {what} on 2D files only (docs/model.md, "
+                         "\"Three dimensions\")")  # fmt: skip
+
+
 def _cmd_fracture(args: argparse.Namespace) -> None:
     from lemsim import fracture, fracture_file
 
@@ -285,6 +297,7 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     ds, lattice, name, resolved = _read_lattice(args.lattice, params, fparams.refactor_period)
+    _two_dimensional(args.lattice, lattice.dimension, "fracture runs")
     result = fracture.fracture(lattice, resolved, fparams, name=name)
     frac_ds = fracture_file.to_dataset(ds, result, params, fparams)
     frac_ds.attrs.update(lio.input_attrs(args.lattice))
@@ -332,6 +345,7 @@ def _cmd_dem(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     sample = lio.read(args.packing, ("packing", "grains"))
+    _two_dimensional(args.packing, 3 if "z" in sample else 2, "the cohesive DEM twin runs")
     if sample.attrs["lemsim_kind"] == "grains":
         raise ValueError(
             f"{args.packing}: the DEM comparison is for disk packings (lemsim "
@@ -425,6 +439,7 @@ def _cmd_summarize(args: argparse.Namespace) -> None:
 
     out = lio.check_output_path(args.out)
     run = lio.read(args.run, "run")
+    _two_dimensional(args.run, 3 if "u_z" in run else 2, "the stress study summarizes runs")
     edges = study.sigma_bins(*args.sigma_yy_bins[:2], int(args.sigma_yy_bins[2]))
     for key in ("packing_seed", "rho_m_requested"):
         if key not in run.attrs:
@@ -566,8 +581,9 @@ _FIGURES = ("phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", 
 #: Every subcommand, in the order ``lemsim --help`` lists them.
 COMMANDS: tuple[_Command, ...] = (
     _Command(
-        "pack", _cmd_pack, "jammed disk packing by DEM isotropic compression",
-        "Make a jammed periodic packing of polydisperse disks (docs/model.md §1).",
+        "pack", _cmd_pack, "jammed disk or sphere packing by DEM isotropic compression",
+        "Make a jammed periodic packing of polydisperse disks, or spheres with --dimension 3 "
+        "(docs/model.md §1).",
         params=(PackingParams,), out="output packing netCDF file",
     ),
     _Command(
@@ -582,6 +598,7 @@ COMMANDS: tuple[_Command, ...] = (
                  help=_LATTICE_HELP["nodes_per_diameter"]),
             _arg("--width", type=float, default=None, help=_LATTICE_HELP["width"]),
             _arg("--height", type=float, default=None, help=_LATTICE_HELP["height"]),
+            _arg("--depth", type=float, default=None, help=_LATTICE_HELP["depth"]),
             _arg("--contact-gap", type=float, default=LatticeParams.contact_gap,
                  help=_LATTICE_HELP["contact_gap"]),
         ),

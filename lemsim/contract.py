@@ -44,6 +44,8 @@ from lemsim.lattice import (
     RUN_LATTICE_VARS,
     bond_classes,
     lattice_shape,
+    node_positions,
+    shape_of,
     solid_bonds,
 )
 from lemsim.params import (
@@ -53,6 +55,7 @@ from lemsim.params import (
     PackingParams,
     SegmentParams,
     SolveParams,
+    ball_volume,
 )
 from lemsim.stress import NODE_CLASSES as NODE_CLASS_NAMES
 
@@ -164,6 +167,7 @@ _LENGTH = {"units": "d_mean"}
 LATTICE_VARS: dict[str, Var] = {
     "node_x": _f("node", **_LENGTH, long_name="node x"),
     "node_y": _f("node", **_LENGTH, long_name="node y"),
+    "node_z": _f("node", optional=True, **_LENGTH, long_name="node z (3D: the loading axis)"),
     "node_phase": _i("node", codes=PHASES, flags=" ".join(PHASE_NAMES), long_name="node phase"),
     "node_particle": _i("node", index_of="particle", none=True, store="int32",
                         long_name="particle id of particle nodes, -1 for others"),
@@ -178,6 +182,7 @@ LATTICE_VARS: dict[str, Var] = {
                      long_name="bond class"),
     "particle_x": _f("particle", **_LENGTH, long_name="centre x"),
     "particle_y": _f("particle", **_LENGTH, long_name="centre y"),
+    "particle_z": _f("particle", optional=True, **_LENGTH, long_name="centre z (3D)"),
     "particle_radius": _f("particle", positive=True, **_LENGTH, long_name="radius"),
     "particle_source": _i("particle", lo=0, optional=True, store="int32",
                           long_name="packing particle it is an image of"),
@@ -187,16 +192,24 @@ LATTICE_ATTRS = ("spacing", "rho_m", "width", "height", "nx", "ny")
 _STRESS = {"units": STRESS_UNITS}
 _FORCE = {"units": FORCE_UNITS}
 _GRAIN_SIGMA = {
-    **{c: f"grain-averaged stress {c}, tension positive" for c in ("xx", "yy", "xy")},
-    "1": "larger principal grain stress",
-    "2": "smaller principal grain stress",
+    **{
+        c: f"grain-averaged stress {c}, tension positive"
+        for c in ("xx", "yy", "xy", "zz", "yz", "xz")
+    },
+    "1": "largest principal grain stress",
+    "2": "second principal grain stress (the smallest in 2D)",
+    "3": "smallest principal grain stress (3D)",
 }
 
 RUN_VARS: dict[str, Var] = {
     "u_x": _f("node", **_LENGTH, long_name="node displacement x"),
     "u_y": _f("node", **_LENGTH, long_name="node displacement y"),
+    "u_z": _f("node", optional=True, **_LENGTH, long_name="node displacement z (3D)"),
     "sigma_xx": _f("node", **_STRESS, long_name="Moreau node stress xx, tension positive"),
     "sigma_yy": _f("node", **_STRESS, long_name="Moreau node stress yy, tension positive"),
+    **{f"sigma_{c}": _f("node", optional=True, **_STRESS,
+                        long_name=f"Moreau node stress {c}{', tension positive' * (c == 'zz')} "
+                        "(3D)") for c in ("zz", "yz", "xz")},
     "sigma_xy": _f("node", **_STRESS, long_name="Moreau node stress xy"),
     "node_class": _i("node", codes=NODE_CLASSES, flags=" ".join(NODE_CLASS_NAMES),
                      long_name="node class for the stress distributions"),
@@ -212,14 +225,17 @@ RUN_VARS: dict[str, Var] = {
                     long_name="second particle of the pair"),
     "f_n": _f("contact", **_FORCE, long_name="normal force of q on p, compression positive"),
     "f_t": _f("contact", **_FORCE, long_name="tangential force of q on p along the normal "
-              "turned by +90 degrees"),
+              "turned by +90 degrees (3D: its magnitude)"),
     "branch_x": _f("contact", optional=True, **_LENGTH, long_name="branch vector c_q - c_p, x"),
     "branch_y": _f("contact", optional=True, **_LENGTH, long_name="branch vector c_q - c_p, y"),
+    "branch_z": _f("contact", optional=True, **_LENGTH, long_name="branch vector c_q - c_p, z"),
     "normal_x": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True,
                    long_name="unit normal from p to q, x (line of centres of disks; contact "
                    "geometry of grains of any shape)"),
     "normal_y": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True,
                    long_name="unit normal from p to q, y"),
+    "normal_z": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True,
+                   long_name="unit normal from p to q, z"),
     "grain_area": _f("particle", lo=0.0, optional=True, units="d_mean2",
                      long_name="grain area n_p V (0: no node in the sample)"),
     **{f"grain_sigma_{c}": _f("particle", optional=True, **_STRESS, long_name=name)
@@ -229,7 +245,7 @@ RUN_VARS: dict[str, Var] = {
     "matrix_area": _f(lo=0.0, optional=True, units="d_mean2", long_name="matrix area"),
     **{f"matrix_sigma_{c}": _f(optional=True, **_STRESS,
                                long_name=f"matrix-averaged stress {c}")
-       for c in ("xx", "yy", "xy")},
+       for c in ("xx", "yy", "xy", "zz", "yz", "xz")},
     "matrix_load_share": _f(optional=True, long_name="A_m sigma^m_yy over the sample's "
                             "sum_i V sigma^i_yy"),
     "force_mismatch": _f("contact", lo=0.0, optional=True, **_FORCE,
@@ -289,6 +305,7 @@ FRACTURE_VARS: dict[str, Var] = {
 PACKING_VARS: dict[str, Var] = {
     "x": _f("particle", **_LENGTH, long_name="centre x"),
     "y": _f("particle", **_LENGTH, long_name="centre y"),
+    "z": _f("particle", optional=True, **_LENGTH, long_name="centre z (spheres)"),
     "radius": _f("particle", positive=True, **_LENGTH, long_name="radius"),
     "rattler": _i("particle", codes=FLAG, optional=True, store="int8",
                   flags="load_bearing rattler",
@@ -500,8 +517,7 @@ class _File:
     # phases, particles and rows once for every rule that needs them.
     @functools.cached_property
     def rebuilt_bonds(self) -> tuple[np.ndarray, np.ndarray]:
-        nx, ny = int(self.ds.attrs["nx"]), int(self.ds.attrs["ny"])
-        return solid_bonds(nx, ny, self.values("node_phase"))
+        return solid_bonds(shape_of(self.ds), self.values("node_phase"))
 
     @functools.cached_property
     def rebuilt_classes(self) -> np.ndarray:
@@ -653,18 +669,22 @@ def _construct(f: _File, cls: type, kwargs: dict) -> object:
 
 def _lattice_rows(f: _File) -> None:
     spacing = f.number("spacing", positive=True)
-    nx, ny = f.number("nx", integer=True), f.number("ny", integer=True)
-    width, height = f.number("width", positive=True), f.number("height", positive=True)
-    if nx * ny != f.size("node"):
-        f.fail("attributes 'nx', 'ny'", f"nx * ny = the node count {f.size('node')}",
-               f"{nx} * {ny} = {nx * ny}")  # fmt: skip
-    expect = lattice_shape(width, height, spacing)
-    if (nx, ny) != expect:
+    three = _dimension(f, "particle_z") == 3
+    names = ("nx", "ny", "nz") if three else ("nx", "ny")
+    sides = ("width", "depth", "height") if three else ("width", "height")
+    shape = tuple(f.number(name, integer=True) for name in names)
+    size = tuple(f.number(side, positive=True) for side in sides)
+    if math.prod(shape) != f.size("node"):
+        f.fail(f"attributes {', '.join(map(repr, names))}",
+               f"{' * '.join(names)} = the node count {f.size('node')}",
+               f"{' * '.join(map(str, shape))} = {math.prod(shape)}")  # fmt: skip
+    expect = lattice_shape(size, spacing)
+    if shape != expect:
         f.fail(
-            "attributes 'width', 'height'",
-            f"the rectangle of nx = {nx}, ny = {ny} nodes at "
-            f"spacing {spacing:g} (nx, ny = {expect} for it)",
-            f"{width:g} x {height:g}",
+            f"attributes {', '.join(map(repr, sides))}",
+            f"the sample of {', '.join(f'{n} = {v}' for n, v in zip(names, shape, strict=True))}"
+            f" nodes at spacing {spacing:g} ({', '.join(names)} = {expect} for it)",
+            " x ".join(f"{v:g}" for v in size),
         )
     if "nodes_per_diameter" in f.ds.attrs:
         nd = f.number("nodes_per_diameter", integer=True)
@@ -674,12 +694,13 @@ def _lattice_rows(f: _File) -> None:
 
 
 def _lattice_positions(f: _File) -> None:
+    if ("node_z" in f.ds) != ("nz" in f.ds.attrs):
+        f.fail("variable 'node_z'", "present exactly when the attribute 'nz' is (3D)",
+               "present" if "node_z" in f.ds else "absent")  # fmt: skip
     spacing = float(f.ds.attrs["spacing"])
-    nx = int(f.ds.attrs["nx"])
-    j, i = np.divmod(np.arange(f.size("node")), nx)
-    for name, expected in (("node_x", (i + 0.5 * (j % 2)) * spacing),
-                           ("node_y", j * spacing * math.sqrt(3.0) / 2.0)):  # fmt: skip
-        got = f.values(name)
+    pos = node_positions(shape_of(f.ds), spacing)
+    for a, name in enumerate(("node_x", "node_y", "node_z")[: pos.shape[1]]):
+        got, expected = f.values(name), pos[:, a]
         f.mismatch(f"variable {name!r} (the node on the lattice row, spacing {spacing:g})",
                    expected, np.abs(got - expected) > 1e-9 * spacing, got)  # fmt: skip
 
@@ -687,11 +708,14 @@ def _lattice_positions(f: _File) -> None:
 def _lattice_bonds(f: _File) -> None:
     bi, bj = f.values("bond_i"), f.values("bond_j")
     f.mismatch("variable 'bond_j' (bond_i < bond_j)", bi + 1, bj <= bi, bj)
-    x, y = f.values("node_x"), f.values("node_y")
-    length = np.hypot(x[bj] - x[bi], y[bj] - y[bi])
+    names = [name for name in ("node_x", "node_y", "node_z") if name in f.ds]
+    length = functools.reduce(np.hypot, [f.values(n)[bj] - f.values(n)[bi] for n in names])
     spacing = float(f.ds.attrs["spacing"])
-    f.mismatch(f"variable 'bond_j' (a neighbour of bond_i, at the spacing {spacing:g})",
-               f"{spacing:g}", np.abs(length - spacing) > 1e-6 * spacing,
+    # The 3D lattice's second neighbours are sqrt(2) spacings away.
+    far = (len(names) == 3) & (np.abs(length - math.sqrt(2.0) * spacing) <= 1e-6 * spacing)
+    f.mismatch(f"variable 'bond_j' (a neighbour of bond_i, at the spacing {spacing:g}"
+               f"{' or sqrt(2) times it' if len(names) == 3 else ''})",
+               f"{spacing:g}", (np.abs(length - spacing) > 1e-6 * spacing) & ~far,
                length)  # fmt: skip
     phase = f.values("node_phase")
     end_phase = np.minimum(phase[bi], phase[bj])
@@ -771,8 +795,10 @@ def _lattice_params(f: _File) -> None:
 
 
 def _packing_consistency(f: _File) -> None:
-    width, height = f.number("width", positive=True), f.number("height", positive=True)
-    for name, side in (("x", width), ("y", height)):
+    dim = _dimension(f, "z")
+    sides = ("width", "height", "depth")[:dim]
+    box = [f.number(side, positive=True) for side in sides]
+    for name, side in zip("xyz", box, strict=False):
         v = f.values(name)
         # [0, side] closed: folding a position into [0, side) can round up to side.
         f.mismatch(f"variable {name!r} (a centre inside the periodic box [0, {side:g}])",
@@ -780,14 +806,25 @@ def _packing_consistency(f: _File) -> None:
     n = f.size("particle")
     if f.number("n_particles", integer=True) != n:
         f.fail("attribute 'n_particles'", f"the particle count {n}", f.ds.attrs["n_particles"])
-    phi = float(np.pi * np.sum(f.values("radius") ** 2) / (width * height))
+    phi = float(np.sum(ball_volume(f.values("radius"), dim)) / math.prod(box))
     if not math.isclose(f.number("solid_fraction"), phi, rel_tol=1e-9):
-        f.fail("attribute 'solid_fraction'", f"the disks' area over the box's {phi:.9g}",
-               _r(f.ds.attrs["solid_fraction"]))  # fmt: skip
+        f.fail("attribute 'solid_fraction'", f"the particles' {('area', 'volume')[dim - 2]} "
+               f"over the box's {phi:.9g}", _r(f.ds.attrs["solid_fraction"]))  # fmt: skip
     if "rattler" in f.ds and f.number("n_rattlers", integer=True) != int(f.values("rattler").sum()):
         f.fail("attribute 'n_rattlers'", f"the rattler count {int(f.values('rattler').sum())}",
                f.ds.attrs["n_rattlers"])  # fmt: skip
     _params(f, PackingParams)
+
+
+def _dimension(f: _File, third: str) -> int:
+    """The file's ``dimension`` attribute (2 where absent); 3 needs the variable ``third``."""
+    dim = f.number("dimension", integer=True) if "dimension" in f.ds.attrs else 2
+    if dim not in (2, 3):
+        f.fail("attribute 'dimension'", "2 or 3", f.ds.attrs["dimension"])
+    if (third in f.ds) != (dim == 3):
+        f.fail(f"variable {third!r}", f"present exactly when dimension is 3 (dimension {dim})",
+               "present" if third in f.ds else "absent")  # fmt: skip
+    return dim
 
 
 def _pairs(f: _File) -> None:

@@ -1,4 +1,4 @@
-"""Compiled discrete-element kernels for disks in a periodic square box.
+"""Compiled discrete-element kernels for disks or spheres in a periodic square or cubic box.
 
 These numba-compiled functions are the inner loops shared by the packing generator
 (:mod:`lemsim.packing`) and the cohesive discrete-element model: a Verlet neighbour list
@@ -7,13 +7,14 @@ limit), and a FIRE relaxation loop that can also move the box under a target pre
 
 Conventions
 -----------
-Positions ``x`` have shape ``(n, 2)`` and live in the periodic box ``[0, L)^2``; the minimum
-image is used for every pair, so the interaction range ``max(r_i + r_j) + skin`` must stay
-below ``L / 2``. A contact's overlap is ``delta = r_i + r_j - |x_j - x_i|`` (positive when
-the disks interpenetrate) and its normal force ``f_n = k_n * delta`` is repulsive
-(compression positive). The tangential spring ``xi`` of a pair is the accumulated relative
-tangential displacement of the contact points, ``f_t = k_t * xi`` acts on ``i`` along
-``t = (-n_y, n_x)`` with ``n`` the unit vector from ``i`` to ``j``, and ``|f_t| <= mu f_n``.
+Positions ``x`` have shape ``(n, D)``, D = 2 (disks) or 3 (spheres), and live in the periodic
+box ``[0, L)^D``; the minimum image is used for every pair, so the interaction range
+``max(r_i + r_j) + skin`` must stay below ``L / 2``. A contact's overlap is ``delta = r_i +
+r_j - |x_j - x_i|`` (positive when the particles interpenetrate) and its normal force ``f_n =
+k_n * delta`` is repulsive (compression positive). Friction is for disks only: the
+tangential spring ``xi`` of a pair is the accumulated relative tangential displacement of
+the contact points, ``f_t = k_t * xi`` acts on ``i`` along ``t = (-n_y, n_x)`` with ``n`` the
+unit vector from ``i`` to ``j``, and ``|f_t| <= mu f_n``; spheres are packed frictionless.
 
 All loops are serial and free of ``fastmath``: the same inputs give bit-identical results.
 """
@@ -43,7 +44,7 @@ STATUS_CONVERGED = 1
 def wrap_positions(x: np.ndarray, box: float) -> None:
     """Fold positions back into ``[0, box)`` in place."""
     for i in range(x.shape[0]):
-        for a in range(2):
+        for a in range(x.shape[1]):
             x[i, a] -= box * np.floor(x[i, a] / box)
 
 
@@ -56,7 +57,7 @@ def build_pairs(
     Parameters
     ----------
     x
-        Positions, shape ``(n, 2)``, folded into ``[0, box)``.
+        Positions, shape ``(n, D)``, folded into ``[0, box)``.
     radius
         Disk radii, length ``n``.
     box
@@ -69,10 +70,10 @@ def build_pairs(
     pair_i, pair_j
         Particle indices, sorted by ``i`` then ``j``.
     """
-    n = x.shape[0]
+    n, dim = x.shape
     cutoff = 2.0 * radius.max() + skin
     ncell = int(box // cutoff)
-    # With fewer than 3 cells a side the 3 x 3 neighbourhood would visit cells twice: use
+    # With fewer than 3 cells a side the 3^dim neighbourhood would visit cells twice: use
     # one cell holding every particle (all pairs) instead.
     reach = 1 if ncell >= 3 else 0
     ncell = max(ncell, 1) if reach else 1
@@ -81,39 +82,55 @@ def build_pairs(
     pi = np.empty(cap, dtype=np.int64)
     pj = np.empty(cap, dtype=np.int64)
     count = 0
-    head = -np.ones(ncell * ncell, dtype=np.int64)
+    head = -np.ones(ncell**dim, dtype=np.int64)
     nxt = -np.ones(n, dtype=np.int64)
-    cell_of = np.empty(n, dtype=np.int64)
+    cell = np.empty((n, dim), dtype=np.int64)
     for i in range(n - 1, -1, -1):
-        c = int(x[i, 0] / cs) % ncell + ncell * (int(x[i, 1] / cs) % ncell)
-        cell_of[i] = c
+        c = 0
+        stride = 1
+        for a in range(dim):
+            cell[i, a] = int(x[i, a] / cs) % ncell
+            c += stride * cell[i, a]
+            stride *= ncell
         nxt[i] = head[c]
         head[c] = i
+    width = 2 * reach + 1
     for i in range(n):
-        cx = cell_of[i] % ncell
-        cy = cell_of[i] // ncell
-        for oy in range(-reach, reach + 1):
-            for ox in range(-reach, reach + 1):
-                j = head[(cx + ox) % ncell + ncell * ((cy + oy) % ncell)]
-                while j >= 0:
-                    if j > i:
-                        dx = x[j, 0] - x[i, 0]
-                        dy = x[j, 1] - x[i, 1]
-                        dx -= box * np.round(dx / box)
-                        dy -= box * np.round(dy / box)
-                        rc = radius[i] + radius[j] + skin
-                        if dx * dx + dy * dy < rc * rc:
-                            if count == cap:
-                                cap *= 2
-                                pi = _grow(pi, cap)
-                                pj = _grow(pj, cap)
-                            pi[count] = i
-                            pj[count] = j
-                            count += 1
-                    j = nxt[j]
+        for o in range(width**dim):
+            c = 0
+            stride = 1
+            rest = o
+            for a in range(dim):
+                c += stride * ((cell[i, a] + rest % width - reach) % ncell)
+                rest //= width
+                stride *= ncell
+            j = head[c]
+            while j >= 0:
+                if j > i:
+                    rc = radius[i] + radius[j] + skin
+                    if _distance2(x, i, j, box) < rc * rc:
+                        if count == cap:
+                            cap *= 2
+                            pi = _grow(pi, cap)
+                            pj = _grow(pj, cap)
+                        pi[count] = i
+                        pj[count] = j
+                        count += 1
+                j = nxt[j]
     key = pi[:count] * n + pj[:count]
     order = np.argsort(key, kind="mergesort")
     return pi[:count][order].copy(), pj[:count][order].copy()
+
+
+@njit(cache=True)
+def _distance2(x: np.ndarray, i: int, j: int, box: float) -> float:
+    """Squared minimum-image distance between particles ``i`` and ``j``."""
+    d2 = 0.0
+    for a in range(x.shape[1]):
+        da = x[j, a] - x[i, a]
+        da -= box * np.round(da / box)
+        d2 += da * da
+    return d2
 
 
 @njit(cache=True)
@@ -161,9 +178,9 @@ def contact_forces(
     force: np.ndarray,
     torque: np.ndarray,
 ) -> tuple[float, float, int, float, float]:
-    """Contact forces and torques of a soft frictional disk assembly.
+    """Contact forces and torques of a soft disk (frictional) or sphere assembly.
 
-    With ``mu > 0`` the tangential springs ``xi`` are first advanced by the relative
+    With ``mu > 0`` (disks only) the tangential springs ``xi`` are first advanced by the relative
     tangential velocity times ``dt``, then capped by the Coulomb limit; springs of open
     pairs are reset to zero. ``force`` and ``torque`` are overwritten.
 
@@ -171,7 +188,7 @@ def contact_forces(
     -------
     virial
         ``sum f_n |r_ij|`` over contacts (the trace of ``sum f (x) r``), so the pressure
-        is ``virial / (2 L^2)``.
+        is ``virial / (D L^D)``.
     energy
         Elastic energy ``sum k_n delta^2 / 2`` (normal springs only).
     n_contacts
@@ -188,26 +205,31 @@ def contact_forces(
     nc = 0
     sum_fn = 0.0
     max_ov = 0.0
+    dim = x.shape[1]
+    normal = np.empty(dim)
+    f = np.empty(dim)
     for p in range(pair_i.shape[0]):
         i = pair_i[p]
         j = pair_j[p]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        dx -= box * np.round(dx / box)
-        dy -= box * np.round(dy / box)
+        d2 = 0.0
+        for a in range(dim):
+            da = x[j, a] - x[i, a]
+            da -= box * np.round(da / box)
+            normal[a] = da
+            d2 += da * da
         rs = radius[i] + radius[j]
-        d2 = dx * dx + dy * dy
         if d2 >= rs * rs:
             xi[p] = 0.0
             continue
         d = np.sqrt(d2)
-        nx = dx / d
-        ny = dy / d
         ov = rs - d
         fn = k_n * ov
-        fx = -fn * nx
-        fy = -fn * ny
-        if mu > 0.0:
+        for a in range(dim):
+            normal[a] = normal[a] / d
+            f[a] = -fn * normal[a]
+        if mu > 0.0:  # disks only (the tangential spring is a scalar)
+            nx = normal[0]
+            ny = normal[1]
             vt = (
                 (v[j, 0] - v[i, 0]) * (-ny)
                 + (v[j, 1] - v[i, 1]) * nx
@@ -220,14 +242,13 @@ def contact_forces(
                 s = np.sign(s) * fmax / k_t
             xi[p] = s
             ft = k_t * s
-            fx += ft * (-ny)
-            fy += ft * nx
+            f[0] += ft * (-ny)
+            f[1] += ft * nx
             torque[i] += radius[i] * ft
             torque[j] += radius[j] * ft
-        force[i, 0] += fx
-        force[i, 1] += fy
-        force[j, 0] -= fx
-        force[j, 1] -= fy
+        for a in range(dim):
+            force[i, a] += f[a]
+            force[j, a] -= f[a]
         virial += fn * d
         energy += 0.5 * k_n * ov * ov
         nc += 1
@@ -238,10 +259,22 @@ def contact_forces(
 
 
 @njit(cache=True)
+def _volume(box: float, dim: int) -> float:
+    """``box ** dim``, the periodic box's area or volume."""
+    v = 1.0
+    for _ in range(dim):
+        v *= box
+    return v
+
+
+@njit(cache=True)
 def _max_residual(force: np.ndarray, torque: np.ndarray, radius: np.ndarray) -> float:
     worst = 0.0
     for i in range(force.shape[0]):
-        f = np.sqrt(force[i, 0] ** 2 + force[i, 1] ** 2)
+        f2 = 0.0
+        for a in range(force.shape[1]):
+            f2 += force[i, a] ** 2
+        f = np.sqrt(f2)
         t = abs(torque[i]) / radius[i]
         if f > worst:
             worst = f
@@ -316,8 +349,8 @@ def fire_relax(
         ``status`` is ``STATUS_CONVERGED`` or ``STATUS_RUNNING`` (step budget spent);
         ``residual`` is the largest residual force over the mean contact force.
     """
-    n = x.shape[0]
-    force = np.zeros((n, 2))
+    n, dim = x.shape
+    force = np.zeros((n, dim))
     torque = np.zeros(n)
     box = state[ST_BOX]
     dt = state[ST_DT]
@@ -331,13 +364,13 @@ def fire_relax(
     virial, energy, nc, sum_fn, max_ov = contact_forces(
         x, v, w, radius, box, pair_i, pair_j, xi, k_n, k_t, mu, 0.0, force, torque
     )
-    pressure = virial / (2.0 * box * box)
+    pressure = virial / (dim * _volume(box, dim))
     residual = np.inf
     status = STATUS_RUNNING
     steps = 0
     for step in range(max_steps + 1):
         fmean = sum_fn / nc if nc > 0 else 0.0
-        fe = 2.0 * box * box * (pressure - p_target) if control else 0.0
+        fe = dim * _volume(box, dim) * (pressure - p_target) if control else 0.0
         if fmean > 0.0:
             residual = _max_residual(force, torque, radius) / fmean
             ok = residual <= force_tol
@@ -351,25 +384,31 @@ def fire_relax(
         steps += 1
         power = fe * ve
         for i in range(n):
-            power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1] + torque[i] * w[i]
+            pi = 0.0
+            for a in range(dim):
+                pi += force[i, a] * v[i, a]
+            power += pi + torque[i] * w[i]
         npos, dt, alpha, restart = fire_adapt(power, npos, dt, alpha, dt_max)
         if restart:
             for i in range(n):
-                x[i, 0] -= 0.5 * dt * v[i, 0]
-                x[i, 1] -= 0.5 * dt * v[i, 1]
-                v[i, 0] = 0.0
-                v[i, 1] = 0.0
+                for a in range(dim):
+                    x[i, a] -= 0.5 * dt * v[i, a]
+                    v[i, a] = 0.0
                 w[i] = 0.0
             ve = 0.0
         # Semi-implicit Euler velocities, then FIRE mixing in mass-weighted coordinates.
         u2 = 0.0
         g2 = 0.0
         for i in range(n):
-            v[i, 0] += dt * force[i, 0] / mass[i]
-            v[i, 1] += dt * force[i, 1] / mass[i]
+            v2 = 0.0
+            f2 = 0.0
+            for a in range(dim):
+                v[i, a] += dt * force[i, a] / mass[i]
+                v2 += v[i, a] ** 2
+                f2 += force[i, a] ** 2
             w[i] += dt * torque[i] / inertia[i]
-            u2 += mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2) + inertia[i] * w[i] ** 2
-            g2 += (force[i, 0] ** 2 + force[i, 1] ** 2) / mass[i] + torque[i] ** 2 / inertia[i]
+            u2 += mass[i] * v2 + inertia[i] * w[i] ** 2
+            g2 += f2 / mass[i] + torque[i] ** 2 / inertia[i]
         if control:
             ve += dt * fe / box_mass
             u2 += box_mass * ve * ve
@@ -377,19 +416,19 @@ def fire_relax(
         if g2 > 0.0:
             c = alpha * np.sqrt(u2 / g2)
             for i in range(n):
-                v[i, 0] = (1.0 - alpha) * v[i, 0] + c * force[i, 0] / mass[i]
-                v[i, 1] = (1.0 - alpha) * v[i, 1] + c * force[i, 1] / mass[i]
+                for a in range(dim):
+                    v[i, a] = (1.0 - alpha) * v[i, a] + c * force[i, a] / mass[i]
                 w[i] = (1.0 - alpha) * w[i] + c * torque[i] / inertia[i]
             if control:
                 ve = (1.0 - alpha) * ve + c * fe / box_mass
         scale = np.exp(dt * ve) if control else 1.0
         dmax = 0.0
         for i in range(n):
-            x[i, 0] = (x[i, 0] + dt * v[i, 0]) * scale
-            x[i, 1] = (x[i, 1] + dt * v[i, 1]) * scale
-            ddx = x[i, 0] / (box * scale) - x_build[i, 0]
-            ddy = x[i, 1] / (box * scale) - x_build[i, 1]
-            dd = ddx * ddx + ddy * ddy
+            dd = 0.0
+            for a in range(dim):
+                x[i, a] = (x[i, a] + dt * v[i, a]) * scale
+                da = x[i, a] / (box * scale) - x_build[i, a]
+                dd += da * da
             if dd > dmax:
                 dmax = dd
         box *= scale
@@ -408,13 +447,13 @@ def fire_relax(
             pair_i = new_i
             pair_j = new_j
             for i in range(n):
-                x_build[i, 0] = x[i, 0] / box
-                x_build[i, 1] = x[i, 1] / box
+                for a in range(dim):
+                    x_build[i, a] = x[i, a] / box
             box_build = box
         virial, energy, nc, sum_fn, max_ov = contact_forces(
             x, v, w, radius, box, pair_i, pair_j, xi, k_n, k_t, mu, dt, force, torque
         )
-        pressure = virial / (2.0 * box * box)
+        pressure = virial / (dim * _volume(box, dim))
     state[ST_BOX] = box
     state[ST_DT] = dt
     state[ST_ALPHA] = alpha

@@ -26,6 +26,7 @@ from lemsim.lattice import (  # noqa: E402
     BOND_NAMES,
     geometry_of,  # noqa: E402
     node_positions,
+    shape_of,  # noqa: E402
 )
 
 #: Colours of void, particle and matrix cells.
@@ -197,7 +198,7 @@ def _sigma_map(run: xr.Dataset) -> tuple[np.ndarray, tuple, np.ndarray]:
     sigma = run["sigma_yy"].values
     ratio = sigma / sigma.mean()
     ratio = np.where(run["node_phase"].values == 0, np.nan, ratio)
-    pos = node_positions(int(run.attrs["nx"]), int(run.attrs["ny"]), float(run.attrs["spacing"]))
+    pos = node_positions(shape_of(run), float(run.attrs["spacing"]))
     image, extent = cell_image(pos[:, 0], pos[:, 1], ratio, float(run.attrs["spacing"]))
     return image, extent, ratio
 
@@ -222,7 +223,7 @@ def _outlines(ax: plt.Axes, run: xr.Dataset, colour: str = "#555555") -> None:
 
 def _grain_edges(ax: plt.Axes, ds: xr.Dataset, colour: str) -> None:
     """Pixels of the cell image where the grain changes (a grain's edge), in ``colour``."""
-    pos = node_positions(int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds.attrs["spacing"]))
+    pos = node_positions(shape_of(ds), float(ds.attrs["spacing"]))
     owner, extent = cell_image(pos[:, 0], pos[:, 1], ds["node_particle"].values,
                                float(ds.attrs["spacing"]))  # fmt: skip
     edge = np.zeros(owner.shape, dtype=bool)
@@ -612,7 +613,7 @@ def grain_stress_figure(study: xr.Dataset | None, run: xr.Dataset) -> plt.Figure
     part = run["node_particle"].values
     phase = run["node_phase"].values
     value = np.where(part >= 0, ratio[np.maximum(part, 0)], np.nan)
-    pos = node_positions(int(run.attrs["nx"]), int(run.attrs["ny"]), float(run.attrs["spacing"]))
+    pos = node_positions(shape_of(run), float(run.attrs["spacing"]))
     image, extent = cell_image(pos[:, 0], pos[:, 1], value, float(run.attrs["spacing"]))
     matrix, _ = cell_image(pos[:, 0], pos[:, 1], (phase == 2).astype(float),
                            float(run.attrs["spacing"]))  # fmt: skip

@@ -5,7 +5,8 @@ nodes, of every bond from a node of p to a node of q (a ``pp`` contact bond) or 
 node labelled (p, q) (their bridge). The pair's force is the mean of the (p, q) reading and
 minus the (q, p) reading; their sum (zero for a bridge in equilibrium that touches no third
 particle) is kept as a quality figure. With ``n`` the pair's normal and ``t`` the normal
-turned by +90 degrees: ``f_n = -F . n`` (compression positive), ``f_t = F . t``.
+turned by +90 degrees: ``f_n = -F . n`` (compression positive), ``f_t = F . t``. In 3D the
+tangential force has no sign: ``f_t = |F - (F . n) n|``.
 
 The normal of two disks is their line of centres, ``n = (c_q - c_p)/|c_q - c_p|``. Grains
 of any shape (a grain map's) take it from the contact geometry instead: perpendicular to the
@@ -19,6 +20,7 @@ whose bonds touch one grain only falls back to the centres.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +40,7 @@ class ContactForces:
     p, q
         Particle ids, ``p < q``.
     force
-        Force of q on p, shape ``(n, 2)``, mean of the two readings.
+        Force of q on p, shape ``(n, D)``, mean of the two readings.
     normal
         Unit normal from p to q (module docstring).
     mismatch
@@ -73,10 +75,11 @@ def contact_forces(
 ) -> ContactForces:
     """Inter-particle forces of a solved lattice (see the module docstring).
 
-    ``node_xy`` (node positions ``(n_nodes, 2)``) selects the normal from the contact
-    geometry, for grains of any shape; None takes the line of centres (disks).
+    ``particle_xy`` is ``(n_particles, D)``. ``node_xy`` (node positions ``(n_nodes, 2)``)
+    selects the normal from the contact geometry, for grains of any shape (2D); None takes
+    the line of centres (disks and spheres).
     """
-    n_part = particle_xy.shape[0]
+    n_part, dim = particle_xy.shape
     f_on_i = force[:, None] * e  # force of the bond on its node i; on j it is -f_on_i
     keys, sides, vecs, nodes = [], [], [], []
     pp = bond_class == BOND_PP
@@ -103,29 +106,25 @@ def contact_forces(
     vec = np.concatenate(vecs)
     pairs, inverse = np.unique(key, return_inverse=True)
     m = pairs.size
-    reading = np.zeros((2, m, 2))
+    reading = np.zeros((2, m, dim))
     for s in (0, 1):
         sel = side == s
-        for c in (0, 1):
+        for c in range(dim):
             reading[s, :, c] = np.bincount(inverse[sel], vec[sel, c], minlength=m)
     p, q = pairs // n_part, pairs % n_part
     on_p = 0.5 * (reading[0] - reading[1])
-    mismatch = np.hypot(*(reading[0] + reading[1]).T)
+    mismatch = functools.reduce(np.hypot, (reading[0] + reading[1]).T)
     branch = particle_xy[q] - particle_xy[p]
-    n = branch / np.hypot(branch[:, 0], branch[:, 1])[:, None]
+    n = branch / functools.reduce(np.hypot, branch.T)[:, None]
     if node_xy is not None:
         n = _interface_normals(node_xy[np.concatenate(nodes)], inverse, side, m, n)
-    t = np.column_stack([-n[:, 1], n[:, 0]])
-    return ContactForces(
-        p=p,
-        q=q,
-        force=on_p,
-        normal=n,
-        mismatch=mismatch,
-        f_n=-np.sum(on_p * n, axis=1),
-        f_t=np.sum(on_p * t, axis=1),
-        branch=branch,
-    )
+    f_n = -np.sum(on_p * n, axis=1)
+    if dim == 2:
+        f_t = np.sum(on_p * np.column_stack([-n[:, 1], n[:, 0]]), axis=1)
+    else:
+        f_t = functools.reduce(np.hypot, (on_p + f_n[:, None] * n).T)
+    return ContactForces(p=p, q=q, force=on_p, normal=n, mismatch=mismatch, f_n=f_n, f_t=f_t,
+                         branch=branch)  # fmt: skip
 
 
 def _side_means(xy: np.ndarray, pair: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,14 +1,18 @@
-"""Discretization of a sample on a triangular lattice: grains, matrix and voids.
+"""Discretization of a sample on a lattice: grains, matrix and voids, in 2D or 3D.
 
-Two kinds of sample: a packing's disks (:func:`build_lattice`) and a grain map's grains of
-any shape (:func:`build_grain_lattice`; the surfaces come from :mod:`lemsim.grains`); both
-then place the matrix by the one rule below (:func:`_place`).
+Two kinds of sample: a packing's disks or spheres (:func:`build_lattice`) and a grain map's
+grains of any shape (:func:`build_grain_lattice`; the surfaces come from
+:mod:`lemsim.grains`); both then place the matrix by the one rule below (:func:`_place`).
 
-docs/model.md §2. The sample is the rectangle ``[0, W] x [0, H]`` of the periodic box;
-every periodic image of a disk that intersects it is a particle of the sample, with its own
-id, clipped by the rectangle. Node ``(i, j)`` sits at ``x = (i + (j mod 2)/2) a``,
-``y = j a sqrt(3)/2`` (spacing ``a = 1 / nodes_per_diameter``) and owns a hexagonal cell of
-area ``sqrt(3)/2 a^2``; its index is ``i + nx * j``.
+docs/model.md §2. The sample is the rectangle ``[0, W] x [0, H]`` of the periodic box
+(in 3D the box ``[0, W] x [0, D] x [0, H]``, loaded along z); every periodic image of a
+particle that intersects it is a particle of the sample, with its own id, clipped by the
+sample. In 2D the lattice is triangular: node ``(i, j)`` sits at ``x = (i + (j mod 2)/2)
+a``, ``y = j a sqrt(3)/2`` (spacing ``a = 1 / nodes_per_diameter``) and owns a hexagonal
+cell of area ``sqrt(3)/2 a^2``; its index is ``i + nx * j``. In 3D it is face-centred cubic
+with second-neighbour bonds (:mod:`lemsim.fcc`). The lattice's ``shape`` is ``(nx, ny)`` or
+``(nx, ny, nz)``; its last index counts the layers normal to the loading axis, the first
+and last of which the platens hold.
 
 A node inside a disk is a particle node (in an overlap, of the containing disk with the
 nearest centre). The other nodes are void candidates, ranked by ``d2`` (their distance to
@@ -18,17 +22,20 @@ nearest particles. With ``contact_gap`` g > 0, a pore node whose gap between its
 nearest surfaces, ``d1 + d2``, is below g first joins its nearest particle: two grains closer
 than g meet in a contact zone of resolution-independent width (``pp`` bonds there), and the
 matrix fills only gaps of at least g (docs/model.md, "Contact zones"). Bonds join each
-node to its six neighbours (each bond once) unless an end is void; their class is ``p``
+node to its six neighbours (2D; in 3D its twelve nearest and six second neighbours), each
+bond once, unless an end is void; their class is ``p``
 (both ends in one particle), ``m`` (both matrix), ``pm`` (particle-matrix) or ``pp`` (two
 different particles: a contact).
 
 Run and fracture files do not repeat the geometry: :func:`lattice_base` is the part of a
 lattice file they start from, and :func:`geometry_of` rebuilds node positions, bonds and
-bond classes from it, exactly.
+bond classes from it, exactly. The dimension is the file's: a 3D file holds ``node_z`` and
+``particle_z`` and the attributes ``nz`` and ``depth``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -36,6 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import xarray as xr
 
+from lemsim import fcc
 from lemsim.params import LatticeParams
 
 if TYPE_CHECKING:
@@ -48,8 +56,8 @@ BOND_NAMES = ("p", "m", "pm", "pp")
 #: The lattice variables run and fracture files keep (lemsim.run): what their readers use
 #: (phases for the stress distributions and crack maps, particles for pair and grain
 #: quantities), no geometry.
-RUN_LATTICE_VARS = ("node_phase", "node_particle", "particle_x", "particle_y", "particle_radius",
-                    "particle_source")  # fmt: skip
+RUN_LATTICE_VARS = ("node_phase", "node_particle", "particle_x", "particle_y", "particle_z",
+                    "particle_radius", "particle_source")  # fmt: skip
 
 #: Nearest centres queried at first per node; refined where that cannot be exact.
 K_FIRST = 8
@@ -61,12 +69,12 @@ GRAIN_SHAPES = ("disk", "image")
 
 @dataclass(frozen=True)
 class SampleParticles:
-    """The disks of the sample rectangle, periodic images included.
+    """The particles of the sample, periodic images included.
 
     Attributes
     ----------
     x
-        Centres, shape ``(n, 2)`` (images may lie outside the rectangle).
+        Centres, shape ``(n, D)`` (images may lie outside the sample).
     radius
         Radii.
     source
@@ -85,11 +93,11 @@ class Lattice:
     Attributes
     ----------
     nx, ny
-        Nodes per row and number of rows.
+        Nodes per row and number of rows (per layer, in 3D).
     spacing
-        Lattice spacing ``a``, in mean diameters.
+        Lattice spacing ``a`` (the nearest-neighbour distance), in mean diameters.
     width, height
-        The sample rectangle.
+        The sample rectangle (height along the loading axis).
     node_x, node_y
         Node positions, every lattice node (void ones included).
     node_phase
@@ -114,8 +122,11 @@ class Lattice:
     n_contact_zone_nodes
         Pore nodes that joined their nearest particle in a contact zone (``contact_gap``).
     grain_shape
-        ``"disk"`` (a packing's disks) or ``"image"`` (grains of any shape from a grain
-        map: ``particles`` then holds their centroids and equivalent radii).
+        ``"disk"`` (a packing's disks or spheres) or ``"image"`` (grains of any shape from
+        a grain map: ``particles`` then holds their centroids and equivalent radii).
+    nz, depth, node_z
+        3D only: the number of layers, the depth of the box along y, and the node z (the
+        loading axis); ``1``, ``0`` and None in 2D.
     """
 
     nx: int
@@ -138,17 +149,43 @@ class Lattice:
     pore_fraction: float
     n_contact_zone_nodes: int = 0
     grain_shape: str = "disk"
+    nz: int = 1
+    depth: float = 0.0
+    node_z: np.ndarray | None = None
+
+    @property
+    def dimension(self) -> int:
+        """2 or 3."""
+        return 2 if self.node_z is None else 3
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``(nx, ny)``, or ``(nx, ny, nz)`` in 3D."""
+        return (self.nx, self.ny) if self.node_z is None else (self.nx, self.ny, self.nz)
+
+    @property
+    def size(self) -> tuple[float, ...]:
+        """The sample's sides along x, y (and z): ``(W, H)`` or ``(W, D, H)``."""
+        return ((self.width, self.height) if self.node_z is None
+                else (self.width, self.depth, self.height))  # fmt: skip
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Node positions ``(n_nodes, D)``."""
+        cols = (self.node_x, self.node_y) + (() if self.node_z is None else (self.node_z,))
+        return np.column_stack(cols)
 
 
 def sample_particles(
-    x: np.ndarray, radius: np.ndarray, box: float, width: float, height: float
+    x: np.ndarray, radius: np.ndarray, box: float, size: tuple[float, ...]
 ) -> SampleParticles:
-    """Every periodic image of a disk that intersects ``[0, width] x [0, height]``."""
-    shifts = np.array([(sx, sy) for sy in (-1, 0, 1) for sx in (-1, 0, 1)], dtype=float) * box
-    centres = x[None, :, :] + shifts[:, None, :]  # (9, n, 2)
-    nearest_x = np.clip(centres[..., 0], 0.0, width)
-    nearest_y = np.clip(centres[..., 1], 0.0, height)
-    gap = np.hypot(centres[..., 0] - nearest_x, centres[..., 1] - nearest_y)
+    """Every periodic image of a particle that intersects the sample ``[0, size_a]``."""
+    dim = x.shape[1]
+    shifts = np.stack(np.meshgrid(*[(-1.0, 0.0, 1.0)] * dim, indexing="ij")[::-1], axis=-1)
+    shifts = shifts.reshape(-1, dim) * box  # x fastest, as (sx, sy) for sy for sx
+    centres = x[None, :, :] + shifts[:, None, :]  # (3^D, n, D)
+    nearest = np.clip(centres, 0.0, np.asarray(size))
+    gap = functools.reduce(np.hypot, np.moveaxis(centres - nearest, -1, 0))
     keep = gap < radius[None, :]
     image, src = np.nonzero(keep)
     order = np.lexsort((image, src))  # by source particle, then image
@@ -156,20 +193,37 @@ def sample_particles(
     return SampleParticles(x=centres[image, src], radius=radius[src], source=src)
 
 
-def lattice_shape(width: float, height: float, spacing: float) -> tuple[int, int]:
-    """Row length and row count of the lattice nodes inside the rectangle (no allocation)."""
+def lattice_shape(size: tuple[float, ...], spacing: float) -> tuple[int, ...]:
+    """The lattice's shape (module docstring) inside the sample of sides ``size``.
+
+    ``size`` is ``(W, H)`` (triangular lattice) or ``(W, D, H)`` (FCC); no allocation.
+    """
+    if len(size) == 3:
+        return fcc.shape(*size, spacing)
+    width, height = size
     nx = int(math.floor(width / spacing - 0.5 + 1e-9)) + 1
     ny = int(math.floor(height / (spacing * math.sqrt(3.0) / 2.0) + 1e-9)) + 1
     return nx, ny
 
 
-def lattice_nodes(width: float, height: float, spacing: float) -> tuple[int, int, np.ndarray]:
-    """Row length, row count and positions ``(n, 2)`` of the nodes inside the rectangle."""
-    nx, ny = lattice_shape(width, height, spacing)
-    return nx, ny, node_positions(nx, ny, spacing)
+def node_positions(shape: tuple[int, ...], spacing: float) -> np.ndarray:
+    """Positions ``(n, D)`` of the nodes of a lattice of ``shape``, in index order."""
+    if len(shape) == 3:
+        return fcc.positions(*shape, spacing)
+    return _triangular_positions(*shape, spacing)
 
 
-def node_positions(nx: int, ny: int, spacing: float) -> np.ndarray:
+def cell_volume(dimension: int, spacing: float) -> float:
+    """Area (2D: ``sqrt(3)/2 a^2``) or volume (3D: ``a^3/sqrt(2)``) of a node's cell."""
+    return math.sqrt(3.0) / 2.0 * spacing**2 if dimension == 2 else fcc.cell_volume(spacing)
+
+
+def bond_weight(length: np.ndarray, spacing: float, dimension: int) -> np.ndarray | float:
+    """Stiffness of each bond per unit class stiffness (1 in 2D; :func:`lemsim.fcc.bond_weight`)."""
+    return 1.0 if dimension == 2 else fcc.bond_weight(length, spacing)
+
+
+def _triangular_positions(nx: int, ny: int, spacing: float) -> np.ndarray:
     """Positions ``(nx ny, 2)`` of the lattice nodes, row by row (odd rows shifted by a/2)."""
     j, i = np.divmod(np.arange(nx * ny), nx)
     pos = np.empty((nx * ny, 2))
@@ -178,9 +232,9 @@ def node_positions(nx: int, ny: int, spacing: float) -> np.ndarray:
     return pos
 
 
-def solid_bonds(nx: int, ny: int, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The bonds of a lattice: nearest-neighbour pairs with no void end, sorted, ``i < j``."""
-    bi, bj = lattice_bonds(nx, ny)
+def solid_bonds(shape: tuple[int, ...], phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bonds of a lattice: its neighbour pairs with no void end, sorted, ``i < j``."""
+    bi, bj = lattice_bonds(shape)
     keep = (phase[bi] != VOID) & (phase[bj] != VOID)
     return bi[keep], bj[keep]
 
@@ -198,8 +252,11 @@ def bond_classes(
     return cls
 
 
-def lattice_bonds(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
-    """All nearest-neighbour pairs of the triangular lattice, each once, ``i < j``."""
+def lattice_bonds(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """All neighbour pairs of the lattice of ``shape``, each once, ``i < j``, sorted."""
+    if len(shape) == 3:
+        return fcc.bonds(*shape)
+    nx, ny = shape
     j, i = np.divmod(np.arange(nx * ny), nx)
     k = i + nx * j
     odd = (j % 2).astype(bool)
@@ -264,28 +321,29 @@ def _nearest_surfaces(
     return particle >= 0, particle, d1, d2, pair, nearest
 
 
-def _sample_size(
-    params: LatticeParams, full_w: float, full_h: float, what: str
-) -> tuple[float, float]:
-    """The sample rectangle: ``params.width``/``height`` or the whole ``full_w x full_h``.
+def _sample_size(params: LatticeParams, full: tuple[float, ...], what: str) -> tuple[float, ...]:
+    """The sample's sides: ``params.width``/(``depth``)/``height`` or the whole ``full``.
 
-    Raises ValueError naming the side that exceeds ``what`` (the box or the image).
+    ``full`` is ``(W, H)`` or ``(W, D, H)``. Raises ValueError naming the side that exceeds
+    ``what`` (the box or the image).
     """
-    width = full_w if params.width is None else params.width
-    height = full_h if params.height is None else params.height
-    for name, value, side in (("width", width, full_w), ("height", height, full_h)):
+    names = ("width", "height") if len(full) == 2 else ("width", "depth", "height")
+    size = tuple(side if getattr(params, name) is None else getattr(params, name)
+                 for name, side in zip(names, full, strict=True))  # fmt: skip
+    for name, value, side in zip(names, size, full, strict=True):
         if value > side * (1 + 1e-12):
             raise ValueError(f"{name}: expected at most {what} {side:g}, got {value}")
-    return width, height
+    return size
 
 
 def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: LatticeParams) -> Lattice:
-    """Discretize a periodic packing's sample rectangle at matrix fraction ``rho_m``.
+    """Discretize a periodic packing's sample at matrix fraction ``rho_m``.
 
     Parameters
     ----------
     x, radius, box
-        Packing centres, radii and periodic box side (mean diameters).
+        Packing centres ``(n, D)``, radii and periodic box side (mean diameters); disks
+        (D = 2) give a triangular lattice, spheres (D = 3) an FCC one.
     params
         Resolution, matrix fraction and sample rectangle.
 
@@ -295,15 +353,16 @@ def build_lattice(x: np.ndarray, radius: np.ndarray, box: float, params: Lattice
         If ``rho_m`` exceeds the pore fraction of this sample at this resolution (the
         message gives the maximum), or the rectangle is larger than the box.
     """
-    width, height = _sample_size(params, box, box, "the packing's box")
+    size = _sample_size(params, (box,) * x.shape[1], "the packing's box")
     spacing = 1.0 / params.nodes_per_diameter
-    particles = sample_particles(x, radius, box, width, height)
-    nx, ny, pos = lattice_nodes(width, height, spacing)
+    particles = sample_particles(x, radius, box, size)
+    shape = lattice_shape(size, spacing)
+    pos = node_positions(shape, spacing)
     from scipy.spatial import cKDTree  # not at import: the CLI's start-up would pay it
 
     tree = cKDTree(particles.x)
     surfaces = _nearest_surfaces(tree, particles.radius, pos)
-    return _place(nx, ny, spacing, width, height, pos, surfaces, particles, params)
+    return _place(shape, spacing, size, pos, surfaces, particles, params)
 
 
 def build_grain_lattice(
@@ -346,8 +405,7 @@ def build_grain_lattice(
     """
     from lemsim.grains import node_surfaces
 
-    width, height = _sample_size(params, label.shape[1] * pixel, label.shape[0] * pixel,
-                                 "the image's")  # fmt: skip
+    size = _sample_size(params, (label.shape[1] * pixel, label.shape[0] * pixel), "the image's")
     spacing = 1.0 / params.nodes_per_diameter
     whole = np.ones(diameter.size, dtype=bool) if on_edge is None else ~on_edge.astype(bool)
     small = np.flatnonzero(whole & (diameter < MIN_GRAIN_SPACINGS * spacing))
@@ -361,20 +419,18 @@ def build_grain_lattice(
             f"{math.ceil(MIN_GRAIN_SPACINGS / float(diameter[small].min()))}) or a larger "
             "min_grain_area in the segmentation"
         )
-    nx, ny, pos = lattice_nodes(width, height, spacing)
+    shape = lattice_shape(size, spacing)
+    pos = node_positions(shape, spacing)
     surfaces = node_surfaces(label, pixel, pos)
     particles = SampleParticles(x=centroid, radius=diameter / 2,
                                 source=np.arange(diameter.size))  # fmt: skip
-    return _place(nx, ny, spacing, width, height, pos, surfaces, particles, params,
-                  grain_shape="image")  # fmt: skip
+    return _place(shape, spacing, size, pos, surfaces, particles, params, grain_shape="image")
 
 
 def _place(
-    nx: int,
-    ny: int,
+    shape: tuple[int, ...],
     spacing: float,
-    width: float,
-    height: float,
+    size: tuple[float, ...],
     pos: np.ndarray,
     surfaces: tuple,
     particles: SampleParticles,
@@ -412,14 +468,15 @@ def _place(
     d1 = np.where(inside, np.nan, d1)
     d2 = np.where(inside, np.nan, d2)
 
-    bi, bj = solid_bonds(nx, ny, phase)
+    bi, bj = solid_bonds(shape, phase)
     cls = bond_classes(phase, particle, bi, bj)
+    three = len(shape) == 3
     return Lattice(
-        nx=nx,
-        ny=ny,
+        nx=shape[0],
+        ny=shape[1],
         spacing=spacing,
-        width=width,
-        height=height,
+        width=size[0],
+        height=size[-1],
         node_x=pos[:, 0],
         node_y=pos[:, 1],
         node_phase=phase,
@@ -435,6 +492,9 @@ def _place(
         pore_fraction=pore_fraction,
         n_contact_zone_nodes=int(zone.sum()),
         grain_shape=grain_shape,
+        nz=shape[2] if three else 1,
+        depth=size[1] if three else 0.0,
+        node_z=pos[:, 2] if three else None,
     )
 
 
@@ -507,9 +567,11 @@ def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
                 "particle_y": lattice.particles.x[:, 1],
                 "particle_radius": lattice.particles.radius,
                 "particle_source": lattice.particles.source,
+                **({} if lattice.node_z is None else {"node_z": lattice.node_z,
+                                                      "particle_z": lattice.particles.x[:, 2]}),
             },
         )
-    )
+    )  # fmt: skip
     ds.attrs.update(
         {
             "spacing": lattice.spacing,
@@ -524,6 +586,8 @@ def to_dataset(lattice: Lattice, params: LatticeParams) -> xr.Dataset:
             "height": lattice.height,
             "nx": lattice.nx,
             "ny": lattice.ny,
+            **({} if lattice.node_z is None else {"nz": lattice.nz, "depth": lattice.depth,
+                                                  "dimension": 3}),
             "n_nodes": lattice.node_x.size,
             "n_particles": lattice.particles.radius.size,
             **{f"n_bonds_{name}": int(np.sum(lattice.bond_class == c))
@@ -540,8 +604,9 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
 
     ``node_d1`` is not stored in files; it comes back as NaN.
     """
+    three = "node_z" in ds
     particles = SampleParticles(
-        x=np.column_stack([ds["particle_x"].values, ds["particle_y"].values]),
+        x=np.column_stack([ds[f"particle_{a}"].values for a in ("xyz" if three else "xy")]),
         radius=ds["particle_radius"].values,
         source=ds["particle_source"].values.astype(np.int64)
         if "particle_source" in ds
@@ -573,6 +638,9 @@ def from_dataset(ds: xr.Dataset) -> Lattice:
         pore_fraction=float(ds.attrs.get("pore_fraction", np.nan)),
         n_contact_zone_nodes=int(ds.attrs.get("n_contact_zone_nodes", 0)),
         grain_shape=str(ds.attrs.get("grain_shape", "disk")),
+        nz=int(ds.attrs["nz"]) if three else 1,
+        depth=float(ds.attrs["depth"]) if three else 0.0,
+        node_z=ds["node_z"].values if three else None,
     )
 
 
@@ -595,14 +663,20 @@ def lattice_base(lattice_ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
-def geometry_of(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Node positions ``(n, 2)``, bond ends ``i``, ``j`` and bond classes of a run or fracture file.
+def shape_of(ds: xr.Dataset) -> tuple[int, ...]:
+    """The lattice shape ``(nx, ny)`` or ``(nx, ny, nz)`` of a lattice, run or fracture file."""
+    names = ("nx", "ny", "nz") if "nz" in ds.attrs else ("nx", "ny")
+    return tuple(int(ds.attrs[name]) for name in names)
 
-    Rebuilt from the attributes ``nx``, ``ny``, ``spacing`` and the node phases and
-    particles, exactly as :func:`build_lattice` made them: the nearest-neighbour pairs with no
-    void end (:func:`solid_bonds`), classed by their end nodes (:func:`bond_classes`).
+
+def geometry_of(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Node positions ``(n, D)``, bond ends ``i``, ``j`` and bond classes of a run or fracture file.
+
+    Rebuilt from the attributes ``nx``, ``ny`` (``nz``), ``spacing`` and the node phases and
+    particles, exactly as :func:`build_lattice` made them: the lattice's neighbour pairs with
+    no void end (:func:`solid_bonds`), classed by their end nodes (:func:`bond_classes`).
     """
-    nx, ny, spacing = int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds.attrs["spacing"])
+    shape, spacing = shape_of(ds), float(ds.attrs["spacing"])
     phase, particle = ds["node_phase"].values, ds["node_particle"].values
-    bi, bj = solid_bonds(nx, ny, phase)
-    return node_positions(nx, ny, spacing), bi, bj, bond_classes(phase, particle, bi, bj)
+    bi, bj = solid_bonds(shape, phase)
+    return node_positions(shape, spacing), bi, bj, bond_classes(phase, particle, bi, bj)

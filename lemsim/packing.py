@@ -1,16 +1,19 @@
-"""Jammed packings of polydisperse disks by discrete-element isotropic compression.
+"""Jammed packings of polydisperse disks or spheres by discrete-element isotropic compression.
 
-docs/model.md §1: N disks with diameters uniform in ``[d_min, d_max]`` (mean 1) start
-from a random dilute state in a periodic square box; the box shrinks under a target
-pressure while FIRE relaxes the particles (an enthalpy minimisation, the isotropic
-compression of a damped DEM), until the packing is in static equilibrium at that pressure.
+docs/model.md §1: N disks (or, with ``dimension`` 3, spheres) with diameters uniform in
+``[d_min, d_max]`` (mean 1) start from a random dilute state in a periodic square (cubic)
+box; the box shrinks under a target pressure while FIRE relaxes the particles (an enthalpy
+minimisation, the isotropic compression of a damped DEM), until the packing is in static
+equilibrium at that pressure. Spheres are packed frictionless.
 
 Lengths are in mean diameters. Contact forces are ``k_n * overlap``; the pressure is the
-2D virial pressure ``sum_c f_c |r_c| / (2 L^2)`` (force per length, compression positive).
+virial pressure ``sum_c f_c |r_c| / (D L^D)`` in D dimensions (force per length in 2D, per
+area in 3D; compression positive).
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable
@@ -24,7 +27,7 @@ from lemsim import dem_kernel as dk
 from lemsim.contract import PACKING_VARS, layout
 from lemsim.errors import PackingError
 from lemsim.params import PACKING_SKIN as SKIN
-from lemsim.params import PackingParams
+from lemsim.params import PackingParams, ball_volume
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +50,7 @@ class Contacts:
     i, j
         Particle indices, ``i < j``.
     branch
-        ``x_j - x_i`` (minimum image), shape ``(n_contacts, 2)``.
+        ``x_j - x_i`` (minimum image), shape ``(n_contacts, D)``.
     overlap
         ``r_i + r_j - |branch|`` > 0.
     """
@@ -65,18 +68,18 @@ class Packing:
     Attributes
     ----------
     x
-        Centres, shape ``(n, 2)``, in ``[0, box)``.
+        Centres, shape ``(n, D)``, in ``[0, box)``.
     radius
         Radii.
     box
-        Side of the periodic square box.
+        Side of the periodic square (cubic) box.
     params
         The parameters that made it.
     n_steps
         FIRE steps taken.
     rattler
-        True for particles with fewer than the stabilising number of contacts (3 without
-        friction, 2 with), found by iterated removal.
+        True for particles with fewer than the stabilising number of contacts (D + 1
+        without friction, 2 with), found by iterated removal.
     n_contacts
         Contacts per particle (all contacts, rattlers' included).
     solid_fraction, coordination, n_rattlers, max_overlap, mean_overlap, pressure,
@@ -103,26 +106,31 @@ class Packing:
     max_unbalanced_force_ratio: float
 
 
+def _length(v: np.ndarray) -> np.ndarray:
+    """Euclidean lengths of the rows of ``v`` (``numpy.hypot`` folded over the columns)."""
+    return functools.reduce(np.hypot, v.T)
+
+
 def draw_diameters(params: PackingParams, rng: np.random.Generator) -> np.ndarray:
     """Diameters uniform in ``[d_min, d_max]``, mean 1."""
     return rng.uniform(params.d_min, params.d_max, params.n_particles)
 
 
 def find_contacts(x: np.ndarray, radius: np.ndarray, box: float) -> Contacts:
-    """All pairs of overlapping disks in the periodic box (k-d tree, minimum image)."""
+    """All pairs of overlapping particles in the periodic box (k-d tree, minimum image)."""
     xw = np.mod(x, box)
     xw[xw >= box] = 0.0
     tree = cKDTree(xw, boxsize=box)
     pairs = tree.query_pairs(2.0 * float(radius.max()), output_type="ndarray")
     if pairs.size == 0:
         empty = np.zeros(0, dtype=np.int64)
-        return Contacts(empty, empty, np.zeros((0, 2)), np.zeros(0))
+        return Contacts(empty, empty, np.zeros((0, x.shape[1])), np.zeros(0))
     i, j = pairs[:, 0], pairs[:, 1]
     swap = i > j
     i, j = np.where(swap, j, i), np.where(swap, i, j)
     branch = xw[j] - xw[i]
     branch -= box * np.round(branch / box)
-    overlap = radius[i] + radius[j] - np.hypot(branch[:, 0], branch[:, 1])
+    overlap = radius[i] + radius[j] - _length(branch)
     keep = overlap > 0.0
     order = np.lexsort((j[keep], i[keep]))
     return Contacts(i[keep][order], j[keep][order], branch[keep][order], overlap[keep][order])
@@ -143,11 +151,12 @@ def find_rattlers(n: int, contacts: Contacts, min_contacts: int) -> np.ndarray:
 
 
 def normal_forces(contacts: Contacts, k_n: float, n: int) -> np.ndarray:
-    """Net normal contact force on every particle, shape ``(n, 2)``."""
-    dist = np.hypot(contacts.branch[:, 0], contacts.branch[:, 1])
+    """Net normal contact force on every particle, shape ``(n, D)``."""
+    dist = _length(contacts.branch)
     f = (k_n * contacts.overlap / dist)[:, None] * contacts.branch  # on j, along +branch
-    net = np.zeros((n, 2))
-    for a in range(2):
+    dim = contacts.branch.shape[1]
+    net = np.zeros((n, dim))
+    for a in range(dim):
         net[:, a] = np.bincount(contacts.j, f[:, a], minlength=n) - np.bincount(
             contacts.i, f[:, a], minlength=n
         )
@@ -199,17 +208,17 @@ def make_packing(
         If static equilibrium is not reached within ``params.max_steps``; the message
         gives the residual.
     """
-    n = params.n_particles
+    n, dim = params.n_particles, params.dimension
     rng = np.random.default_rng(params.seed)
     radius = 0.5 * draw_diameters(params, rng)
-    area = np.pi * radius**2
+    area = ball_volume(radius, dim)
     # Fictitious uniform masses: the relaxation only needs the minimum, and equal masses
     # give every particle the same contact frequency (the best-conditioned dynamics).
     mass = np.full(n, area.mean())
     inertia = 0.5 * mass * radius**2
-    box0 = math.sqrt(area.sum() / params.initial_solid_fraction)
-    x = rng.uniform(0.0, box0, size=(n, 2))
-    v = np.zeros((n, 2))
+    box0 = (math.sqrt if dim == 2 else np.cbrt)(area.sum() / params.initial_solid_fraction)
+    x = rng.uniform(0.0, box0, size=(n, dim))
+    v = np.zeros((n, dim))
     w = np.zeros(n)
     k_n = params.contact_stiffness
     time_unit = math.sqrt(mass[0] / k_n)
@@ -235,7 +244,7 @@ def make_packing(
             )  # fmt: skip
             steps += taken
             if progress is not None:
-                phi = area.sum() / state[dk.ST_BOX] ** 2
+                phi = area.sum() / state[dk.ST_BOX] ** dim
                 progress(stage, steps, residual, pressure / p_stage, phi)
         if status != dk.STATUS_CONVERGED:
             raise PackingError(
@@ -259,23 +268,23 @@ def _assess(
     pair_j: np.ndarray,
     xi: np.ndarray,
 ) -> Packing:
-    n = x.shape[0]
+    n, dim = x.shape
     contacts = find_contacts(x, radius, box)
-    rattler = find_rattlers(n, contacts, 2 if params.friction > 0 else 3)
+    rattler = find_rattlers(n, contacts, 2 if params.friction > 0 else dim + 1)
     n_contacts = np.bincount(contacts.i, minlength=n) + np.bincount(contacts.j, minlength=n)
     live = ~rattler[contacts.i] & ~rattler[contacts.j]
     n_live = int((~rattler).sum())
     k_n = params.contact_stiffness
     fn = k_n * contacts.overlap
-    dist = np.hypot(contacts.branch[:, 0], contacts.branch[:, 1])
+    dist = _length(contacts.branch)
     # Net forces and torques from the kernel itself: they include the tangential springs.
-    force = np.zeros((n, 2))
+    force = np.zeros((n, dim))
     torque = np.zeros(n)
     dk.contact_forces(
-        x, np.zeros((n, 2)), np.zeros(n), radius, box, pair_i, pair_j, xi.copy(),
+        x, np.zeros((n, dim)), np.zeros(n), radius, box, pair_i, pair_j, xi.copy(),
         k_n, k_n, params.friction, 0.0, force, torque,
     )  # fmt: skip
-    net = np.maximum(np.hypot(force[:, 0], force[:, 1]), np.abs(torque) / radius)
+    net = np.maximum(_length(force), np.abs(torque) / radius)
     fmean = float(fn.mean()) if fn.size else 0.0
     ratio = net[~rattler] / fmean if fmean > 0 else np.full(n_live, np.inf)
     return Packing(
@@ -286,12 +295,12 @@ def _assess(
         n_steps=steps,
         rattler=rattler,
         n_contacts=n_contacts,
-        solid_fraction=float(np.pi * np.sum(radius**2) / box**2),
+        solid_fraction=float(np.sum(ball_volume(radius, dim)) / box**dim),
         coordination=float(2.0 * live.sum() / n_live) if n_live else 0.0,
         n_rattlers=int(rattler.sum()),
         max_overlap=float(contacts.overlap.max()) if fn.size else 0.0,
         mean_overlap=float(contacts.overlap.mean()) if fn.size else 0.0,
-        pressure=float(np.sum(fn * dist) / (2.0 * box * box)),
+        pressure=float(np.sum(fn * dist) / (dim * box * box * (box if dim == 3 else 1.0))),
         unbalanced_force_ratio=float(ratio.mean()) if ratio.size else 0.0,
         max_unbalanced_force_ratio=float(ratio.max()) if ratio.size else 0.0,
     )
@@ -311,7 +320,7 @@ _QUALITY = (
 
 def to_dataset(packing: Packing) -> xr.Dataset:
     """The packing as the ``packing`` file of the data contract (:mod:`lemsim.contract`)."""
-    values = {"x": packing.x[:, 0], "y": packing.x[:, 1], "radius": packing.radius,
+    values = {**dict(zip("xyz", packing.x.T, strict=False)), "radius": packing.radius,
               "rattler": packing.rattler, "n_contacts": packing.n_contacts}  # fmt: skip
     ds = xr.Dataset(
         layout(PACKING_VARS, values),
@@ -323,6 +332,7 @@ def to_dataset(packing: Packing) -> xr.Dataset:
         {
             "width": packing.box,
             "height": packing.box,
+            **({"depth": packing.box} if packing.x.shape[1] == 3 else {}),
             "pressure_measured": packing.pressure,
             **{name: getattr(packing, name) for name in _QUALITY},
         }

@@ -34,6 +34,11 @@ def _is_real(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def ball_volume(radius: np.ndarray, dimension: int) -> np.ndarray:
+    """Area (``dimension`` 2) or volume (3) of disks or spheres of radii ``radius``."""
+    return np.pi * radius**2 if dimension == 2 else 4.0 / 3.0 * np.pi * radius**3
+
+
 @dataclass(frozen=True)
 class PackingParams:
     """Parameters of a jammed packing made by discrete-element isotropic compression.
@@ -68,6 +73,10 @@ class PackingParams:
         Solid fraction of the random dilute initial state, in (0, 0.8).
     max_steps
         Cap on the number of FIRE steps; exceeding it raises with the residual.
+    dimension
+        2 (disks in a periodic square) or 3 (spheres in a periodic cube, frictionless:
+        ``friction`` must be 0). In 3D the pressure is a force per area and
+        ``contact_stiffness`` a force per length.
     """
 
     n_particles: int = 500
@@ -80,8 +89,11 @@ class PackingParams:
     pressure_tolerance: float = 1e-3
     initial_solid_fraction: float = 0.4
     max_steps: int = 2_000_000
+    dimension: int = 2
 
     def __post_init__(self) -> None:
+        _require(self.dimension in (2, 3) and not isinstance(self.dimension, bool),
+                 "dimension", "2 (disks) or 3 (spheres)", self.dimension)  # fmt: skip
         for name in ("n_particles", "seed", "max_steps"):
             value = getattr(self, name)
             _require(
@@ -125,6 +137,8 @@ class PackingParams:
             self.contact_stiffness,
         )
         _require(self.friction >= 0.0, "friction", "a number >= 0", self.friction)
+        _require(self.dimension == 2 or self.friction == 0.0, "friction",
+                 "0 for spheres (dimension 3 packs frictionless)", self.friction)  # fmt: skip
         _require(
             self.force_tolerance > 0.0, "force_tolerance", "a number > 0", self.force_tolerance
         )
@@ -142,14 +156,21 @@ class PackingParams:
         )
 
     def min_particles(self) -> int:
-        """Fewest disks for which the minimum image is unique.
+        """Fewest particles for which the minimum image is unique.
 
         At solid fraction 0.9 the periodic box must be wider than twice the interaction
         range ``d_max + PACKING_SKIN``.
         """
-        mean_area = math.pi / 4.0 * (1.0 + (self.d_max - self.d_min) ** 2 / 12.0)
         need = 2.0 * (self.d_max + PACKING_SKIN)
-        return max(2, math.ceil(need * need * PHI_CHECK / mean_area))
+        return max(2, math.ceil(need**self.dimension * PHI_CHECK / self.mean_volume()))
+
+    def mean_volume(self) -> float:
+        """Mean area of a disk (2D) or volume of a sphere (3D), ``E[d^D]`` exactly."""
+        a, b, dim = self.d_min, self.d_max, self.dimension
+        if dim == 2:
+            return math.pi / 4.0 * (1.0 + (b - a) ** 2 / 12.0)
+        moment = a**3 if b == a else (b**4 - a**4) / (4.0 * (b - a))
+        return math.pi / 6.0 * moment
 
     @property
     def d_min(self) -> float:
@@ -168,7 +189,7 @@ class PackingParams:
 
 @dataclass(frozen=True)
 class LatticeParams:
-    """Parameters of the discretization of a packing on a triangular lattice.
+    """Parameters of the discretization of a sample on a lattice (triangular, or FCC in 3D).
 
     Parameters
     ----------
@@ -181,7 +202,11 @@ class LatticeParams:
         Width W of the sample rectangle [0, W] x [0, H] cut from the periodic packing,
         in mean diameters, at most the box; None for the whole box.
     height
-        Height H of the sample rectangle; None for the whole box.
+        Height H of the sample rectangle (along the loading axis: y in 2D, z in 3D); None
+        for the whole box.
+    depth
+        Depth D of a 3D sample box [0, W] x [0, D] x [0, H] (along y); None for the whole
+        box. Not used in 2D.
     contact_gap
         Contact zones, in mean diameters, >= 0: a pore node whose gap between its two
         nearest particle surfaces (``d1 + d2``) is below this joins its nearest particle,
@@ -197,6 +222,7 @@ class LatticeParams:
     width: float | None = None
     height: float | None = None
     contact_gap: float = 0.0
+    depth: float | None = None
 
     def __post_init__(self) -> None:
         _require(
@@ -213,7 +239,7 @@ class LatticeParams:
             "a number >= 0 or 'max'",
             self.rho_m,
         )
-        for name in ("width", "height"):
+        for name in ("width", "height", "depth"):
             value = getattr(self, name)
             _require(
                 value is None or (_is_real(value) and value > 0.0),

@@ -19,6 +19,7 @@ files (:mod:`lemsim.fracture_file`) start from the same base.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +28,7 @@ import xarray as xr
 from lemsim import forces as lforces
 from lemsim import stress as lstress
 from lemsim.contract import RUN_VARS, layout
-from lemsim.lattice import BOND_PP, VOID, Lattice, lattice_base
+from lemsim.lattice import BOND_PP, VOID, Lattice, cell_volume, lattice_base
 from lemsim.params import SolveParams
 from lemsim.solver import Solution, bond_geometry, solve
 
@@ -41,8 +42,8 @@ class Run:
     solution
         The equilibrium (:class:`lemsim.solver.Solution`).
     stress
-        Moreau node stresses ``(n_nodes, 3)``: xx, yy, xy, tension positive, in k_m per
-        mean diameter.
+        Moreau node stresses ``(n_nodes, C)`` (:func:`lemsim.stress.components`: xx, yy,
+        xy in 2D; xx, yy, zz, yz, xz, xy in 3D), tension positive, in k_m per mean diameter.
     node_class
         0 void, 1 particle interior, 2 particle contact zone, 3 matrix.
     contacts
@@ -50,11 +51,12 @@ class Run:
     grains
         Grain and matrix stresses (:class:`lemsim.stress.GrainStress`).
     macro_stress_yy
-        ``F_top / W``, tension positive.
+        ``F_top / W`` (``F_top / (W D)`` in 3D): the axial stress, tension positive (the
+        name keeps the 2D axis).
     effective_modulus
         ``macro_stress_yy / strain``.
     virial_mismatch
-        ``|sum_i V sigma^i_yy - F_top L| / |F_top L|``: an exact identity, so round-off.
+        ``|sum_i V sigma^i_axial - F_top L| / |F_top L|``: an exact identity, so round-off.
     """
 
     solution: Solution
@@ -70,6 +72,7 @@ class Run:
 def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
     """Solve ``lattice`` under ``params`` and derive node stresses and pair forces."""
     sol = solve(lattice, params, name=name)
+    dim = lattice.dimension
     length, e = bond_geometry(lattice)
     sigma = lstress.node_stress(
         lattice.node_x.size, lattice.bond_i, lattice.bond_j, length, e, sol.bond_force,
@@ -80,13 +83,12 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
     contacts = lforces.contact_forces(
         lattice.node_phase, lattice.node_particle, lattice.node_bridge, lattice.bond_i,
         lattice.bond_j, lattice.bond_class, e, sol.bond_force, lattice.particles.x,
-        None if lattice.grain_shape == "disk" else np.column_stack([lattice.node_x,
-                                                                   lattice.node_y]),
+        None if lattice.grain_shape == "disk" else lattice.positions,
     )  # fmt: skip
     grains = lstress.grain_stress(lattice.node_phase, lattice.node_particle, sigma,
                                   lattice.particles.radius.size, lattice.spacing)  # fmt: skip
-    macro = sol.f_top / lattice.width
-    total = float(np.sum(sigma[:, 1])) * lstress.cell_area(lattice.spacing)
+    macro = sol.f_top / math.prod(lattice.size[:-1])
+    total = float(np.sum(sigma[:, dim - 1])) * cell_volume(dim, lattice.spacing)
     expected = sol.f_top * sol.platen_distance
     mismatch = abs(total - expected) / abs(expected) if expected != 0 else 0.0
     return Run(
@@ -105,13 +107,15 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
     """The ``run`` file: the lattice dataset's variables plus the solution (see module)."""
     sol = result.solution
     c = result.contacts
+    dim = sol.u.shape[1]
+    names = lstress.component_names(dim)
     ds = lattice_base(lattice_ds)
     ds = ds.assign(
         layout(
             RUN_VARS,
             {
-                **{f"u_{a}": sol.u[:, k] for k, a in enumerate("xy")},
-                **{f"sigma_{a}": result.stress[:, k] for k, a in enumerate(("xx", "yy", "xy"))},
+                **{f"u_{a}": sol.u[:, k] for k, a in enumerate("xyz"[:dim])},
+                **{f"sigma_{a}": result.stress[:, k] for k, a in enumerate(names)},
                 "node_class": result.node_class,
                 "node_loaded": sol.loaded,
                 "bond_force": sol.bond_force,
@@ -120,8 +124,8 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
                 "contact_q": c.q,
                 "f_n": c.f_n,
                 "f_t": c.f_t,
-                **{f"branch_{a}": c.branch[:, k] for k, a in enumerate("xy")},
-                **{f"normal_{a}": c.normal[:, k] for k, a in enumerate("xy")},
+                **{f"branch_{a}": c.branch[:, k] for k, a in enumerate("xyz"[:dim])},
+                **{f"normal_{a}": c.normal[:, k] for k, a in enumerate("xyz"[:dim])},
                 **grain_vars(result.grains),
                 "force_mismatch": c.mismatch,
                 "macro_stress_yy": result.macro_stress_yy,
@@ -160,13 +164,13 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
 
 def grain_vars(g: lstress.GrainStress) -> dict[str, np.ndarray | float]:
     """The run file's grain-stress values (``particle`` dim) and matrix scalars, by name."""
+    names = lstress.component_names(g.principal.shape[1])
     return {
         "grain_area": g.area,
-        **{f"grain_sigma_{c}": g.sigma[:, k] for k, c in enumerate(("xx", "yy", "xy"))},
-        "grain_sigma_1": g.principal[:, 0],
-        "grain_sigma_2": g.principal[:, 1],
+        **{f"grain_sigma_{c}": g.sigma[:, k] for k, c in enumerate(names)},
+        **{f"grain_sigma_{k + 1}": g.principal[:, k] for k in range(g.principal.shape[1])},
         "grain_load_share": g.load_share,
         "matrix_area": g.matrix_area,
-        **{f"matrix_sigma_{c}": g.matrix_sigma[k] for k, c in enumerate(("xx", "yy", "xy"))},
+        **{f"matrix_sigma_{c}": g.matrix_sigma[k] for k, c in enumerate(names)},
         "matrix_load_share": g.matrix_load_share,
     }

@@ -1,16 +1,20 @@
 """Elastic equilibrium of the central-force lattice with unilateral contact bonds.
 
-docs/model.md §2–§4. Node displacements ``u`` (two per node, ordered ``u_x0, u_y0, u_x1, ...``)
-give each bond the elongation ``delta = (u_j - u_i) . e_ij`` and the axial force
-``N = k delta`` (tension positive), geometrically linear. Contact bonds (class ``pp``) are
+docs/model.md §2–§4. Node displacements ``u`` (D per node in D dimensions, ordered ``u_x0,
+u_y0, (u_z0,) u_x1, ...``) give each bond the elongation ``delta = (u_j - u_i) . e_ij`` and
+the axial force ``N = k delta`` (tension positive), geometrically linear. One code serves
+both dimensions: the lattice says which. Contact bonds (class ``pp``) are
 unilateral by default: they carry compression only. The equilibrium minimises the convex
 energy ``sum 1/2 k min(delta, 0)^2`` (contacts) ``+ sum 1/2 k delta^2`` (the others).
 
-Boundary conditions (uniaxial, displacement controlled): the non-void nodes of the bottom
-lattice row have ``u_y = 0``, those of the top row ``u_y = +-strain L`` (``L`` the distance
-between the two rows, ``+`` in tension); ``u_x`` is free on both rows except on the first
-bottom node (frictionless platens) or zero on both (``platens: clamped``). Only the nodes
-connected through bonds to both platens enter the system; the others carry no stress.
+Boundary conditions (uniaxial, displacement controlled, along the last axis: y in 2D, z in
+3D): the non-void nodes of the bottom lattice row (layer) have ``u_y = 0``, those of the
+top row ``u_y = +-strain L`` (``L`` the distance between the two rows, ``+`` in tension);
+the lateral displacements are free on both rows (frictionless platens) except those that
+remove the rigid motions (the first bottom node's lateral ones and, in 3D, ``u_y`` of the
+bottom node farthest from it along x), or zero on both (``platens: clamped``). Only the
+nodes connected through bonds to both platens enter the system; the others carry no
+stress.
 
 The method (exact, to the tolerance on the out-of-balance force):
 
@@ -32,7 +36,7 @@ The method (exact, to the tolerance on the out-of-balance force):
    the bonds); the parts not connected to both platens by the final bonds carry no stress
    and are set to zero.
 
-All matrices share one sparsity pattern (2 x 2 node blocks; open contacts and broken bonds
+All matrices share one sparsity pattern (D x D node blocks; open contacts and broken bonds
 are explicit zeros, imposed dofs identity rows), held as its upper triangle only, which the
 factorizations take without a copy, so the factorization's ordering and symbolic analysis
 are done once. A Newton step whose contact state differs from the
@@ -43,14 +47,16 @@ iterations); otherwise the matrix is refactorized (numeric phase only).
 
 from __future__ import annotations
 
+import functools
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from lemsim.lattice import BOND_PP, VOID, Lattice
+from lemsim.lattice import BOND_PP, VOID, Lattice, bond_weight
 from lemsim.linear import Factorization, SolverError, full_matrix, pcg, upper_matrix
 from lemsim.newton import HYSTERESIS, iterate, step_length
 from lemsim.params import SolveParams
@@ -74,7 +80,7 @@ class Solution:
     Attributes
     ----------
     u
-        Node displacements, shape ``(n_nodes, 2)``, in mean diameters; zero on void nodes
+        Node displacements, shape ``(n_nodes, D)``, in mean diameters; zero on void nodes
         and on nodes not connected to both platens.
     bond_force
         Axial bond forces N (tension positive), in units of k_m times a mean diameter;
@@ -88,13 +94,14 @@ class Solution:
         Nodes whose displacement the bonds do not determine (mechanisms: a node on one
         bond, a fragment on a hinge): the regularization sets it, forces do not depend on it.
     bottom, top
-        Node indices of the platen rows (the non-void nodes of the bottom and top rows).
+        Node indices of the platens (the non-void nodes of the bottom and top layers).
     reaction
-        Force of the platens on each node, shape ``(n_nodes, 2)`` (zero off the platens).
+        Force of the platens on each node, shape ``(n_nodes, D)`` (zero off the platens).
     f_top
-        Total vertical force of the top platen on the sample (positive in tension).
+        Total force of the top platen on the sample along the loading axis (positive in
+        tension).
     platen_distance
-        Distance L between the platen rows.
+        Distance L between the platen layers.
     strain
         Imposed strain, signed (positive in tension).
     newton_iterations
@@ -136,36 +143,38 @@ class Solution:
 def bond_geometry(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
     """Lengths and unit vectors ``e_ij`` (from ``i`` to ``j``) of the lattice bonds."""
     i, j = lattice.bond_i, lattice.bond_j
-    d = np.column_stack(
-        [lattice.node_x[j] - lattice.node_x[i], lattice.node_y[j] - lattice.node_y[i]]
-    )
-    length = np.hypot(d[:, 0], d[:, 1])
+    cols = [lattice.node_x, lattice.node_y] + ([] if lattice.node_z is None else [lattice.node_z])
+    d = np.column_stack([c[j] - c[i] for c in cols])
+    length = functools.reduce(np.hypot, d.T)
     return length, d / length[:, None]
 
 
 def elongation_operator(
     bond_i: np.ndarray, bond_j: np.ndarray, e: np.ndarray, n_nodes: int
 ) -> sp.csr_matrix:
-    """The sparse ``B`` with ``delta = B u`` (``bond_i < bond_j``, so rows are sorted)."""
-    nb = bond_i.size
-    index = np.int32 if max(4 * nb, 2 * n_nodes) < 2**31 - 1 else np.int64
-    cols = np.empty((nb, 4), dtype=index)
-    cols[:, 0] = 2 * bond_i
-    cols[:, 1] = cols[:, 0] + 1
-    cols[:, 2] = 2 * bond_j
-    cols[:, 3] = cols[:, 2] + 1
-    vals = np.empty((nb, 4))
-    vals[:, :2] = -e
-    vals[:, 2:] = e
-    indptr = np.arange(0, 4 * nb + 1, 4, dtype=index)
-    return sp.csr_matrix((vals.ravel(), cols.ravel(), indptr), shape=(nb, 2 * n_nodes))
+    """The sparse ``B`` with ``delta = B u`` (``bond_i < bond_j``, so rows are sorted).
+
+    ``e`` is ``(n_bonds, D)``; row b holds ``-e_b`` at the dofs of ``i`` and ``e_b`` at
+    those of ``j``.
+    """
+    nb, dim = e.shape
+    index = np.int32 if max(2 * dim * nb, dim * n_nodes) < 2**31 - 1 else np.int64
+    cols = np.empty((nb, 2 * dim), dtype=index)
+    cols[:, :dim] = dim * bond_i[:, None] + np.arange(dim)
+    cols[:, dim:] = dim * bond_j[:, None] + np.arange(dim)
+    vals = np.empty((nb, 2 * dim))
+    vals[:, :dim] = -e
+    vals[:, dim:] = e
+    indptr = np.arange(0, 2 * dim * nb + 1, 2 * dim, dtype=index)
+    return sp.csr_matrix((vals.ravel(), cols.ravel(), indptr), shape=(nb, dim * n_nodes))
 
 
 def platen_rows(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
-    """Non-void nodes of the bottom (j = 0) and top (j = ny - 1) lattice rows."""
-    nx, ny, phase = lattice.nx, lattice.ny, lattice.node_phase
-    bottom = np.flatnonzero(phase[:nx] != VOID)
-    top = (ny - 1) * nx + np.flatnonzero(phase[(ny - 1) * nx :] != VOID)
+    """Non-void nodes of the bottom and top layers (first and last along the loading axis)."""
+    layer = math.prod(lattice.shape[:-1])
+    phase = lattice.node_phase
+    bottom = np.flatnonzero(phase[:layer] != VOID)
+    top = phase.size - layer + np.flatnonzero(phase[phase.size - layer :] != VOID)
     return bottom, top
 
 
@@ -220,56 +229,69 @@ class LatticeSystem:
         self, lattice: Lattice, k: np.ndarray, strain: float, platens: str, name: str
     ) -> None:
         n = lattice.node_x.size
+        dim = lattice.dimension
         self.name = name
         self.n_nodes = n
+        #: Dofs per node, the dimension D (the last is along the loading axis).
+        self.dim = dim
         _, e = bond_geometry(lattice)
         self.k = np.asarray(k, dtype=float)
         self.bond_i, self.bond_j = lattice.bond_i, lattice.bond_j
         self.bottom, self.top = platen_rows(lattice)
         if self.bottom.size == 0 or self.top.size == 0:
-            raise ValueError(f"{name}: no particle or matrix node on the bottom or top row")
+            raise ValueError(f"{name}: no particle or matrix node on the bottom or top layer")
         present = self.k > 0
         loaded = connected_to_both(n, self.bond_i, self.bond_j, present, self.bottom, self.top)
         if not loaded.any():
             raise ValueError(f"{name}: no path of bonds joins the bottom and top platens")
         self.loaded = loaded
-        self.platen_distance = float(lattice.node_y[self.top[0]] - lattice.node_y[self.bottom[0]])
+        self._pos = lattice.positions  # for the initial guess and the platen conditions
+        axial = self._pos[:, -1]
+        self.platen_distance = float(axial[self.top[0]] - axial[self.bottom[0]])
         self.strain = strain
         self.platens = platens
         bottom, top = self.bottom[loaded[self.bottom]], self.top[loaded[self.top]]
-        fixed = np.zeros(2 * n, dtype=bool)
-        fixed[2 * bottom + 1] = True
-        fixed[2 * top + 1] = True
-        #: The dofs imposed to a nonzero value (u_y of the loaded top row), and that value.
-        self._lifted = 2 * top + 1
+        fixed = np.zeros(dim * n, dtype=bool)
+        fixed[dim * bottom + dim - 1] = True
+        fixed[dim * top + dim - 1] = True
+        #: The dofs imposed to a nonzero value (the axial dofs of the loaded top layer), and
+        #: that value.
+        self._lifted = dim * top + dim - 1
         self._lift = strain * self.platen_distance
         if platens == "clamped":
-            fixed[2 * bottom] = True
-            fixed[2 * top] = True
+            for a in range(dim - 1):
+                fixed[dim * bottom + a] = True
+                fixed[dim * top + a] = True
         else:
-            fixed[2 * bottom[0]] = True
-        #: Free dofs (bool, 2 n_nodes) and the platen-constrained ones (indices).
-        self.free = np.repeat(loaded, 2) & ~fixed
-        self.constrained = np.flatnonzero(np.repeat(loaded, 2) & fixed)
+            # Frictionless: the rigid lateral motions only are removed, with no reaction:
+            # the lateral dofs of the first bottom node and, in 3D, the y of the bottom node
+            # farthest from it along x (the rotation about the loading axis).
+            fixed[dim * bottom[0] + np.arange(dim - 1)] = True
+            if dim == 3:
+                far = bottom[np.argmax(np.abs(self._pos[bottom, 0] - self._pos[bottom[0], 0]))]
+                fixed[dim * far + 1] = True
+        #: Free dofs (bool, D n_nodes) and the platen-constrained ones (indices).
+        self.free = np.repeat(loaded, dim) & ~fixed
+        self.constrained = np.flatnonzero(np.repeat(loaded, dim) & fixed)
         self.B = elongation_operator(self.bond_i, self.bond_j, e, n)
         del e
         #: Unit vectors e_ij, a view of B's entries (its row b is -e_b, e_b): no copy.
-        self.e = self.B.data.reshape(-1, 4)[:, 2:]
+        self.e = self.B.data.reshape(-1, 2 * dim)[:, dim:]
         #: ``B^T`` (nodal forces of bond forces), a transposed view: no second copy.
         self.BT = self.B.T
-        self._x, self._y = lattice.node_x, lattice.node_y  # for the initial guess
         self._pattern()
 
     def _pattern(self) -> None:
-        """The upper-triangle CSR pattern (2 x 2 node blocks) and where each bond goes in it.
+        """The upper-triangle CSR pattern (D x D node blocks) and where each bond goes in it.
 
         Node ``r`` with ``m`` upper neighbours ``c_0 < c_1 < ...`` (bonds ``(r, c)``, ``r <
-        c``) owns rows ``2r`` (columns ``2r, 2r+1, 2c_0, 2c_0+1, ...``: ``2 + 2m`` entries)
-        and ``2r+1`` (``2r+1, 2c_0, 2c_0+1, ...``: ``1 + 2m``), so the diagonal opens every
-        row and the q-th upper bond of ``r`` sits at ``2 + 2q`` in row ``2r`` and at
-        ``1 + 2q`` in row ``2r+1``. Nothing of size nnz is built but the indices.
+        c``) owns rows ``D r + a``, ``a = 0 .. D - 1``: row ``D r + a`` holds columns ``D r +
+        a .. D r + D - 1`` (its part of the diagonal block, diagonal first) and then the
+        ``D`` columns of each ``c_q``, so the q-th upper bond of ``r`` sits at ``(D - a) +
+        D q`` in it. In 2D: rows ``2r`` (``2 + 2m`` entries) and ``2r+1`` (``1 + 2m``).
+        Nothing of size nnz is built but the indices.
         """
-        n, i, j = self.n_nodes, self.bond_i, self.bond_j
+        n, i, j, dim = self.n_nodes, self.bond_i, self.bond_j, self.dim
         nb = i.size
         up = np.bincount(i, minlength=n)
         first = np.zeros(n + 1, dtype=np.int64)
@@ -280,45 +302,54 @@ class LatticeSystem:
             q[order] = np.arange(nb) - first[i[order]]
         else:
             q = np.arange(nb) - first[i]
-        per_node = 3 + 4 * up
+        per_node = dim * (dim + 1) // 2 + dim * dim * up
         nnz = int(per_node.sum())
-        index = np.int32 if max(nnz, 2 * n) < 2**31 - 1 else np.int64
+        index = np.int32 if max(nnz, dim * n) < 2**31 - 1 else np.int64
         start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(per_node, out=start[1:])
-        indptr = np.empty(2 * n + 1, dtype=index)
-        indptr[0:-1:2] = start[:-1]
-        indptr[1::2] = start[:-1] + 2 + 2 * up
+        #: Entries before row ``D r + a`` in node r's rows: the first ``a`` rows' diagonal
+        #: parts (``D - a'`` each) and ``a D m`` of bonds.
+        self._lead = np.cumsum([0] + [dim - a for a in range(dim - 1)])
+        indptr = np.empty(dim * n + 1, dtype=index)
+        for a in range(dim):
+            indptr[a:-1:dim] = start[:-1] + self._lead[a] + a * dim * up
         indptr[-1] = nnz
-        #: Position of each bond's (2i, 2j) entry; (2i, 2j+1) follows, and the row-2i+1
-        #: pair starts ``row2`` later.
-        self._bond_pos = (start[i] + 2 + 2 * q).astype(index)
-        self._row2 = (2 * up[i] + 1).astype(index)
+        #: Position of each bond's (D i, D j) entry, and the step from one of its rows to
+        #: the next beyond the diagonal part (``D m``); see :meth:`_offdiagonal`.
+        self._bond_pos = (start[i] + dim + dim * q).astype(index)
+        self._row_step = (dim * up[i]).astype(index)
         del q, first
         indices = np.empty(nnz, dtype=index)
-        r2 = 2 * np.arange(n, dtype=index)
-        indices[start[:-1]] = r2
-        indices[start[:-1] + 1] = r2 + 1
-        indices[indptr[1::2]] = r2 + 1
-        del r2
-        pos, row2 = self._bond_pos, self._row2
-        indices[pos] = 2 * j
-        indices[pos + 1] = 2 * j + 1
-        indices[pos + row2] = 2 * j
-        indices[pos + row2 + 1] = 2 * j + 1
+        for a in range(dim):
+            rows = indptr[a:-1:dim]
+            for b in range(a, dim):
+                indices[rows + (b - a)] = dim * np.arange(n, dtype=index) + b
+        for a in range(dim):
+            for b in range(dim):
+                indices[self._offdiagonal(a, b)] = dim * j + b
         #: Upper triangle, diagonal first in every row (shared by every matrix of the solve).
         self.pattern = sp.csr_matrix(
-            (np.ones(nnz, dtype=np.int8), indices, indptr), shape=(2 * n, 2 * n)
+            (np.ones(nnz, dtype=np.int8), indices, indptr), shape=(dim * n, dim * n)
         )
         self.pattern.has_sorted_indices = True
         #: Positions of the diagonal entries, by dof.
         self.diagonal = indptr[:-1]
 
+    def _offdiagonal(self, a: int, b: int, bonds: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """Positions of the bonds' ``(D i + a, D j + b)`` entries."""
+        lead = self._lead[a] - a  # the diagonal part of row a minus that of row 0 (D)
+        return self._bond_pos[bonds] + a * self._row_step[bonds] + lead + b
+
     def _bond_entries(self, k: np.ndarray, bonds: np.ndarray | slice) -> tuple:
-        """The bonds' stiffness blocks ``k e e^T`` (xx, xy, yy) and the free flags of ends."""
+        """The bonds' stiffness blocks ``k e e^T`` and the free flags of their ends.
+
+        The blocks are keyed by ``(a, b)``, ``a <= b``; the flags are ``(len, D)``.
+        """
         e = self.e[bonds]
         kb = k[bonds]
-        blk = (kb * e[:, 0] * e[:, 0], kb * e[:, 0] * e[:, 1], kb * e[:, 1] * e[:, 1])
-        free = self.free.reshape(-1, 2)
+        dim = self.dim
+        blk = {(a, b): kb * e[:, a] * e[:, b] for a in range(dim) for b in range(a, dim)}
+        free = self.free.reshape(-1, dim)
         return blk, free[self.bond_i[bonds]], free[self.bond_j[bonds]]
 
     def values(self, k: np.ndarray, eps: float, bonds: np.ndarray | None = None):
@@ -326,39 +357,42 @@ class LatticeSystem:
 
         Entries in the row or column of a dof that is not free are zero, and its diagonal
         is one (identity rows for imposed dofs). With ``bonds`` (indices), only those
-        bonds' contributions, as ``(positions, values)``, two ``(len(bonds), 10)`` arrays,
-        without eps or the identity rows: the part of the matrix that changes when they
-        open or close (zero in the rows and columns of dofs that are not free).
+        bonds' contributions, as ``(positions, values)``, two ``(len(bonds), D (2 D + 1))``
+        arrays (10 columns in 2D, 21 in 3D), without eps or the identity rows: the part of
+        the matrix that changes when they open or close (zero in the rows and columns of
+        dofs that are not free).
         """
+        dim = self.dim
+        upper = [(a, b) for a in range(dim) for b in range(a, dim)]
         if bonds is not None:
-            (xx, xy, yy), fi, fj = self._bond_entries(k, bonds)
-            pos, row2 = self._bond_pos[bonds], self._row2[bonds]
-            di, dj = self.diagonal[2 * self.bond_i[bonds]], self.diagonal[2 * self.bond_j[bonds]]
-            ri, rj = self.diagonal[2 * self.bond_i[bonds] + 1], self.diagonal[2 * self.bond_j[
-                bonds] + 1]  # fmt: skip
-            where = np.stack([pos, pos + 1, pos + row2, pos + row2 + 1,
-                              di, di + 1, ri, dj, dj + 1, rj], axis=1)  # fmt: skip
-            ax, ay, bx, by = fi[:, 0], fi[:, 1], fj[:, 0], fj[:, 1]
-            what = np.stack([-xx * (ax & bx), -xy * (ax & by), -xy * (ay & bx), -yy * (ay & by),
-                             xx * ax, xy * (ax & ay), yy * ay,
-                             xx * bx, xy * (bx & by), yy * by], axis=1)  # fmt: skip
-            return where, what
-        (xx, xy, yy), fi, fj = self._bond_entries(k, slice(None))
+            blk, fi, fj = self._bond_entries(k, bonds)
+            di, dj = dim * self.bond_i[bonds], dim * self.bond_j[bonds]
+            where, what = [], []
+            for a in range(dim):
+                for b in range(dim):
+                    where.append(self._offdiagonal(a, b, bonds))
+                    what.append(-blk[min(a, b), max(a, b)] * (fi[:, a] & fj[:, b]))
+            for d, f in ((di, fi), (dj, fj)):
+                for a, b in upper:
+                    where.append(self.diagonal[d + a] + (b - a))
+                    what.append(blk[a, b] * (f[:, a] & f[:, b]))
+            return np.stack(where, axis=1), np.stack(what, axis=1)
+        blk, fi, fj = self._bond_entries(k, slice(None))
         data = np.zeros(self.pattern.nnz)
-        pos, row2 = self._bond_pos, self._row2
-        data[pos] = -xx * (fi[:, 0] & fj[:, 0])
-        data[pos + 1] = -xy * (fi[:, 0] & fj[:, 1])
-        data[pos + row2] = -xy * (fi[:, 1] & fj[:, 0])
-        data[pos + row2 + 1] = -yy * (fi[:, 1] & fj[:, 1])
-        n, free = self.n_nodes, self.free.reshape(-1, 2)
+        for a in range(dim):
+            for b in range(dim):
+                data[self._offdiagonal(a, b)] = -blk[min(a, b), max(a, b)] * (fi[:, a] & fj[:, b])
+        n, free = self.n_nodes, self.free.reshape(-1, dim)
         i, j, d = self.bond_i, self.bond_j, self.diagonal
 
         def node_sum(comp: np.ndarray) -> np.ndarray:
             return np.bincount(i, comp, minlength=n) + np.bincount(j, comp, minlength=n)
 
-        data[d[0::2]] = np.where(free[:, 0], node_sum(xx) + eps, 1.0)
-        data[d[0::2] + 1] = node_sum(xy) * (free[:, 0] & free[:, 1])
-        data[d[1::2]] = np.where(free[:, 1], node_sum(yy) + eps, 1.0)
+        for a, b in upper:
+            if a == b:
+                data[d[a::dim]] = np.where(free[:, a], node_sum(blk[a, a]) + eps, 1.0)
+            else:
+                data[d[a::dim] + (b - a)] = node_sum(blk[a, b]) * (free[:, a] & free[:, b])
         return data
 
     def matrix(self, data: np.ndarray) -> sp.csr_matrix:
@@ -376,17 +410,19 @@ class LatticeSystem:
 
     def initial(self) -> np.ndarray:
         """Imposed values on the constrained dofs, the homogeneous field on the free ones."""
-        u = np.empty(2 * self.n_nodes)
+        dim, pos = self.dim, self._pos
+        u = np.empty(dim * self.n_nodes)
         i0 = self.bottom[0]
-        u[0::2] = -POISSON_GUESS * self.strain * (self._x - self._x[i0])
-        u[1::2] = self.strain * (self._y - self._y[i0])
+        for a in range(dim - 1):
+            u[a::dim] = -POISSON_GUESS * self.strain * (pos[:, a] - pos[i0, a])
+        u[dim - 1 :: dim] = self.strain * (pos[:, -1] - pos[i0, -1])
         u[~self.free] = 0.0
         u[self._lifted] = self._lift
         return u
 
     def fixed_value(self) -> np.ndarray:
-        """Imposed values on the constrained dofs (u_y of the top row), zero elsewhere."""
-        value = np.zeros(2 * self.n_nodes)
+        """Imposed values on the constrained dofs (the top layer's axial ones), zero elsewhere."""
+        value = np.zeros(self.dim * self.n_nodes)
         value[self._lifted] = self._lift
         return value
 
@@ -400,7 +436,16 @@ def _stiffness(lattice: Lattice, params: SolveParams, bond_stiffness: np.ndarray
                 f"got shape {k.shape}"
             )
         return k
-    return params.class_stiffness()[lattice.bond_class]
+    return bond_stiffness_of(lattice, params.class_stiffness())
+
+
+def bond_stiffness_of(lattice: Lattice, class_stiffness: np.ndarray) -> np.ndarray:
+    """Each bond's stiffness: its class's times the lattice's weight (:func:`bond_weight`)."""
+    k = class_stiffness[lattice.bond_class]
+    if lattice.dimension == 2:
+        return k
+    length, _ = bond_geometry(lattice)
+    return k * bond_weight(length, lattice.spacing, lattice.dimension)
 
 
 @dataclass(frozen=True)
@@ -579,15 +624,25 @@ def _set_up(
         ):
             raise ValueError(f"factorization: made for another pattern than the system of {name}")
         return problem, factorization
-    near_null = None
-    if params.solver == "amg":
-        xy = np.column_stack([lattice.node_x, lattice.node_y]).ravel()
-        near_null = np.zeros((2 * system.n_nodes, 3))
-        near_null[0::2, 0] = 1.0
-        near_null[1::2, 1] = 1.0
-        near_null[0::2, 2] = -xy[1::2]
-        near_null[1::2, 2] = xy[0::2]
+    near_null = rigid_body_modes(lattice.positions) if params.solver == "amg" else None
     return problem, Factorization(system.pattern, params.solver, near_null)
+
+
+def rigid_body_modes(pos: np.ndarray) -> np.ndarray:
+    """The rigid-body displacements of nodes at ``pos`` ``(n, D)``, one column each.
+
+    ``D`` translations, then the ``D (D - 1) / 2`` rotations in the planes ``(a, b)``, ``a <
+    b`` (``u_a = -x_b``, ``u_b = x_a``): 3 modes in 2D, 6 in 3D, dofs node by node.
+    """
+    n, dim = pos.shape
+    planes = [(a, b) for a in range(dim) for b in range(a + 1, dim)]
+    modes = np.zeros((n, dim, dim + len(planes)))
+    for a in range(dim):
+        modes[:, a, a] = 1.0
+    for m, (a, b) in enumerate(planes, start=dim):
+        modes[:, a, m] = -pos[:, b]
+        modes[:, b, m] = pos[:, a]
+    return modes.reshape(n * dim, -1)
 
 
 class _Contacts:
@@ -656,7 +711,8 @@ def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Sol
     probe = np.where(free, np.random.default_rng(0).standard_normal(free.size), 0.0)
     response = newton.solve(eq.closed, problem.eps * probe, PROBE_TOLERANCE, eq.iterations,
                             eq.residual)  # fmt: skip
-    floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, 2).any(axis=1)
+    dim = system.dim
+    floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, dim).any(axis=1)
 
     u = eq.u
     active = (k > 0) & ~(problem.unilateral & ~eq.closed)
@@ -664,8 +720,8 @@ def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Sol
                               system.bottom, system.top)  # fmt: skip
     active &= still[system.bond_i] & still[system.bond_j]
     force = np.where(active, k * eq.d, 0.0)  # the elongations of the final u
-    u[~np.repeat(still, 2)] = 0.0
-    nodal = (system.BT @ force).reshape(-1, 2)
+    u[~np.repeat(still, dim)] = 0.0
+    nodal = (system.BT @ force).reshape(-1, dim)
     reaction = np.zeros_like(nodal)
     cons = system.constrained
     reaction.flat[cons] = nodal.flat[cons]
@@ -673,7 +729,7 @@ def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Sol
         raise SolverError(f"{problem.what}: non-finite displacements or forces")
     solver = newton.solver
     return Solution(
-        u=u.reshape(-1, 2),
+        u=u.reshape(-1, dim),
         bond_force=force,
         bond_active=active,
         loaded=still,
@@ -681,7 +737,7 @@ def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Sol
         bottom=system.bottom,
         top=system.top,
         reaction=reaction,
-        f_top=float(reaction[system.top, 1].sum()),
+        f_top=float(reaction[system.top, dim - 1].sum()),
         platen_distance=system.platen_distance,
         strain=system.strain,
         newton_iterations=eq.iterations,

@@ -16,13 +16,13 @@ from matplotlib import image as mpimg
 
 def nodal_forces(pos: np.ndarray, bond_i: np.ndarray, bond_j: np.ndarray,
                  bond_force: np.ndarray) -> np.ndarray:  # fmt: skip
-    """The bonds' net force on each node ``(n, 2)``, summed bond by bond.
+    """The bonds' net force on each node ``(n, D)``, summed bond by bond.
 
     A bond of force ``f`` (tension positive) pulls node ``i`` towards ``j`` by ``f e`` and
     ``j`` towards ``i`` by ``-f e``, ``e`` the unit vector from ``i`` to ``j``.
     """
     d = pos[bond_j] - pos[bond_i]
-    e = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    e = d / np.linalg.norm(d, axis=1)[:, None]
     net = np.zeros_like(pos, dtype=float)
     np.add.at(net, bond_i, bond_force[:, None] * e)
     np.add.at(net, bond_j, -bond_force[:, None] * e)
@@ -40,30 +40,37 @@ def balance(
 ) -> tuple[float, float, float]:
     """Out-of-balance force and platen loads, from the bond forces alone.
 
-    The platens are the lattice's bottom (indices ``0 ... nx - 1``) and top rows; they hold
-    the vertical displacement (and, clamped, the horizontal one) of their nodes. Every
-    other component of the nodal force must vanish in equilibrium.
+    The platens are the lattice's bottom (indices ``0 ... nx - 1``) and top rows of ``nx``
+    nodes, ``ny`` rows in all (in 3D, pass the nodes per layer and the layers); they hold
+    the axial displacement (the last axis; clamped, the lateral ones too) of their nodes;
+    frictionless, the rigid lateral motions are removed as the solver does.
+    Every other component of the nodal force must vanish in equilibrium.
 
     Returns
     -------
     relative, top, bottom
         The norm of the force on the free components over the norm of the platen
-        reactions (the solver's relative residual, recomputed), and the vertical force the
+        reactions (the solver's relative residual, recomputed), and the axial force the
         top and the bottom platens carry (the reactions: minus the bonds' pull on them).
     """
     net = nodal_forces(pos, bond_i, bond_j, bond_force)
+    axial = pos.shape[1] - 1
     row = np.arange(pos.shape[0]) // nx
     platen = (row == 0) | (row == ny - 1)
     held = np.zeros(net.shape, dtype=bool)
-    held[platen, 1] = True
+    held[platen, axial] = True
     if platens == "clamped":
-        held[platen, 0] = True
+        held[platen, :axial] = True
     if platens == "frictionless":  # the first loaded bottom node is held sideways too
         ends = np.concatenate([bond_i[bond_force != 0], bond_j[bond_force != 0]])
-        held[ends[row[ends] == 0].min(), 0] = True
+        base = ends[row[ends] == 0]
+        held[base.min(), :axial] = True
+        if axial == 2:  # and in 3D the y of the bottom node farthest from it along x
+            held[base[np.argmax(np.abs(pos[base, 0] - pos[base.min(), 0]))], 1] = True
     reaction, free = -net[held], net[~held]
     relative = float(np.linalg.norm(free) / np.linalg.norm(reaction))
-    return relative, float(-net[row == ny - 1, 1].sum()), float(-net[row == 0, 1].sum())
+    return (relative, float(-net[row == ny - 1, axial].sum()),
+            float(-net[row == 0, axial].sum()))  # fmt: skip
 
 
 def run_file_balance(ds) -> tuple[float, float, float]:

@@ -164,12 +164,27 @@ def test_every_variable_written_is_declared_once_with_its_attributes(results):
 #: Optional variables that only a route the CI grid does not take writes, as that route
 #: would write them into the CI grid's file: the labels route's grain_source_label (each
 #: grain's own label in the user's image; a renumbered image keeps 1..N).
+def _like(source: str):
+    """A 3D variable for a 2D file: a copy of its 2D sibling ``source`` (its rules alone are
+    checked: the variable check comes before the consistency rules)."""
+    return lambda ds: ds[source].copy()
+
+
 OTHER_ROUTES = {
     ("grains", "grain_source_label"): lambda ds: (
         "grain",
         np.arange(1, ds.sizes["grain"] + 1, dtype=np.int64),
         {"units": "1", "long_name": "the grain's label in the input image"},
     ),
+    # The 3D variables (written on the sphere route; tests/test_fcc.py reads real 3D files).
+    ("packing", "z"): _like("y"),
+    ("lattice", "node_z"): _like("node_y"),
+    **{(kind, "particle_z"): _like("particle_y") for kind in ("lattice", "run", "fracture")},
+    ("run", "u_z"): _like("u_y"),
+    **{("run", f"sigma_{c}"): _like("sigma_yy") for c in ("zz", "yz", "xz")},
+    **{("run", f"{v}_z"): _like(f"{v}_y") for v in ("branch", "normal")},
+    **{("run", f"grain_sigma_{c}"): _like("grain_sigma_yy") for c in ("zz", "yz", "xz", "3")},
+    **{("run", f"matrix_sigma_{c}"): _like("matrix_sigma_yy") for c in ("zz", "yz", "xz")},
 }
 
 

@@ -26,8 +26,8 @@ def _image_route(packing, params, oversample=8):
     spacing = 1.0 / params.nodes_per_diameter
     n_px = int(round(packing.box / (spacing / oversample)))
     pixel = packing.box / n_px
-    parts = llat.sample_particles(packing.x, packing.radius, packing.box, packing.box,
-                                  packing.box)  # fmt: skip
+    parts = llat.sample_particles(packing.x, packing.radius, packing.box,
+                                  (packing.box, packing.box))  # fmt: skip
     label, *_ = segment.remove_small(
         grains.render_disks(parts.x, parts.radius, packing.box, packing.box, pixel), 1
     )

@@ -127,13 +127,13 @@ def test_bonds_are_unique_neighbour_pairs_with_consistent_classes(packing):
     )  # fmt: skip
     np.testing.assert_array_equal(lat.bond_class, expected)
     # Every pair of non-void lattice neighbours is a bond.
-    ai, aj = lattice_bonds(lat.nx, lat.ny)
+    ai, aj = lattice_bonds(lat.shape)
     solid = (lat.node_phase[ai] != VOID) & (lat.node_phase[aj] != VOID)
     assert solid.sum() == bi.size
 
 
 def test_interior_nodes_have_six_neighbours():
-    bi, bj = lattice_bonds(9, 8)
+    bi, bj = lattice_bonds((9, 8))
     deg = np.bincount(np.concatenate([bi, bj]), minlength=72)
     j, i = np.divmod(np.arange(72), 9)
     interior = (i > 0) & (i < 8) & (j > 0) & (j < 7)
@@ -203,9 +203,10 @@ def test_rho_m_above_the_pore_fraction_names_the_maximum(packing):
 
 
 def test_node_positions_follow_the_model():
-    from lemsim.lattice import lattice_nodes
+    from lemsim.lattice import lattice_shape, node_positions
 
-    nx, ny, pos = lattice_nodes(3.0, 2.0, 0.5)
+    nx, ny = lattice_shape((3.0, 2.0), 0.5)
+    pos = node_positions((nx, ny), 0.5)
     a = 0.5
     k = 1 + nx * 1  # i = 1, j = 1
     assert pos[k] == pytest.approx([(1 + 0.5) * a, a * math.sqrt(3) / 2])

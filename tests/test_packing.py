@@ -18,7 +18,7 @@ def periodic_contacts(x: np.ndarray, radius: np.ndarray, box: float):
     pairs = tree.query_pairs(2.0 * radius.max(), output_type="ndarray")
     d = x[pairs[:, 1]] - x[pairs[:, 0]]
     d -= box * np.round(d / box)
-    overlap = radius[pairs[:, 0]] + radius[pairs[:, 1]] - np.hypot(d[:, 0], d[:, 1])
+    overlap = radius[pairs[:, 0]] + radius[pairs[:, 1]] - np.linalg.norm(d, axis=1)
     keep = overlap > 0
     return pairs[keep, 0], pairs[keep, 1], overlap[keep]
 
@@ -113,19 +113,62 @@ def test_frictional_packing_is_looser_and_hypostatic():
     assert pk.pressure == pytest.approx(5e-5, rel=1e-3)
 
 
+@pytest.fixture(scope="module")
+def spheres_400():
+    return make_packing(PackingParams(n_particles=400, seed=5, dimension=3))
+
+
+def test_spheres_jam_at_random_close_packing_isostatic_and_balanced(spheres_400):
+    pk = spheres_400
+    n = pk.radius.size
+    assert pk.x.shape == (n, 3)
+    # Frictionless spheres jam near random close packing, phi ~ 0.64, with z -> 6.
+    assert 0.63 <= pk.solid_fraction <= 0.66
+    # The covered fraction of the box counted at 4e5 random points (3 sigma ~ 2e-3).
+    points = np.random.default_rng(0).uniform(0.0, pk.box, (400_000, 3))
+    dist, idx = cKDTree(np.mod(pk.x, pk.box), boxsize=pk.box).query(points, k=8)
+    covered = np.any(dist < pk.radius[idx], axis=1).mean()
+    assert covered == pytest.approx(pk.solid_fraction, abs=3e-3)
+    # Contacts found independently; rattlers (fewer than 4 contacts, the 3D stability
+    # minimum for frictionless spheres, iterated) by brute force.
+    i, j, overlap = periodic_contacts(pk.x, pk.radius, pk.box)
+    rattler = strip_rattlers(n, i, j, 4)
+    np.testing.assert_array_equal(rattler, pk.rattler)
+    live = ~rattler[i] & ~rattler[j]
+    z = 2.0 * live.sum() / int((~rattler).sum())
+    assert z == pytest.approx(pk.coordination)
+    assert 6.0 <= z <= 6.3
+    assert overlap.max() <= 1e-3
+    contacts = find_contacts(pk.x, pk.radius, pk.box)
+    net = np.linalg.norm(normal_forces(contacts, 1.0, n), axis=1)
+    assert net[~pk.rattler].max() <= 1e-6 * contacts.overlap.mean()
+    dist = np.linalg.norm(contacts.branch, axis=1)
+    pressure = np.sum(contacts.overlap * dist) / (3.0 * pk.box**3)
+    assert pressure == pytest.approx(pk.params.pressure, rel=pk.params.pressure_tolerance)
+
+
+def test_sphere_packing_refuses_friction_and_other_dimensions():
+    with pytest.raises(ValueError, match="friction: expected 0 for spheres"):
+        PackingParams(dimension=3, friction=0.3)
+    with pytest.raises(ValueError, match="dimension: expected 2 .disks. or 3"):
+        PackingParams(dimension=1)
+    # The box must exceed twice the interaction range: more spheres than disks for it.
+    assert PackingParams(dimension=3).min_particles() > PackingParams().min_particles()
+
+
 @pytest.mark.parametrize(
-    ("n", "box", "seed"),
-    [(400, 20.0, 0), (30, 4.0, 1)],  # a cell list; fewer than 3 cells a side (all pairs)
-)
-def test_neighbour_list_matches_brute_force(n, box, seed):
+    ("n", "box", "seed", "dim"),
+    [(400, 20.0, 0, 2), (30, 4.0, 1, 2), (500, 9.0, 2, 3), (20, 3.0, 3, 3)],
+)  # a cell list; fewer than 3 cells a side (all pairs); in 2D and 3D
+def test_neighbour_list_matches_brute_force(n, box, seed, dim):
     rng = np.random.default_rng(seed)
     skin = 0.25
-    x = rng.uniform(0, box, (n, 2))
+    x = rng.uniform(0, box, (n, dim))
     radius = rng.uniform(1 / 3, 2 / 3, n)
     pi, pj = dk.build_pairs(x, radius, box, skin)
     d = x[None, :, :] - x[:, None, :]
     d -= box * np.round(d / box)
-    close = np.hypot(d[..., 0], d[..., 1]) < radius[:, None] + radius[None, :] + skin
+    close = np.linalg.norm(d, axis=-1) < radius[:, None] + radius[None, :] + skin
     bi, bj = np.nonzero(np.triu(close, 1))
     np.testing.assert_array_equal(pi, bi)
     np.testing.assert_array_equal(pj, bj)

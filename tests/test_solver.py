@@ -17,8 +17,10 @@ from lemsim.lattice import (
     LatticeParams,
     SampleParticles,
     build_lattice,
+    cell_volume,
     lattice_bonds,
-    lattice_nodes,
+    lattice_shape,
+    node_positions,
 )
 from lemsim.linear import SolverError
 from lemsim.newton import active_set_cycle, bond_energy, step_length
@@ -26,7 +28,6 @@ from lemsim.packing import make_packing
 from lemsim.params import PackingParams, SolveParams
 from lemsim.run import run
 from lemsim.solver import LatticeSystem, bond_geometry, elongation_operator, solve
-from lemsim.stress import cell_area
 
 # Every exact backend the machine has; x86-64 CI installs lemsim[fast], so PARDISO is
 # required there rather than silently left out. CHOLMOD (cvxopt) is a base dependency.
@@ -45,8 +46,9 @@ def assert_balanced(lat: Lattice, sol, params: SolveParams) -> None:
 
 def homogeneous_lattice(width: float, height: float, spacing: float) -> Lattice:
     """A rectangle of matrix nodes, every bond of class m: the homogeneous lattice."""
-    nx, ny, pos = lattice_nodes(width, height, spacing)
-    bi, bj = lattice_bonds(nx, ny)
+    nx, ny = lattice_shape((width, height), spacing)
+    pos = node_positions((nx, ny), spacing)
+    bi, bj = lattice_bonds((nx, ny))
     n = nx * ny
     return Lattice(
         nx=nx, ny=ny, spacing=spacing, width=width, height=height,
@@ -99,7 +101,7 @@ def test_virial_sum_rules_and_symmetric_node_stress(lattice_80, loading):
     result = run(lat, SolveParams(loading=loading))
     sol = result.solution
     assert_balanced(lat, sol, SolveParams(loading=loading))
-    v = cell_area(lat.spacing)
+    v = cell_volume(2, lat.spacing)
     # Moreau's sum over (r_alpha, f_beta) written out independently, all four components.
     length, e = bond_geometry(lat)
     r = 0.5 * length[:, None] * e  # from node i to the bond midpoint; from j it is -r
