@@ -25,7 +25,10 @@ LADDER = (
     (100, 6, "amg", "bilateral"),
     (100, 6, "pardiso", "unilateral"),
     (100, 6, "amg", "unilateral"),
+    (300, 8, "pardiso", "bilateral"),
+    (300, 8, "amg", "bilateral"),
     (300, 10, "amg", "bilateral"),
+    (300, 10, "amg", "unilateral"),
 )
 
 

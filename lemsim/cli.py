@@ -244,9 +244,12 @@ def _read_lattice(
     sample. Refuses a lattice whose solve would not fit in the memory available.
     """
     ds = lio.read(path, "lattice")
-    dofs = 2 * int(np.count_nonzero(ds["node_phase"].values))
-    backend = choose_backend(params.solver, dofs)
-    estimate = (resources.solve_estimate(dofs, backend) if refactor_period is None
+    dim = 3 if "nz" in ds.attrs else 2
+    dofs = dim * int(np.count_nonzero(ds["node_phase"].values))
+    backend = choose_backend(params.solver, dofs, dim)
+    if params.solver == "auto":
+        log.info("solver: auto chose %s for %.3g dofs in %dD", backend, dofs, dim)
+    estimate = (resources.solve_estimate(dofs, backend, dim) if refactor_period is None
                 else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
                       "coarsen the lattice (lemsim discretize --nodes-per-diameter)",
@@ -546,6 +549,16 @@ def _guard_map(path: str) -> None:
                       f"of {path}", "draw a coarser lattice")  # fmt: skip
 
 
+def _cmd_export(args: argparse.Namespace) -> None:
+    from lemsim import export
+
+    out = lio.check_output_path(args.out)
+    ds = lio.read(args.file, ("lattice", "run", "fracture"))
+    export.export(ds, out)
+    log.info("export: wrote %s: %d nodes, %d bonds", out, int((ds["node_phase"] > 0).sum()),
+             ds.sizes["bond"])  # fmt: skip
+
+
 def _cmd_info(args: argparse.Namespace) -> None:
     print(lio.describe(args.file))
 
@@ -712,6 +725,14 @@ COMMANDS: tuple[_Command, ...] = (
             _arg("--out", required=True, nargs="+",
                  help="output images (.png, .pdf: one per format)"),
         ),
+    ),
+    _Command(
+        "export", _cmd_export, "a lattice, run or fracture file as a mesh for ParaView",
+        "The solid nodes as points and the bonds as line cells, with the phases, "
+        "displacements, stress tensors, bond forces and broken bonds as point and cell "
+        "data; the format from the extension of --out (.vtu: VTK; meshio's others).",
+        before=(_arg("file", help="lattice, run or fracture netCDF file, 2D or 3D"),),
+        out="output mesh file (.vtu for ParaView)",
     ),
     _Command(
         "info", _cmd_info, "provenance and parameters of a lemsim file",

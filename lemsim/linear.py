@@ -204,12 +204,21 @@ _INSTALL = {
 }
 
 
-def choose_backend(name: str, n: int) -> str:
+def choose_backend(name: str, n: int, dimension: int = 2) -> str:
     """The backend that ``name`` (``auto``, ``direct`` or a backend) resolves to for n dofs.
 
-    ``n`` (the unknowns) does not change the choice today: the exact backends are ranked
-    by speed at every size measured (1e4 to 1e7 dofs, docs/benchmarks.md).
+    In 2D ``n`` (the unknowns) does not change the choice: the exact backends are ranked
+    by speed at every size measured (1e4 to 1e7 dofs, docs/benchmarks.md). In 3D ``auto``
+    takes the best exact backend where its factor's estimated peak
+    (:func:`lemsim.resources.solve_estimate`) fits in the memory available, and ``amg``
+    otherwise: a 3D direct factor is faster where it fits (PARDISO 24 s at 4e5 dofs,
+    docs/benchmarks.md, "3D solves"), but its fill grows as ``n^(4/3)``.
     """
+    if name == "auto" and dimension == 3:
+        exact = choose_backend("direct", n)
+        available_bytes, _ = resources.available_memory(solver=True)
+        fits = available_bytes is None or resources.solve_estimate(n, exact, 3) <= available_bytes
+        return exact if fits else "amg"
     if name in BACKENDS:
         if not available(name):
             why = (
@@ -361,15 +370,18 @@ class _SuperLU:
 class _AMG:
     exact = False
 
-    def __init__(self, pattern: sp.csr_matrix, near_null: np.ndarray | None) -> None:
+    def __init__(self, pattern: sp.csr_matrix, near_null: np.ndarray | None, block: int) -> None:
         self._pattern = pattern
         self._near_null = near_null
+        self._block = block
         self._m = None
 
     def factor(self, data: np.ndarray) -> None:
         import pyamg
 
         a = full_matrix(upper_matrix(self._pattern, data))
+        if self._block > 1:  # aggregate nodes, not dofs: the D x D blocks of the lattice
+            a = a.tobsr(blocksize=(self._block, self._block))
         # pyamg's spectral-radius estimates start from numpy's global random state: seeded
         # here (and restored) so that the same inputs give the same bytes.
         state = np.random.get_state()  # noqa: NPY002 (pyamg's, the legacy global)
@@ -398,10 +410,16 @@ class Factorization:
         ``auto``, ``direct``, ``pardiso``, ``cholmod``, ``superlu`` or ``amg``.
     near_null
         Near-null space (rigid-body modes, one column each) for ``amg``.
+    block
+        Dofs per node, for ``amg`` to aggregate nodes (the pattern's D x D blocks).
     """
 
     def __init__(
-        self, pattern: sp.csr_matrix, backend: str = "auto", near_null: np.ndarray | None = None
+        self,
+        pattern: sp.csr_matrix,
+        backend: str = "auto",
+        near_null: np.ndarray | None = None,
+        block: int = 1,
     ) -> None:
         pattern = sp.csr_matrix(pattern)
         if not pattern.has_sorted_indices:
@@ -418,7 +436,7 @@ class Factorization:
                 "(scipy.sparse.triu of the symmetric matrix)"
             )
         self.pattern = pattern
-        self.backend = choose_backend(backend, pattern.shape[0])
+        self.backend = choose_backend(backend, pattern.shape[0], 3 if block == 3 else 2)
         self.factorizations = 0
         self.solves = 0
         if self.backend == "pardiso":
@@ -428,7 +446,7 @@ class Factorization:
         elif self.backend == "superlu":
             self._impl = _SuperLU(pattern)
         else:
-            self._impl = _AMG(pattern, near_null)
+            self._impl = _AMG(pattern, near_null, block)
         self.exact: bool = self._impl.exact
 
     def factor(self, data: np.ndarray) -> None:

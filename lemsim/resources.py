@@ -37,6 +37,11 @@ IMAGE_BYTES_PER_PIXEL = 200
 #: from 1e5 to 4e6; SuperLU, whose ordering fills more, not re-measured since the lean
 #: system: its old figure, a third above PARDISO's then, is kept).
 SOLVE_BYTES_PER_DOF = {"pardiso": 1600, "cholmod": 2100, "superlu": 3200, "amg": 2100}
+#: The same on the 3D lattice at :data:`SIZE_3D` dofs (measured with benchmarks/bench_3d.py,
+#: 2026-12-19: PARDISO 7800 at 1.7e5 dofs, 8300 at 4.0e5; AMG 2900 at 8.2e5; CHOLMOD and
+#: SuperLU not measured in 3D: PARDISO's times their 2D ratio to it).
+SIZE_3D = 4.0e5
+SOLVE_BYTES_PER_DOF_3D = {"pardiso": 8300, "cholmod": 10900, "superlu": 16600, "amg": 2900}
 #: Peak bytes per dof of ``lemsim fracture`` besides its low-rank columns (measured: 3040
 #: in all at refactor_period 64, 4e5 dofs).
 FRACTURE_BYTES_PER_DOF = 2900
@@ -265,12 +270,17 @@ def lattice_estimate(n_nodes: int) -> float:
     return LATTICE_BYTES_PER_NODE * float(n_nodes)
 
 
-def solve_estimate(n_dofs: int, backend: str = "pardiso") -> float:
-    """Peak bytes of one solve of ``n_dofs`` dofs with ``backend``.
+def solve_estimate(n_dofs: int, backend: str = "pardiso", dimension: int = 2) -> float:
+    """Peak bytes of one solve of ``n_dofs`` dofs with ``backend``, in 2D or 3D.
 
-    All of it: the factorization, the stresses, the run file.
+    All of it: the factorization, the stresses, the run file. A 3D direct factor fills
+    more, and its bytes per dof grow as ``n^(1/3)`` (nested dissection's fill, ``n^(4/3)``):
+    :data:`SOLVE_BYTES_PER_DOF_3D` at :data:`SIZE_3D` dofs, scaled so.
     """
-    return SOLVE_BYTES_PER_DOF[backend] * float(n_dofs)
+    if dimension == 2:
+        return SOLVE_BYTES_PER_DOF[backend] * float(n_dofs)
+    growth = 1.0 if backend == "amg" else (float(n_dofs) / SIZE_3D) ** (1.0 / 3.0)
+    return SOLVE_BYTES_PER_DOF_3D[backend] * growth * float(n_dofs)
 
 
 def fracture_estimate(n_dofs: int, refactor_period: int) -> float:

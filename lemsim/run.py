@@ -146,6 +146,8 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
             "factorizations": sol.factorizations,
             "linear_solves": sol.linear_solves,
             "cg_iterations": sol.cg_iterations,
+            **({"cg_runs": " ".join(f"{its}:{res:.3e}" for its, res in sol.cg_runs)}
+               if sol.cg_runs else {}),
             "contacts_changed": " ".join(str(n) for n in sol.contacts_changed),
             "eps": sol.eps,
             "n_loaded_nodes": int(sol.loaded.sum()),

@@ -71,6 +71,8 @@ FLOPPY_THRESHOLD = 1e-3
 PROBE_TOLERANCE = 1e-2
 #: Relative residual of the linear solve of each Newton step.
 NEWTON_TOLERANCE = 1e-7
+#: CG iterations of the floppy-dof probe on the iterative path.
+PROBE_ITERATIONS = 50
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,9 @@ class Solution:
         The regularizing stiffness used.
     backend
         Linear solver backend.
+    cg_runs
+        The iterative path's CG runs, one ``(iterations, relative residual)`` per Newton
+        step (the floppy-mode probe excluded); empty on the direct path.
     """
 
     u: np.ndarray
@@ -138,6 +143,7 @@ class Solution:
     residual: float
     eps: float
     backend: str
+    cg_runs: tuple[tuple[int, float], ...] = ()
 
 
 def bond_geometry(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
@@ -512,6 +518,8 @@ class _NewtonMatrices:
         self.touched = self.where.ravel()
         self.base = self.data[self.touched]
         self.cg_iterations = 0
+        #: ``(iterations, relative residual)`` of every CG run of the iterative path.
+        self.iterations: list[tuple[int, float]] = []
         self.held: np.ndarray | None = None  # the closed set the factorization holds
         self.last: np.ndarray | None = None  # the contact state the buffer holds
 
@@ -536,6 +544,8 @@ class _NewtonMatrices:
         params, solver = self.params, self.solver
         values = self.values(closed)
         a = solver.matvec(values)
+        if not solver.exact:
+            return self._iterate(closed, values, a, rhs, tol, step, residual)
         held = self.held
         same = held is not None and np.array_equal(closed, held)
         if held is not None and not same:
@@ -550,13 +560,7 @@ class _NewtonMatrices:
                 if res <= tol:
                     return x
         if not same:
-            try:
-                solver.factor(values)
-            except SolverError as exc:
-                raise SolverError(
-                    f"{self.problem.what}: {exc} (eps = {self.problem.eps:.1e}; Newton step "
-                    f"{step}, relative residual {residual:.3e})"
-                ) from None
+            self._factor(values, step, residual)
             self.held = closed.copy()
         x = None
         if solver.exact:
@@ -573,6 +577,47 @@ class _NewtonMatrices:
                 f"relative residual {res:.3e} > tolerance {tol:.1e}"
             )
         return x
+
+    def _iterate(
+        self,
+        closed: np.ndarray,
+        values: np.ndarray,
+        a,
+        rhs: np.ndarray,
+        tol: float,
+        step: int,
+        residual: float,
+    ) -> np.ndarray:
+        """The iterative path: CG preconditioned by an AMG hierarchy of this contact state.
+
+        A hierarchy is built for each new contact state: its set-up costs a few CG
+        iterations, where a stale one (built for a state some contacts away) costs
+        hundreds. Every CG run's iteration count and residual are kept
+        (:attr:`iterations`); a run that does not converge raises with them.
+        """
+        params, solver = self.params, self.solver
+        if self.held is None or not np.array_equal(closed, self.held):
+            self._factor(values, step, residual)
+            self.held = closed.copy()
+        x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations)
+        self.cg_iterations += its
+        self.iterations.append((its, res))
+        if res > tol:
+            raise SolverError(
+                f"{self.problem.what}: the linear solve did not converge ({solver.backend}, "
+                f"{its} CG iterations, max_cg_iterations {params.max_cg_iterations}): "
+                f"relative residual {res:.3e} > tolerance {tol:.1e} (Newton step {step})"
+            )
+        return x
+
+    def _factor(self, values: np.ndarray, step: int, residual: float) -> None:
+        try:
+            self.solver.factor(values)
+        except SolverError as exc:
+            raise SolverError(
+                f"{self.problem.what}: {exc} (eps = {self.problem.eps:.1e}; Newton step "
+                f"{step}, relative residual {residual:.3e})"
+            ) from None
 
 
 @dataclass(frozen=True)
@@ -625,7 +670,7 @@ def _set_up(
             raise ValueError(f"factorization: made for another pattern than the system of {name}")
         return problem, factorization
     near_null = rigid_body_modes(lattice.positions) if params.solver == "amg" else None
-    return problem, Factorization(system.pattern, params.solver, near_null)
+    return problem, Factorization(system.pattern, params.solver, near_null, block=system.dim)
 
 
 def rigid_body_modes(pos: np.ndarray) -> np.ndarray:
@@ -709,8 +754,16 @@ def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Sol
     # parts). The response to a random load scaled by eps is of order one there and of
     # order eps / stiffness (below 1e-5) elsewhere.
     probe = np.where(free, np.random.default_rng(0).standard_normal(free.size), 0.0)
-    response = newton.solve(eq.closed, problem.eps * probe, PROBE_TOLERANCE, eq.iterations,
-                            eq.residual)  # fmt: skip
+    if newton.solver.exact:
+        response = newton.solve(eq.closed, problem.eps * probe, PROBE_TOLERANCE, eq.iterations,
+                                eq.residual)  # fmt: skip
+    else:
+        # CG resolves the eps eigenvalues of the floppy modes slowly: a capped run flags
+        # those it has resolved (a lower bound; the forces do not depend on it).
+        response, its, _ = pcg(newton.solver.matvec(newton.values(eq.closed)),
+                               problem.eps * probe, newton.solver.solve, PROBE_TOLERANCE,
+                               PROBE_ITERATIONS)  # fmt: skip
+        newton.cg_iterations += its
     dim = system.dim
     floppy = (np.abs(response) > FLOPPY_THRESHOLD).reshape(-1, dim).any(axis=1)
 
@@ -748,6 +801,7 @@ def _finish(problem: _Problem, newton: _NewtonMatrices, eq: _Equilibrium) -> Sol
         residual=eq.residual,
         eps=problem.eps,
         backend=solver.backend,
+        cg_runs=tuple(newton.iterations),
     )
 
 

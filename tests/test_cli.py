@@ -484,3 +484,26 @@ def test_fracture_summary_records_the_model_and_refuses_runs_of_two(tmp_path, ca
     assert "'teeth' (1 against 3)" in err and "'crack_opening' (None against 0.002)" in err
     assert "one model" in err
     assert not mixed.exists()
+
+
+def test_export_of_a_fracture_file_shows_its_broken_bonds(ci_grid, tmp_path):
+    import meshio
+
+    from lemsim.lattice import geometry_of
+
+    path = ci_grid / "results/fracture/n100_s1/nd8_rho_m0.05/tension_kp25_pm0.001.nc"
+    out = tmp_path / "cracks.vtu"
+    assert main(["export", str(path), "--out", str(out)]) == 0
+    mesh = meshio.read(out)
+    with xr.open_dataset(path) as ds:
+        pos, bi, bj, cls = geometry_of(ds)
+        broken = ds["bond_broken"].values
+        phase = ds["node_phase"].values
+    solid = phase != 0
+    assert mesh.points.shape == (int(solid.sum()), 3) and np.all(mesh.points[:, 2] == 0)
+    lines = mesh.cells_dict["line"]
+    np.testing.assert_allclose(mesh.points[lines[:, 0], :2], pos[bi])
+    np.testing.assert_allclose(mesh.points[lines[:, 1], :2], pos[bj])
+    np.testing.assert_array_equal(mesh.cell_data["bond_class"][0], cls)
+    np.testing.assert_array_equal(mesh.cell_data["bond_broken"][0], broken)
+    assert broken.sum() > 0

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from checks import balance
 
 from lemsim import fcc
 from lemsim import io as lio
@@ -28,7 +29,6 @@ from lemsim.run import run
 from lemsim.run import to_dataset as run_dataset
 from lemsim.solver import bond_geometry, bond_stiffness_of, solve
 from lemsim.stress import component_names, components, node_stress
-from tests.checks import balance
 
 #: Young's modulus and Poisson's ratio of the isotropic FCC lattice, unit class stiffness
 #: (docs/model.md): lambda = mu = k / a0 with the bond stiffness k = a and a0 = sqrt(2) a.
@@ -242,3 +242,60 @@ def test_three_d_files_round_trip_through_the_contract(sphere_lattice, tmp_path)
     lio.write_output(wrong, tmp_path / "bad2.nc", kind="lattice", title="t", command="test")
     with pytest.raises(lio.InputFileError, match="nz"):
         lio.read(tmp_path / "bad2.nc", "lattice")
+
+
+def test_export_writes_the_mesh_paraview_reads(sphere_lattice, tmp_path):
+    import meshio
+
+    from lemsim.export import export
+
+    lat = sphere_lattice
+    params = SolveParams(kp_over_km=5.0, loading="compression")
+    result = run(lat, params)
+    ds = run_dataset(to_dataset(lat, LatticeParams(nodes_per_diameter=6, rho_m=0.04,
+                                                   contact_gap=0.05)), result, params)  # fmt: skip
+    export(ds, tmp_path / "run.vtu")
+    mesh = meshio.read(tmp_path / "run.vtu")
+    solid = lat.node_phase != 0
+    np.testing.assert_allclose(mesh.points, lat.positions[solid])
+    # The cells are the bonds: their end points, read back, are the bonds' end nodes.
+    lines = mesh.cells_dict["line"]
+    np.testing.assert_allclose(mesh.points[lines[:, 0]], lat.positions[lat.bond_i])
+    np.testing.assert_allclose(mesh.points[lines[:, 1]], lat.positions[lat.bond_j])
+    np.testing.assert_array_equal(mesh.cell_data["bond_force"][0], result.solution.bond_force)
+    np.testing.assert_allclose(mesh.point_data["displacement"], result.solution.u[solid])
+    sigma = mesh.point_data["stress"].reshape(-1, 3, 3)
+    np.testing.assert_array_equal(sigma, np.swapaxes(sigma, 1, 2))  # symmetric
+    for c, (a, b) in enumerate(components(3)):
+        np.testing.assert_array_equal(sigma[:, a, b], result.stress[solid, c])
+    with pytest.raises(ValueError, match="--out .*expected an extension meshio writes"):
+        export(ds, tmp_path / "run.unknown")
+    assert not (tmp_path / "run.unknown").exists()
+
+
+def test_auto_takes_the_direct_factor_where_it_fits_and_amg_beyond(monkeypatch):
+    from lemsim import linear, resources
+
+    n = 400_000
+    need = resources.solve_estimate(n, linear.choose_backend("direct", n), 3)
+    # The 3D factor's estimate grows as n^(4/3), the fill of nested dissection.
+    ratio = resources.solve_estimate(8 * n, "pardiso", 3) / resources.solve_estimate(
+        n, "pardiso", 3
+    )
+    assert ratio == pytest.approx(16.0)
+    monkeypatch.setenv(resources.ENV_LIMIT, str(int(2 * need)))
+    assert linear.choose_backend("auto", n, 3) != "amg"
+    monkeypatch.setenv(resources.ENV_LIMIT, str(int(0.5 * need)))
+    assert linear.choose_backend("auto", n, 3) == "amg"
+    assert linear.choose_backend("auto", n, 2) != "amg"  # never in 2D (floppy modes)
+    assert linear.choose_backend("direct", n, 3) != "amg"
+
+
+def test_the_iterative_path_records_each_cg_run(sphere_lattice):
+    sol = solve(sphere_lattice, SolveParams(loading="tension", kp_over_km=5.0, solver="amg"))
+    assert len(sol.cg_runs) == sol.newton_iterations - 1  # the last iteration only checks
+    assert all(its > 0 and res <= 1e-7 for its, res in sol.cg_runs)
+    assert sum(its for its, _ in sol.cg_runs) < sol.cg_iterations  # the probe comes on top
+    with pytest.raises(Exception, match=r"did not converge \(amg, 5 CG iterations"):
+        solve(sphere_lattice, SolveParams(loading="tension", kp_over_km=5.0, solver="amg",
+                                          max_cg_iterations=5))  # fmt: skip
