@@ -38,10 +38,11 @@ IMAGE_BYTES_PER_PIXEL = 200
 #: system: its old figure, a third above PARDISO's then, is kept).
 SOLVE_BYTES_PER_DOF = {"pardiso": 1600, "cholmod": 2100, "superlu": 3200, "amg": 2100}
 #: The same on the 3D lattice at :data:`SIZE_3D` dofs (measured with benchmarks/bench_3d.py,
-#: 2026-12-19: PARDISO 7800 at 1.7e5 dofs, 8300 at 4.0e5; AMG 2900 at 8.2e5; CHOLMOD and
-#: SuperLU not measured in 3D: PARDISO's times their 2D ratio to it).
+#: 2026-12-19: PARDISO 7800 at 1.7e5 dofs, 8300 at 4.0e5, 9700 at 8.2e5; AMG 3300 at 4.0e5
+#: and 2900 at 8.2e5; CHOLMOD and SuperLU not measured in 3D: PARDISO's times their 2D
+#: ratio to it).
 SIZE_3D = 4.0e5
-SOLVE_BYTES_PER_DOF_3D = {"pardiso": 8300, "cholmod": 10900, "superlu": 16600, "amg": 2900}
+SOLVE_BYTES_PER_DOF_3D = {"pardiso": 8300, "cholmod": 10900, "superlu": 16600, "amg": 3300}
 #: Peak bytes per dof of ``lemsim fracture`` besides its low-rank columns (measured: 3040
 #: in all at refactor_period 64, 4e5 dofs).
 FRACTURE_BYTES_PER_DOF = 2900
