@@ -502,9 +502,22 @@ def _cmd_figure(args: argparse.Namespace) -> None:
         return
     args.file = args.file[0]
     maps = {"phases": args.file, "cracks": args.file, "fig1": args.run, "fig3": args.run,
-            "grains": args.file, "segmentation": args.lattice}  # fmt: skip
+            "grains": args.file, "segmentation": args.lattice, "section": args.file}  # fmt: skip
     if maps.get(args.kind):
         _guard_map(maps[args.kind])
+    planar = {**maps, "fig2": args.run}
+    if args.kind != "section" and planar.get(args.kind) and _is_3d(planar[args.kind]):
+        raise ValueError(
+            f"figure {args.kind}: {planar[args.kind]} is a 3D file; the 2D maps "
+            "take 2D files (figure section draws a 3D sample's mid-plane)"
+        )
+    if args.kind == "section":
+        ds = lio.read(args.file, ("lattice", "run"))
+        if not _is_3d(args.file):
+            raise ValueError(f"figure section: {args.file} is a 2D file; expected a 3D lattice "
+                             "or run (figure phases and fig1 draw 2D ones)")  # fmt: skip
+        figures.save(figures.section_figure(ds), *outs)
+        return
     if args.kind == "segmentation":
         if args.lattice is None:
             raise ValueError("figure segmentation: --lattice LATTICE (a lattice of the grain "
@@ -534,6 +547,17 @@ def _cmd_figure(args: argparse.Namespace) -> None:
         run = lio.read(args.run, "run") if args.run else None
         fig = figures.FIGURES[args.kind](study, run)
     figures.save(fig, *outs)
+
+
+def _is_3d(path: str) -> bool:
+    """Whether a lemsim file holds a 3D sample (its ``nz`` attribute), read without loading it."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path) as nc:
+            return "nz" in nc.ncattrs()
+    except OSError:
+        return False  # the reader names the unreadable file
 
 
 def _guard_map(path: str) -> None:
@@ -589,7 +613,8 @@ def _arg(*flags: str, **kwargs: object) -> tuple[tuple[str, ...], dict]:
 
 _LATTICE_HELP = _param_help(LatticeParams)
 _FIGURES = ("phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
-            "response", "strength", "convergence", "segmentation", "grains", "pdfs")  # fmt: skip
+            "response", "strength", "convergence", "segmentation", "grains", "pdfs",
+            "section")  # fmt: skip
 
 #: Every subcommand, in the order ``lemsim --help`` lists them.
 COMMANDS: tuple[_Command, ...] = (
@@ -711,12 +736,14 @@ COMMANDS: tuple[_Command, ...] = (
                  "fracture_study.nc; convergence: one observable of convergence.nc against "
                  "the nodes per diameter; segmentation: a grain map's image with its grains "
                  "and a lattice's matrix; grains: grain-stress map of a run; pdfs: node and "
-                 "grain stress pdfs of a study in both loadings"),
+                 "grain stress pdfs of a study in both loadings; section: a 3D lattice's "
+                 "phases or a 3D run's sigma_zz on its mid-plane in y"),
             _arg("file", nargs="+",
                  help="input netCDF file (a lattice for phases, a comparison for forces, "
                  "study.nc for fig1-fig6 and pdfs, a fracture run for cracks, fracture runs "
                  "for response, fracture_study.nc for strength, convergence.nc for "
-                 "convergence, a grain map for segmentation, a run for grains)"),
+                 "convergence, a grain map for segmentation, a run for grains, a 3D lattice "
+                 "or run for section)"),
             _arg("--lattice", help="lattice file drawn by segmentation (its matrix)"),
             _arg("--run", help="run file drawn by the maps (fig1, fig2, fig3)"),
             _arg("--observable",

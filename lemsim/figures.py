@@ -21,6 +21,7 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
+from lemsim import fcc  # noqa: E402
 from lemsim import io as lio  # noqa: E402
 from lemsim.lattice import (  # noqa: E402
     BOND_NAMES,
@@ -262,6 +263,63 @@ def fig1(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
     fig.colorbar(im, ax=ax, shrink=0.8, label=SIGMA_LABEL)
     _frame(ax, run)
     ax.set_title(f"Vertical node stress, {_run_title(run)}", fontsize=9)
+    return fig
+
+
+def mid_section(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, float]:
+    """The nodes of a 3D lattice, run or fracture file on its layer of constant y nearest y = D/2.
+
+    Returns their indices, their ``(x, z)`` positions and the layer's ``y``. The layer's
+    nodes form a square lattice of side ``a`` (rotated by 45 degrees), so that a cell map
+    of them is their Voronoi cells, as the 2D maps.
+    """
+    nx, ny, nz = shape_of(ds)
+    j = ny // 2
+    index = ((np.arange(nz)[:, None] * ny + j) * nx + np.arange(nx)).ravel()
+    site = fcc.sites(nx, ny, nz)[index]
+    h = fcc.grid_step(float(ds.attrs["spacing"]))
+    return index, site[:, [0, 2]] * h, j * h
+
+
+def section_figure(ds: xr.Dataset) -> plt.Figure:
+    """A 3D sample cut by its mid-plane in y: sigma_zz / sigma_bar (run files) or the phases.
+
+    The x-z section through the layer of nodes nearest y = D/2 (:func:`mid_section`), the
+    loading axis up; ``sigma_bar`` is the mean of sigma_zz over every node of the sample, as
+    in Fig. 1; the spheres' outlines are their circles in the plane.
+    """
+    index, xz, y0 = mid_section(ds)
+    spacing = float(ds.attrs["spacing"])
+    phase = ds["node_phase"].values[index]
+    w, h = float(ds.attrs["width"]), float(ds.attrs["height"])
+    fig, ax = plt.subplots(figsize=(7.0, 6.2 * h / w + 0.6), dpi=150, layout="constrained")
+    if "sigma_zz" in ds:
+        sigma = ds["sigma_zz"].values
+        ratio = np.where(phase == 0, np.nan, sigma[index] / sigma.mean())
+        image, extent = cell_image(xz[:, 0], xz[:, 1], ratio, spacing)
+        cmap = plt.get_cmap("inferno_r").with_extremes(bad="white")
+        im = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=3.0,
+                       interpolation="nearest")  # fmt: skip
+        fig.colorbar(im, ax=ax, shrink=0.8, label=r"$\sigma_{zz}/\bar\sigma_{zz}$")
+        title = f"Vertical node stress on the plane y = {y0:.2f}, {_run_title(ds)}"
+    else:
+        image, extent = cell_image(xz[:, 0], xz[:, 1], phase.astype(int), spacing)
+        ax.imshow(image, origin="lower", extent=extent, cmap=ListedColormap(PHASE_COLOURS),
+                  vmin=-0.5, vmax=2.5, interpolation="nearest")  # fmt: skip
+        title = f"Phases on the plane y = {y0:.2f}, $\\rho^m$ = {float(ds.attrs['rho_m']):.3f}"
+    cy, r = ds["particle_y"].values, ds["particle_radius"].values
+    cut = np.abs(cy - y0) < r
+    radius = np.sqrt(r[cut] ** 2 - (cy[cut] - y0) ** 2)
+    circles = [Circle((cx, cz), rc) for cx, cz, rc in zip(ds["particle_x"].values[cut],
+               ds["particle_z"].values[cut], radius, strict=True)]  # fmt: skip
+    ax.add_collection(PatchCollection(circles, facecolor="none", edgecolor="#555555",
+                                      linewidth=0.25))  # fmt: skip
+    ax.set_xlim(0, w)
+    ax.set_ylim(0, h)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x/\bar d$")
+    ax.set_ylabel(r"$z/\bar d$")
+    ax.set_title(title, fontsize=9)
     return fig
 
 

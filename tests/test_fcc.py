@@ -299,3 +299,38 @@ def test_the_iterative_path_records_each_cg_run(sphere_lattice):
     with pytest.raises(Exception, match=r"did not converge \(amg, 5 CG iterations"):
         solve(sphere_lattice, SolveParams(loading="tension", kp_over_km=5.0, solver="amg",
                                           max_cg_iterations=5))  # fmt: skip
+
+
+def test_section_figure_draws_the_mid_plane(sphere_lattice, tmp_path):
+    from checks import check_png
+
+    from lemsim.cli import main
+    from lemsim.figures import mid_section
+
+    lat = sphere_lattice
+    params = LatticeParams(nodes_per_diameter=6, rho_m=0.04, contact_gap=0.05)
+    ds = to_dataset(lat, params)
+    index, xz, y0 = mid_section(ds)
+    # One layer of constant y near the middle, every node of it, at its (x, z).
+    assert index.size == lat.nx * lat.nz
+    np.testing.assert_allclose(lat.node_y[index], y0)
+    assert abs(y0 - lat.depth / 2) <= lat.spacing
+    np.testing.assert_allclose(xz, lat.positions[index][:, [0, 2]])
+    # Its nearest neighbours in the plane are a apart: the map's cells are theirs.
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(xz).query(xz, k=2)
+    np.testing.assert_allclose(d[:, 1], lat.spacing)
+    lattice_path = tmp_path / "lattice.nc"
+    lio.write_output(ds, lattice_path, kind="lattice", title="t", command="test")
+    result = run(lat, SolveParams(kp_over_km=5.0))
+    run_path = tmp_path / "run.nc"
+    lio.write_output(run_dataset(ds, result, SolveParams(kp_over_km=5.0)), run_path,
+                     kind="run", title="t", command="test")  # fmt: skip
+    for path in (lattice_path, run_path):
+        out = tmp_path / f"{path.stem}.png"
+        assert main(["figure", "section", str(path), "--out", str(out)]) == 0
+        check_png(out, (7.0, None), 150)
+    # The 2D maps refuse a 3D file, and the section a 2D one, with one line each.
+    assert main(["figure", "phases", str(lattice_path), "--out", str(tmp_path / "x.png")]) == 2
+    assert not (tmp_path / "x.png").exists()
