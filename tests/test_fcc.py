@@ -334,3 +334,63 @@ def test_section_figure_draws_the_mid_plane(sphere_lattice, tmp_path):
     # The 2D maps refuse a 3D file, and the section a 2D one, with one line each.
     assert main(["figure", "phases", str(lattice_path), "--out", str(tmp_path / "x.png")]) == 2
     assert not (tmp_path / "x.png").exists()
+
+
+def block_111(n_side: int, n_layers: int, spacing: float) -> Lattice:
+    """The FCC lattice with [111] along z: triangular layers of ``n_side`` x ``n_side`` nodes
+    stacked ABC, every bond of class p (nearest and second neighbours found by distance)."""
+    from scipy.spatial import cKDTree
+
+    a = spacing
+    j, i = np.divmod(np.arange(n_side * n_side), n_side)
+    layer = np.column_stack([(i + 0.5 * j) * a, j * a * math.sqrt(3.0) / 2.0])
+    shift = np.array([[0.0, 0.0], [a / 2, a / (2 * math.sqrt(3.0))], [a, a / math.sqrt(3.0)]])
+    dz = a * math.sqrt(2.0 / 3.0)
+    pos = np.concatenate([np.column_stack([layer + shift[k % 3], np.full(layer.shape[0], k * dz)])
+                          for k in range(n_layers)])  # fmt: skip
+    pairs = cKDTree(pos).query_pairs(1.01 * math.sqrt(2.0) * a, output_type="ndarray")
+    d = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+    keep = np.isclose(d, a) | np.isclose(d, math.sqrt(2.0) * a)
+    bi, bj = np.sort(pairs[keep], axis=1).T
+    order = np.lexsort((bj, bi))
+    bi, bj = bi[order], bj[order]
+    n = pos.shape[0]
+    phase = np.full(n, PARTICLE, dtype=np.int8)
+    part = np.zeros(n, dtype=np.int64)
+    return Lattice(
+        nx=n_side, ny=n_side, nz=n_layers, spacing=a, width=1.0, depth=1.0,
+        height=float(pos[:, 2].max()), node_x=pos[:, 0], node_y=pos[:, 1], node_z=pos[:, 2],
+        node_phase=phase, node_particle=part, node_bridge=np.full((n, 2), -1),
+        node_d1=np.full(n, np.nan), node_d2=np.full(n, np.nan), bond_i=bi, bond_j=bj,
+        bond_class=bond_classes(phase, part, bi, bj),
+        particles=SampleParticles(np.zeros((1, 3)), np.ones(1), np.zeros(1, dtype=int)),
+        rho_m=0.0, pore_fraction=0.0,
+    )  # fmt: skip
+
+
+def _core_modulus(lat: Lattice, core: np.ndarray) -> float:
+    """sigma_zz / epsilon_zz of the core nodes of a block in uniaxial tension."""
+    sol = solve(lat, SolveParams(kp_over_km=1.0, loading="tension", contact_law="bilateral"))
+    pos = lat.positions
+    length, e = bond_geometry(lat)
+    sigma = node_stress(pos.shape[0], lat.bond_i, lat.bond_j, length, e, sol.bond_force,
+                        lat.spacing)  # fmt: skip
+    strain = np.polyfit(pos[core, 2], sol.u[core, 2], 1)[0]
+    return float(sigma[core, 2].mean() / strain)
+
+
+def test_the_modulus_is_the_same_along_a_cube_axis_and_along_111():
+    cube = block((3.0, 3.0, 3.0), 0.125)
+    pos = cube.positions
+    e_100 = _core_modulus(cube, np.all((pos > pos.min(0) + 1.0) & (pos < pos.max(0) - 1.0),
+                                       axis=1))  # fmt: skip
+    tilted = block_111(28, 28, 0.125)
+    pos = tilted.positions
+    centre = pos.mean(axis=0)
+    core = (np.abs(pos[:, 2] - centre[2]) < (pos[:, 2].max() - pos[:, 2].min()) / 6) & (
+        np.linalg.norm(pos[:, :2] - centre[:2], axis=1) < 0.8
+    )
+    e_111 = _core_modulus(tilted, core)
+    # Nearest neighbours alone would give E_111 / E_100 = 1.8 (C11 = 2 C12 = 2 C44).
+    assert e_111 == pytest.approx(e_100, rel=1e-2)
+    assert e_111 == pytest.approx(E_3D, rel=1e-2)
