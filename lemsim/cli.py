@@ -244,7 +244,7 @@ def _read_lattice(
     sample. Refuses a lattice whose solve would not fit in the memory available.
     """
     ds = lio.read(path, "lattice")
-    dim = 3 if "nz" in ds.attrs else 2
+    dim = llat.dimension_of(ds)
     dofs = dim * int(np.count_nonzero(ds["node_phase"].values))
     backend = choose_backend(params.solver, dofs, dim)
     if params.solver == "auto":
@@ -348,7 +348,7 @@ def _cmd_dem(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     sample = lio.read(args.packing, ("packing", "grains"))
-    _two_dimensional(args.packing, 3 if "z" in sample else 2, "the cohesive DEM twin runs")
+    _two_dimensional(args.packing, llat.dimension_of(sample), "the cohesive DEM twin runs")
     if sample.attrs["lemsim_kind"] == "grains":
         raise ValueError(
             f"{args.packing}: the DEM comparison is for disk packings (lemsim "
@@ -442,7 +442,7 @@ def _cmd_summarize(args: argparse.Namespace) -> None:
 
     out = lio.check_output_path(args.out)
     run = lio.read(args.run, "run")
-    _two_dimensional(args.run, 3 if "u_z" in run else 2, "the stress study summarizes runs")
+    _two_dimensional(args.run, llat.dimension_of(run), "the stress study summarizes runs")
     edges = study.sigma_bins(*args.sigma_yy_bins[:2], int(args.sigma_yy_bins[2]))
     for key in ("packing_seed", "rho_m_requested"):
         if key not in run.attrs:
@@ -550,12 +550,12 @@ def _cmd_figure(args: argparse.Namespace) -> None:
 
 
 def _is_3d(path: str) -> bool:
-    """Whether a lemsim file holds a 3D sample (its ``nz`` attribute), read without loading it."""
+    """Whether a lemsim file holds a 3D sample (:func:`lemsim.lattice.dimension_of`), unloaded."""
     import netCDF4
 
     try:
         with netCDF4.Dataset(path) as nc:
-            return "nz" in nc.ncattrs()
+            return "dimension" in nc.ncattrs() and int(nc.getncattr("dimension")) == 3
     except OSError:
         return False  # the reader names the unreadable file
 

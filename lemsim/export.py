@@ -26,7 +26,7 @@ import xarray as xr
 
 from lemsim import io as lio
 from lemsim.lattice import VOID, geometry_of
-from lemsim.stress import components
+from lemsim.stress import component_names, tensor
 
 
 def mesh_data(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, dict, dict]:
@@ -52,8 +52,8 @@ def mesh_data(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, dict, dict]:
         for a, name in enumerate("xyz"[:dim]):
             u[:, a] = ds[f"u_{name}"].values[keep]
         sigma = np.zeros((points.shape[0], 3, 3))
-        for a, b in components(dim):
-            sigma[:, a, b] = sigma[:, b, a] = ds[f"sigma_{'xyz'[a]}{'xyz'[b]}"].values[keep]
+        sigma[:, :dim, :dim] = tensor(np.column_stack([ds[f"sigma_{c}"].values[keep]
+                                                       for c in component_names(dim)]))  # fmt: skip
         point.update(displacement=u, stress=sigma.reshape(-1, 9),
                      node_class=ds["node_class"].values[keep].astype(np.int32))  # fmt: skip
         cell.update(bond_force=ds["bond_force"].values.astype(float),

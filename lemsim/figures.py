@@ -256,14 +256,19 @@ def fig1(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
     image, extent, _ = _sigma_map(run)
     w, h = float(run.attrs["width"]), float(run.attrs["height"])
     fig, ax = plt.subplots(figsize=(7.0, 6.2 * h / w + 0.6), dpi=150, layout="constrained")
-    cmap = plt.get_cmap("inferno_r").copy()
-    cmap.set_bad("white")
-    im = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=3.0,
-                   interpolation="nearest")  # fmt: skip
-    fig.colorbar(im, ax=ax, shrink=0.8, label=SIGMA_LABEL)
+    _stress_map(fig, ax, image, extent, SIGMA_LABEL)
     _frame(ax, run)
     ax.set_title(f"Vertical node stress, {_run_title(run)}", fontsize=9)
     return fig
+
+
+def _stress_map(fig: plt.Figure, ax: plt.Axes, image: np.ndarray, extent: tuple,
+                label: str) -> None:  # fmt: skip
+    """Draw a cell image of sigma / sigma_bar on 0..3 (voids, NaN, white), with its colour bar."""
+    cmap = plt.get_cmap("inferno_r").with_extremes(bad="white")
+    im = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=3.0,
+                   interpolation="nearest")  # fmt: skip
+    fig.colorbar(im, ax=ax, shrink=0.8, label=label)
 
 
 def mid_section(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, float]:
@@ -297,10 +302,7 @@ def section_figure(ds: xr.Dataset) -> plt.Figure:
         sigma = ds["sigma_zz"].values
         ratio = np.where(phase == 0, np.nan, sigma[index] / sigma.mean())
         image, extent = cell_image(xz[:, 0], xz[:, 1], ratio, spacing)
-        cmap = plt.get_cmap("inferno_r").with_extremes(bad="white")
-        im = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=3.0,
-                       interpolation="nearest")  # fmt: skip
-        fig.colorbar(im, ax=ax, shrink=0.8, label=r"$\sigma_{zz}/\bar\sigma_{zz}$")
+        _stress_map(fig, ax, image, extent, r"$\sigma_{zz}/\bar\sigma_{zz}$")
         title = f"Vertical node stress on the plane y = {y0:.2f}, {_run_title(ds)}"
     else:
         image, extent = cell_image(xz[:, 0], xz[:, 1], phase.astype(int), spacing)

@@ -663,6 +663,15 @@ def lattice_base(lattice_ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
+def dimension_of(ds: xr.Dataset) -> int:
+    """2 or 3: the ``dimension`` attribute of a packing, lattice, run or fracture file.
+
+    2D files written before 3D existed lack it. The data contract checks it against the
+    file's variables (a 3D file holds ``z``, or ``particle_z``, and ``nz``).
+    """
+    return int(ds.attrs.get("dimension", 2))
+
+
 def shape_of(ds: xr.Dataset) -> tuple[int, ...]:
     """The lattice shape ``(nx, ny)`` or ``(nx, ny, nz)`` of a lattice, run or fracture file."""
     names = ("nx", "ny", "nz") if "nz" in ds.attrs else ("nx", "ny")

@@ -411,7 +411,8 @@ class Factorization:
     near_null
         Near-null space (rigid-body modes, one column each) for ``amg``.
     block
-        Dofs per node, for ``amg`` to aggregate nodes (the pattern's D x D blocks).
+        Dofs per node, the dimension D: ``amg`` aggregates nodes (the pattern's D x D
+        blocks) and ``auto`` chooses by it (:func:`choose_backend`).
     """
 
     def __init__(
@@ -436,7 +437,7 @@ class Factorization:
                 "(scipy.sparse.triu of the symmetric matrix)"
             )
         self.pattern = pattern
-        self.backend = choose_backend(backend, pattern.shape[0], 3 if block == 3 else 2)
+        self.backend = choose_backend(backend, pattern.shape[0], block)
         self.factorizations = 0
         self.solves = 0
         if self.backend == "pardiso":

@@ -505,7 +505,8 @@ class _NewtonMatrices:
     values that every contact state reuses (the factorizations read or copy it when they
     factorize): a state restores the few entries that contacts touch and adds its closed
     contacts'. A state close to the factorized one is solved by CG preconditioned with the
-    held factorization; others are factorized anew (numeric phase only).
+    held factorization; others are factorized anew (numeric phase only). An inexact
+    backend (``amg``) takes :meth:`_iterate` instead.
     """
 
     def __init__(self, problem: _Problem, params: SolveParams, solver: Factorization) -> None:
@@ -562,21 +563,24 @@ class _NewtonMatrices:
         if not same:
             self._factor(values, step, residual)
             self.held = closed.copy()
-        x = None
-        if solver.exact:
-            x = solver.solve(rhs)
-            res = float(np.linalg.norm(rhs - a(x))) / max(float(np.linalg.norm(rhs)), 1e-300)
-            if res <= tol:
-                return x
+        x = solver.solve(rhs)
+        res = float(np.linalg.norm(rhs - a(x))) / max(float(np.linalg.norm(rhs)), 1e-300)
+        if res <= tol:
+            return x
+        # Round-off left the factor's solution short of the tolerance: refine it by CG.
         x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations, x0=x)
         self.cg_iterations += its
         if res > tol:
-            raise SolverError(
-                f"{self.problem.what}: the linear solve did not converge ({solver.backend}, "
-                f"{its} CG iterations, max_cg_iterations {params.max_cg_iterations}): "
-                f"relative residual {res:.3e} > tolerance {tol:.1e}"
-            )
+            raise self._not_converged(its, res, tol)
         return x
+
+    def _not_converged(self, its: int, res: float, tol: float, where: str = "") -> SolverError:
+        """The error of a CG run that ended above its tolerance, with its figures."""
+        return SolverError(
+            f"{self.problem.what}: the linear solve did not converge ({self.solver.backend}, "
+            f"{its} CG iterations, max_cg_iterations {self.params.max_cg_iterations}): "
+            f"relative residual {res:.3e} > tolerance {tol:.1e}{where}"
+        )
 
     def _iterate(
         self,
@@ -603,11 +607,7 @@ class _NewtonMatrices:
         self.cg_iterations += its
         self.iterations.append((its, res))
         if res > tol:
-            raise SolverError(
-                f"{self.problem.what}: the linear solve did not converge ({solver.backend}, "
-                f"{its} CG iterations, max_cg_iterations {params.max_cg_iterations}): "
-                f"relative residual {res:.3e} > tolerance {tol:.1e} (Newton step {step})"
-            )
+            raise self._not_converged(its, res, tol, f" (Newton step {step})")
         return x
 
     def _factor(self, values: np.ndarray, step: int, residual: float) -> None:

@@ -130,10 +130,16 @@ def principal_values(sigma: np.ndarray) -> np.ndarray:
         mean = 0.5 * (sigma[:, 0] + sigma[:, 1])
         radius = np.hypot(0.5 * (sigma[:, 0] - sigma[:, 1]), sigma[:, 2])
         return np.column_stack([mean + radius, mean - radius])
-    full = np.empty((sigma.shape[0], 3, 3))
-    for c, (a, b) in enumerate(components(3)):
+    return np.linalg.eigvalsh(tensor(sigma))[:, ::-1]
+
+
+def tensor(sigma: np.ndarray) -> np.ndarray:
+    """The symmetric tensors ``(n, D, D)`` of stresses stored as ``(n, C)`` (:func:`components`)."""
+    dim = {3: 2, 6: 3}[sigma.shape[1]]
+    full = np.empty((sigma.shape[0], dim, dim))
+    for c, (a, b) in enumerate(components(dim)):
         full[:, a, b] = full[:, b, a] = sigma[:, c]
-    return np.linalg.eigvalsh(full)[:, ::-1]
+    return full
 
 
 def grain_stress(

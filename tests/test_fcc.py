@@ -40,10 +40,16 @@ def block(size: tuple[float, float, float], spacing: float) -> Lattice:
     """A box of particle nodes of one grain, every bond of class p: the homogeneous lattice."""
     shape = lattice_shape(size, spacing)
     pos = node_positions(shape, spacing)
+    bi, bj = solid_bonds(shape, np.full(pos.shape[0], PARTICLE, dtype=np.int8))
+    return one_grain(pos, bi, bj, shape, size, spacing)
+
+
+def one_grain(pos: np.ndarray, bi: np.ndarray, bj: np.ndarray, shape: tuple[int, int, int],
+              size: tuple[float, float, float], spacing: float) -> Lattice:  # fmt: skip
+    """The 3D lattice of nodes ``pos`` and bonds ``(bi, bj)``, all of one grain (class p)."""
     n = pos.shape[0]
     phase = np.full(n, PARTICLE, dtype=np.int8)
     part = np.zeros(n, dtype=np.int64)
-    bi, bj = solid_bonds(shape, phase)
     return Lattice(
         nx=shape[0], ny=shape[1], nz=shape[2], spacing=spacing, width=size[0],
         depth=size[1], height=size[2], node_x=pos[:, 0], node_y=pos[:, 1], node_z=pos[:, 2],
@@ -338,7 +344,8 @@ def test_section_figure_draws_the_mid_plane(sphere_lattice, tmp_path):
 
 def block_111(n_side: int, n_layers: int, spacing: float) -> Lattice:
     """The FCC lattice with [111] along z: triangular layers of ``n_side`` x ``n_side`` nodes
-    stacked ABC, every bond of class p (nearest and second neighbours found by distance)."""
+    stacked ABC, every bond of class p (nearest and second neighbours found by distance);
+    its width and depth are placeholders (the tests measure the core)."""
     from scipy.spatial import cKDTree
 
     a = spacing
@@ -353,19 +360,8 @@ def block_111(n_side: int, n_layers: int, spacing: float) -> Lattice:
     keep = np.isclose(d, a) | np.isclose(d, math.sqrt(2.0) * a)
     bi, bj = np.sort(pairs[keep], axis=1).T
     order = np.lexsort((bj, bi))
-    bi, bj = bi[order], bj[order]
-    n = pos.shape[0]
-    phase = np.full(n, PARTICLE, dtype=np.int8)
-    part = np.zeros(n, dtype=np.int64)
-    return Lattice(
-        nx=n_side, ny=n_side, nz=n_layers, spacing=a, width=1.0, depth=1.0,
-        height=float(pos[:, 2].max()), node_x=pos[:, 0], node_y=pos[:, 1], node_z=pos[:, 2],
-        node_phase=phase, node_particle=part, node_bridge=np.full((n, 2), -1),
-        node_d1=np.full(n, np.nan), node_d2=np.full(n, np.nan), bond_i=bi, bond_j=bj,
-        bond_class=bond_classes(phase, part, bi, bj),
-        particles=SampleParticles(np.zeros((1, 3)), np.ones(1), np.zeros(1, dtype=int)),
-        rho_m=0.0, pore_fraction=0.0,
-    )  # fmt: skip
+    return one_grain(pos, bi[order], bj[order], (n_side, n_side, n_layers),
+                     (1.0, 1.0, float(pos[:, 2].max())), a)  # fmt: skip
 
 
 def _core_modulus(lat: Lattice, core: np.ndarray) -> float:
