@@ -7,6 +7,7 @@ min_version("8.0")
 
 configfile: "config/config.yaml"
 configfile: "config/gravel.yaml"
+configfile: "config/3d.yaml"
 
 
 validate(config, "workflow/schemas/config.schema.yaml")
@@ -42,6 +43,7 @@ include: "workflow/rules/study.smk"
 include: "workflow/rules/fracture.smk"
 include: "workflow/rules/convergence.smk"
 include: "workflow/rules/gravel.smk"
+include: "workflow/rules/spheres.smk"
 
 
 rule all:
@@ -50,6 +52,8 @@ rule all:
         paper_outputs(),
         convergence_outputs(),
         gravel_outputs(),
+        spheres_outputs(),
+        dimensions_outputs(),
 
 
 rule paper:
@@ -65,6 +69,16 @@ rule convergence:
 rule gravel:
     input:
         gravel_outputs(),
+
+
+rule spheres:
+    input:
+        spheres_outputs(),
+
+
+rule dimensions:
+    input:
+        dimensions_outputs(),
 
 
 rule packings:

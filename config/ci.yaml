@@ -106,3 +106,17 @@ gravel:
     height: 6.0
     tension_pm: 1.0e-3
     stop_fraction: 0.5
+# The 3D corner: 50 spheres at 5 nodes per diameter (2e4 dofs a sample), its ladder at 4
+# and 5.
+spheres:
+  n_particles: 50
+  seeds: [1, 2]
+  nodes_per_diameter: 5
+  rho_m: [0.08, max]
+  kp_over_km: [1, 25]
+  contact_gap: 0.05
+  ladder:
+    seeds: [1]
+    nodes_per_diameter: [4, 5]
+    rho_m: [0.08]
+    kp_over_km: [25]

@@ -442,7 +442,6 @@ def _cmd_summarize(args: argparse.Namespace) -> None:
 
     out = lio.check_output_path(args.out)
     run = lio.read(args.run, "run")
-    _two_dimensional(args.run, llat.dimension_of(run), "the stress study summarizes runs")
     edges = study.sigma_bins(*args.sigma_yy_bins[:2], int(args.sigma_yy_bins[2]))
     for key in ("packing_seed", "rho_m_requested"):
         if key not in run.attrs:
@@ -466,7 +465,7 @@ def _cmd_aggregate(args: argparse.Namespace) -> None:
     # One checksum over every input (path as given and SHA-256 of each, sorted by path).
     files, digest = lio.combined_sha256([*args.summaries, *args.comparison])
     ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons), input_files=files,
-                    input_sha256=digest)  # fmt: skip
+                    input_sha256=digest, dimension=2 + (study.axis_of(ds) == "zz"))  # fmt: skip
     lio.write_output(ds, out, kind="study",
                      title="Study: stress and force distributions over the parameter grid",
                      command="aggregate")  # fmt: skip
@@ -494,6 +493,13 @@ def _cmd_figure(args: argparse.Namespace) -> None:
     from lemsim import figures
 
     outs = [lio.check_output_path(o) for o in args.out]
+    if args.kind == "dimensions":
+        if len(args.file) != 2:
+            raise ValueError(f"figure dimensions: expected two study files, the 2D one then the "
+                             f"3D one, got {len(args.file)}")  # fmt: skip
+        fig = figures.dimensions_figure(*(lio.read(f, "study") for f in args.file))
+        figures.save(fig, *outs)
+        return
     if args.kind != "response" and len(args.file) != 1:
         raise ValueError(f"figure {args.kind}: expected one input file, got {len(args.file)}")
     if args.kind == "response":
@@ -614,7 +620,7 @@ def _arg(*flags: str, **kwargs: object) -> tuple[tuple[str, ...], dict]:
 _LATTICE_HELP = _param_help(LatticeParams)
 _FIGURES = ("phases", "forces", "fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "cracks",
             "response", "strength", "convergence", "segmentation", "grains", "pdfs",
-            "section")  # fmt: skip
+            "section", "dimensions")  # fmt: skip
 
 #: Every subcommand, in the order ``lemsim --help`` lists them.
 COMMANDS: tuple[_Command, ...] = (
@@ -698,7 +704,8 @@ COMMANDS: tuple[_Command, ...] = (
             _arg("run", help="run netCDF file (lemsim solve)"),
             _arg("--sigma-yy-bins", nargs=3, type=float, default=[-2.0, 8.0, 100],
                  metavar=("LO", "HI", "N"),
-                 help="bins of sigma_yy / sigma_bar (default: -2 8 100)"),
+                 help="bins of the axial stress over its mean, sigma_yy / sigma_bar "
+                 "(3D: sigma_zz) (default: -2 8 100)"),
         ),
         out="output summary netCDF file",
     ),
@@ -737,13 +744,14 @@ COMMANDS: tuple[_Command, ...] = (
                  "the nodes per diameter; segmentation: a grain map's image with its grains "
                  "and a lattice's matrix; grains: grain-stress map of a run; pdfs: node and "
                  "grain stress pdfs of a study in both loadings; section: a 3D lattice's "
-                 "phases or a 3D run's sigma_zz on its mid-plane in y"),
+                 "phases or a 3D run's sigma_zz on its mid-plane in y; dimensions: a 2D and "
+                 "a 3D study's widths, tails and moduli against rho_m"),
             _arg("file", nargs="+",
                  help="input netCDF file (a lattice for phases, a comparison for forces, "
                  "study.nc for fig1-fig6 and pdfs, a fracture run for cracks, fracture runs "
                  "for response, fracture_study.nc for strength, convergence.nc for "
                  "convergence, a grain map for segmentation, a run for grains, a 3D lattice "
-                 "or run for section)"),
+                 "or run for section, a 2D then a 3D study.nc for dimensions)"),
             _arg("--lattice", help="lattice file drawn by segmentation (its matrix)"),
             _arg("--run", help="run file drawn by the maps (fig1, fig2, fig3)"),
             _arg("--observable",

@@ -58,6 +58,7 @@ from lemsim.params import (
     ball_volume,
 )
 from lemsim.stress import NODE_CLASSES as NODE_CLASS_NAMES
+from lemsim.stress import axial
 
 #: The flag codes of node phases, bond classes and node classes, and of 0/1 flags.
 PHASES = tuple(range(len(PHASE_NAMES)))
@@ -152,6 +153,21 @@ def layout(declared: dict[str, Var], values: dict[str, object]) -> dict:
 #: Units of the stresses and forces in the files: lemsim's scales, k_m and the mean diameter.
 STRESS_UNITS = "k_m d_mean-1"
 FORCE_UNITS = "k_m d_mean"
+
+
+def _along_z(declared: dict[str, Var]) -> dict[str, Var]:
+    """``declared`` (named on the 2D axis, ``yy``) and its 3D twins (``zz``).
+
+    The axial quantities are named after the loading axis (:func:`lemsim.stress.axial`); a
+    file holds the set of its own dimension (checked by its kind's rule).
+    """
+    twins = {
+        name.replace("_yy", "_zz"): dataclasses.replace(
+            var, dims=tuple(d.replace("_yy", "_zz") for d in var.dims),
+            long_name=var.long_name.replace("_yy", "_zz"))
+        for name, var in declared.items()
+    }  # fmt: skip
+    return {**declared, **twins}
 
 
 def _f(*dims: str, **kw) -> Var:
@@ -251,8 +267,11 @@ RUN_VARS: dict[str, Var] = {
     "force_mismatch": _f("contact", lo=0.0, optional=True, **_FORCE,
                          long_name="action-reaction difference |F(q on p) + F(p on q)| of "
                          "the two readings"),
-    "macro_stress_yy": _f(**_STRESS, long_name="macroscopic stress F_top / W"),
-    "macro_strain_yy": _f(long_name="imposed strain, tension positive"),
+    **_along_z({
+        "macro_stress_yy": _f(optional=True, **_STRESS, long_name="macroscopic stress F_top / "
+                              "W (3D: over the cells' cross-section, zz)"),
+        "macro_strain_yy": _f(optional=True, long_name="imposed strain, tension positive"),
+    }),
     "effective_modulus": _f(**_STRESS, long_name="F_top / (W strain)"),
     "solver_residual": _f(lo=0.0, long_name="out-of-balance force over the norm of the "
                           "platen reactions"),
@@ -373,26 +392,29 @@ _STUDY_GRID = ("rho_m", "kp_over_km", "loading", "seed")
 GRAIN_BIN_MERGE = 4
 _FORCE_RATIOS = ("f_n", "f_t", "f_t_over_f_n")
 SUMMARY_VARS: dict[str, Var] = {
-    "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0,
-                       long_name="pdf of sigma_yy / sigma_bar over the non-void nodes of each "
-                       "class (integrates to the fraction inside the bins)"),
-    "count_sigma_yy": _f(*_STUDY_GRID, "node_class", lo=0, finite=False, optional=True,
-                         long_name="nodes of each class"),
-    "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment", long_name="mean, standard "
-                          "deviation, skewness of sigma_yy / sigma_bar, and the fraction above 3"),
+    **_along_z({
+        "pdf_sigma_yy": _f(*_STUDY_GRID, "node_class", "bin_sigma_yy", lo=0.0, optional=True,
+                           long_name="pdf of sigma_yy / sigma_bar over the non-void nodes of "
+                           "each class (integrates to the fraction inside the bins)"),
+        "count_sigma_yy": _f(*_STUDY_GRID, "node_class", lo=0, finite=False, optional=True,
+                             long_name="nodes of each class"),
+        "moment_sigma_yy": _f(*_STUDY_GRID, "node_class", "moment", optional=True,
+                              long_name="mean, standard deviation, skewness of sigma_yy / "
+                              "sigma_bar, and the fraction above 3"),
+        "macro_stress_yy": _f(*_STUDY_GRID, optional=True, **_STRESS, long_name="F_top / W"),
+        "pdf_grain_sigma_yy": _f(*_STUDY_GRID, "bin_grain_sigma_yy", lo=0.0, optional=True,
+                                 long_name="pdf of the grain-averaged sigma^p_yy over its mean "
+                                 f"over the grains (bins of {GRAIN_BIN_MERGE} sigma_yy bins: "
+                                 "grains are few)"),
+        "moment_grain_sigma_yy": _f(*_STUDY_GRID, "moment", optional=True, long_name="mean, "
+                                    "standard deviation, skewness of sigma^p_yy / "
+                                    "<sigma^p_yy>, and the fraction above 3"),
+    }),
     "effective_modulus": _f(*_STUDY_GRID, **_STRESS, long_name="F_top / (W strain)"),
-    "macro_stress_yy": _f(*_STUDY_GRID, optional=True, **_STRESS, long_name="F_top / W"),
     "sigma_bar_over_macro": _f(*_STUDY_GRID, optional=True,
                                long_name="lattice mean stress over F_top / W"),
     "rho_m_obtained": _f(*_STUDY_GRID, lo=0.0, hi=1.0, optional=True,
                          long_name="matrix fraction of the lattice"),
-    "pdf_grain_sigma_yy": _f(*_STUDY_GRID, "bin_grain_sigma_yy", lo=0.0, optional=True,
-                             long_name="pdf of the grain-averaged sigma^p_yy over its mean over "
-                             f"the grains (bins of {GRAIN_BIN_MERGE} sigma_yy bins: grains are "
-                             "few)"),
-    "moment_grain_sigma_yy": _f(*_STUDY_GRID, "moment", optional=True, long_name="mean, "
-                                "standard deviation, skewness of sigma^p_yy / <sigma^p_yy>, "
-                                "and the fraction above 3"),
     **{f"pdf_{n}": _f(*_STUDY_GRID, f"bin_{n}", finite=False, optional=True,
                       long_name=f"pdf of the lattice pair forces, {n} (normalized by <f_n>)")
        for n in _FORCE_RATIOS},
@@ -456,10 +478,14 @@ _DEM_LADDER = (*_LADDER, "comparison_loading")
 CONVERGENCE_VARS: dict[str, Var] = {
     "effective_modulus": _f(*_LADDER, *_STUDY_GRID, finite=False, optional=True, **_STRESS,
                             long_name="effective modulus F_top / (W eps)"),
-    "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True,
-                         long_name="standard deviation of sigma_yy / sigma_bar, non-void nodes"),
-    "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True,
-                        long_name="fraction of non-void nodes with sigma_yy above 3 sigma_bar"),
+    **_along_z({
+        "sigma_yy_width": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, optional=True,
+                             long_name="standard deviation of sigma_yy / sigma_bar, non-void "
+                             "nodes"),
+        "sigma_yy_tail": _f(*_LADDER, *_STUDY_GRID, finite=False, lo=0.0, hi=1.0, optional=True,
+                            long_name="fraction of non-void nodes with sigma_yy above 3 "
+                            "sigma_bar"),
+    }),
     "fracture_peak_stress": _f(*_FRACTURE_LADDER, finite=False, optional=True, **_STRESS,
                                long_name="strength: |macroscopic stress| at the peak"),
     "fracture_peak_strain": _f(*_FRACTURE_LADDER, finite=False, optional=True,
@@ -832,17 +858,35 @@ def _pairs(f: _File) -> None:
     f.mismatch("variable 'contact_q' (contact_p < contact_q)", p + 1, q <= p, q)
 
 
+def _axial_vars(f: _File, dim: int, *names: str) -> str:
+    """The loading axis of a ``dim``-D file, whose variables ``names`` must be present.
+
+    ``names`` hold ``{a}`` for the axis; their other-axis twins must be absent.
+    """
+    a, other = axial(dim), axial(5 - dim)
+    for name in names:
+        if name.format(a=a) not in f.ds:
+            f.missing(f"variable {name.format(a=a)!r} (the axial {a} of a {dim}D file)")
+        if name.format(a=other) in f.ds:
+            f.fail(f"variable {name.format(a=other)!r}", f"absent: the loading axis of a {dim}D "
+                   f"file is {a}", "present")  # fmt: skip
+    return a
+
+
 def _run_consistency(f: _File) -> None:
     _params(f, SolveParams, none="default")
-    strain = float(f.values("macro_strain_yy"))
+    a = _axial_vars(
+        f, 3 if "node_z" in f.ds or "u_z" in f.ds else 2, "macro_stress_{a}", "macro_strain_{a}"
+    )
+    strain = float(f.values(f"macro_strain_{a}"))
     sign = 1.0 if f.ds.attrs["loading"] == "tension" else -1.0
     expected = sign * float(f.ds.attrs["strain"])
     if not math.isclose(strain, expected, rel_tol=1e-12):
-        f.fail("variable 'macro_strain_yy'", f"{expected:g} (the attribute 'strain', signed by "
-               f"the loading {f.ds.attrs['loading']!r})", _r(strain))  # fmt: skip
-    modulus = float(f.values("macro_stress_yy")) / strain
+        f.fail(f"variable 'macro_strain_{a}'", f"{expected:g} (the attribute 'strain', signed "
+               f"by the loading {f.ds.attrs['loading']!r})", _r(strain))  # fmt: skip
+    modulus = float(f.values(f"macro_stress_{a}")) / strain
     if not math.isclose(float(f.values("effective_modulus")), modulus, rel_tol=1e-9):
-        f.fail("variable 'effective_modulus'", f"macro_stress_yy / macro_strain_yy = "
+        f.fail("variable 'effective_modulus'", f"macro_stress_{a} / macro_strain_{a} = "
                f"{modulus:.9g}", _r(float(f.values("effective_modulus"))))  # fmt: skip
     phase, node_class = f.values("node_phase"), f.values("node_class")
     expected = np.where(phase == 0, 0, np.where(phase == 2, 3, 1))
@@ -925,6 +969,7 @@ def _grid_labels(f: _File, dims: tuple[str, ...]) -> None:
 
 def _study_consistency(f: _File) -> None:
     _grid_labels(f, _STUDY_GRID)
+    _axial_vars(f, 3 if "pdf_sigma_zz" in f.ds else 2, "pdf_sigma_{a}", "moment_sigma_{a}")
     kp = f.values("kp_over_km")
     f.mismatch("coordinate 'kp_over_km' (k_p / k_m > 0)", "> 0", ~(kp > 0), kp)
 

@@ -7,7 +7,8 @@ lattice resolutions n_d (spacing a = 1 / n_d) and, for each contact-zone variant
 - **stress** (from run summaries): the effective modulus ``E_eff = F_top / (W eps)``, the
   width (standard deviation) of ``sigma_yy / sigma_bar`` over the non-void nodes and its
   tail (the fraction of non-void nodes above 3 ``sigma_bar``), on dims
-  ``(contact_gap, nodes_per_diameter, rho_m, kp_over_km, loading, seed)``;
+  ``(contact_gap, nodes_per_diameter, rho_m, kp_over_km, loading, seed)`` (a 3D ladder's
+  ``sigma_zz_width`` and ``sigma_zz_tail``);
 - **fracture** (from fracture runs): strength and strain at the peak (magnitudes), events,
   broken fraction per bond class and the fraction of grains the cracks debonded, on
   ``(contact_gap, nodes_per_diameter, critical_distance, teeth, rho_m, tension_pm,
@@ -36,13 +37,23 @@ from lemsim import fracture_file as lfracture
 from lemsim.contract import CONVERGENCE_VARS
 from lemsim.lattice import BOND_PM, geometry_of
 from lemsim.params import FractureParams
+from lemsim.study import axis_of
 
-#: The stress observables: name -> (summary variable, node class, moment) or the scalar.
+#: The stress observables: name -> (summary variable, node class, moment) or the scalar;
+#: named on the 2D axis, ``yy`` (a 3D ladder's say ``zz``: :func:`stress_observables`).
 STRESS = {
     "effective_modulus": ("effective_modulus", None, None),
     "sigma_yy_width": ("moment_sigma_yy", "all", "std"),
     "sigma_yy_tail": ("moment_sigma_yy", "all", "fraction_above_3"),
 }
+
+
+def stress_observables(axis: str) -> dict[str, tuple[str, str | None, str | None]]:
+    """:data:`STRESS` named on the loading axis ``axis`` (``"yy"`` 2D, ``"zz"`` 3D)."""
+    return {name.replace("yy", axis): (var.replace("yy", axis), cls, moment)
+            for name, (var, cls, moment) in STRESS.items()}  # fmt: skip
+
+
 FRACTURE = ("peak_stress", "peak_strain", "n_events", "broken_fraction", "debonded_grains")
 DEM = ("ks_f_n", "ks_f_t", "ks_f_t_over_f_n", "tail_beta", "tension_fraction")
 #: The observables of ``convergence.nc`` per part of the study, as named there.
@@ -77,7 +88,7 @@ def _resolution_dims(ds: xr.Dataset, attrs: dict, path: str) -> xr.Dataset:
 def stress_entry(summary: xr.Dataset, path: str = "summary") -> xr.Dataset:
     """The stress observables of one run summary, with ``contact_gap`` and ladder dims."""
     out = {}
-    for name, (var, cls, moment) in STRESS.items():
+    for name, (var, cls, moment) in stress_observables(axis_of(summary)).items():
         v = summary[var]
         if cls is not None:
             v = v.sel(node_class=cls, moment=moment, drop=True)

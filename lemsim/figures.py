@@ -29,6 +29,7 @@ from lemsim.lattice import (  # noqa: E402
     node_positions,
     shape_of,  # noqa: E402
 )
+from lemsim.study import axis_of  # noqa: E402
 
 #: Colours of void, particle and matrix cells.
 PHASE_COLOURS = ("#ffffff", "#b0a18a", "#3b7dd8")
@@ -153,6 +154,11 @@ WEAK_BELOW, STRONG_ABOVE = 0.5, 2.0
 SIGMA_LABEL = r"$\sigma_{yy}/\bar\sigma_{yy}$"
 
 
+def _axial_pdf(study: xr.Dataset) -> xr.DataArray:
+    """The study's node-stress pdfs along the loading axis (``pdf_sigma_yy``, 3D ``_zz``)."""
+    return study[f"pdf_sigma_{axis_of(study)}"]
+
+
 def _rho_key(rho: str) -> float:
     """Sort key of a rho_m label: its value, 'max' (filled pores) last."""
     return float("inf") if rho == "max" else float(rho)
@@ -185,13 +191,14 @@ def _map_kp(study: xr.Dataset) -> float:
 def _pdf_curve(ax: plt.Axes, da: xr.DataArray, label: str, style: str, colour: str) -> None:
     mean = da.mean("seed")
     err = da.std("seed") if da.sizes["seed"] > 1 else None
-    x = mean[next(d for d in mean.dims if d.startswith("bin_"))].values
+    bins = next(d for d in mean.dims if d.startswith("bin_"))
+    x = mean[bins].values
     y = mean.values
     ok = y > 0
     ax.errorbar(x[ok], y[ok], yerr=None if err is None else err.values[ok], fmt=style,
                 color=colour, ms=2.5, lw=1, elinewidth=0.5, capsize=0, label=label)  # fmt: skip
     ax.set_yscale("log")
-    ax.set_xlabel(SIGMA_LABEL)
+    ax.set_xlabel(SIGMA_LABEL.replace("yy", "zz" if bins.endswith("_zz") else "yy"))
     ax.set_ylabel("pdf")
 
 
@@ -354,7 +361,7 @@ def fig3(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
     kp = _map_kp(study)
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5), dpi=150, layout="constrained")
     for loading, style, colour in (("tension", "o-", "C0"), ("compression", "s-", "C3")):
-        da = study["pdf_sigma_yy"].sel(rho_m=rho, kp_over_km=kp, loading=loading,
+        da = _axial_pdf(study).sel(rho_m=rho, kp_over_km=kp, loading=loading,
                                        node_class="all")  # fmt: skip
         _pdf_curve(a, da, loading, style, colour)
     a.legend(frameon=False)
@@ -376,7 +383,7 @@ def _two_loadings(study: xr.Dataset, key: str, values: list, fixed: dict, fmt) -
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), dpi=150, layout="constrained")
     for ax, loading, tag in zip(axes, ("tension", "compression"), ("(a)", "(b)"), strict=True):
         for k, value in enumerate(values):
-            da = study["pdf_sigma_yy"].sel({key: value, "loading": loading, "node_class": "all",
+            da = _axial_pdf(study).sel({key: value, "loading": loading, "node_class": "all",
                                             **fixed})  # fmt: skip
             _pdf_curve(ax, da, fmt(value), "os^v"[k % 4] + "-", f"C{k}")
         ax.legend(frameon=False)
@@ -529,6 +536,67 @@ def strength_figure(study: xr.Dataset) -> plt.Figure:
         ax.set_yscale("log")
         ax.legend(fontsize=7)
         ax.set_title(f"({tag})", loc="left")
+    return fig
+
+
+def _reference_modulus(study: xr.Dataset) -> float | None:
+    """Seed-mean modulus of the study's homogeneous solid: k_p = k_m, filled pores (tension).
+
+    ``None`` where the grid lacks that run.
+    """
+    try:
+        e = study["effective_modulus"].sel(rho_m="max", kp_over_km=1.0, loading="tension")
+    except KeyError:
+        return None
+    value = float(e.mean("seed"))
+    return value if np.isfinite(value) and value > 0 else None
+
+
+def dimensions_figure(two: xr.Dataset, three: xr.Dataset) -> plt.Figure:
+    """The 2D and the 3D study side by side against rho_m (obtained), k_p / k_m = 25.
+
+    (a) width (standard deviation) of the axial node stress over its mean, sigma_yy in 2D and
+    sigma_zz in 3D, over the non-void nodes; (b) its tail, the fraction above 3; (c) the
+    effective modulus over that of the same lattice's homogeneous solid (k_p = k_m, filled
+    pores), or in k_m / d_mean where a study lacks that run. Seed means, the seeds' standard
+    deviation as error bars; circles tension, squares compression, filled 2D, open 3D.
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), layout="constrained")
+    ref_label = r"$E_{eff}/E_0$ ($E_0$: $k_p = k_m$, filled pores)"
+    labels = []
+    for di, (name, study) in enumerate((("2D", two), ("3D", three))):
+        axis, expected = axis_of(study), ("yy", "zz")[di]
+        if axis != expected:
+            raise ValueError(f"figure dimensions: expected a {name} study (sigma_{expected}) "
+                             f"as input {di + 1}, got one of sigma_{axis}")  # fmt: skip
+        kp = _map_kp(study)
+        ref = _reference_modulus(study)
+        labels.append(ref is not None)
+        rhos = sorted(study["rho_m"].values.tolist(), key=_rho_key)
+        moment = study[f"moment_sigma_{axis}"].sel(node_class="all", kp_over_km=kp)
+        for li, loading in enumerate(("tension", "compression")):
+            if loading not in study["loading"].values:
+                continue
+            xs = study["rho_m_obtained"].sel(kp_over_km=kp, loading=loading).mean("seed")
+            xs = [float(xs.sel(rho_m=r)) for r in rhos]
+            series = (
+                moment.sel(moment="std", loading=loading),
+                moment.sel(moment="fraction_above_3", loading=loading),
+                study["effective_modulus"].sel(kp_over_km=kp, loading=loading) / (ref or 1.0),
+            )
+            for ax, values in zip(axes, series, strict=True):
+                values = values.sel(rho_m=rhos)
+                ax.errorbar(xs, abs(values.mean("seed")).values, yerr=values.std("seed").values,
+                            fmt="os"[li] + ("-", "--")[di], color=f"C{li}", ms=5, capsize=2,
+                            mfc="none" if di else f"C{li}",
+                            label=f"{name}, {loading}, $k_p/k_m$ = {kp:g}")  # fmt: skip
+    ylabels = (r"width of $\sigma_{axial}/\bar\sigma$", r"fraction above 3 $\bar\sigma$",
+               ref_label if all(labels) else r"$|E_{eff}|$ ($k_m/\bar d$)")  # fmt: skip
+    for ax, tag, ylabel in zip(axes, "abc", ylabels, strict=True):
+        ax.set_xlabel(r"$\rho^m$ (obtained)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"({tag})", loc="left")
+    axes[0].legend(fontsize=7)
     return fig
 
 
@@ -694,25 +762,26 @@ def grain_stress_figure(study: xr.Dataset | None, run: xr.Dataset) -> plt.Figure
 
 
 def pdfs_figure(study: xr.Dataset, run: xr.Dataset | None = None) -> plt.Figure:
-    """(a) pdfs of sigma_yy / sigma_bar over the nodes and (b) of the grain stresses.
+    """(a) pdfs of sigma_yy / sigma_bar (3D: zz) over the nodes and (b) of the grain stresses.
 
     Both loadings at every rho_m of the study and its first k_p/k_m, the first seed (an image
     sample has one).
     """
     kp = float(study["kp_over_km"].values[0])
+    axis = axis_of(study)
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.6), dpi=150, layout="constrained")
     rhos = sorted(study["rho_m"].values.tolist(), key=_rho_key)
     for k, rho in enumerate(rhos):
         for loading, style in (("tension", "o-"), ("compression", "s--")):
             sel = {"rho_m": rho, "kp_over_km": kp, "loading": loading}
             label = f"{loading}, $\\rho^m$ = {rho}"
-            da = study["pdf_sigma_yy"].sel(sel, drop=True).sel(node_class="all")
+            da = _axial_pdf(study).sel(sel, drop=True).sel(node_class="all")
             _pdf_curve(a, da, label, style, f"C{k}")
-            if "pdf_grain_sigma_yy" in study:
-                _pdf_curve(b, study["pdf_grain_sigma_yy"].sel(sel, drop=True), label, style,
+            if f"pdf_grain_sigma_{axis}" in study:
+                _pdf_curve(b, study[f"pdf_grain_sigma_{axis}"].sel(sel, drop=True), label, style,
                            f"C{k}")  # fmt: skip
     a.set_title(f"(a) node stresses, $k^p/k^m$ = {kp:g}", loc="left", fontsize=10)
-    b.set_xlabel(r"$\sigma^p_{yy}/\langle\sigma^p_{yy}\rangle$")
+    b.set_xlabel(rf"$\sigma^p_{{{axis}}}/\langle\sigma^p_{{{axis}}}\rangle$")
     b.set_title("(b) grain-averaged stresses", loc="left", fontsize=10)
     a.legend(frameon=False, fontsize=7)
     return fig

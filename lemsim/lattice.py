@@ -213,6 +213,19 @@ def node_positions(shape: tuple[int, ...], spacing: float) -> np.ndarray:
     return _triangular_positions(*shape, spacing)
 
 
+def cross_section(shape: tuple[int, ...], spacing: float, size: tuple[float, ...]) -> float:
+    """The area across the loading axis that the platen force acts on (mean diameters²).
+
+    2D: the sample width ``W`` (per unit thickness; a row of ``nx`` cells of width ``a``
+    covers it to within ``a/2``). 3D: the cells' own cross-section ``nx ny 2 h^2`` (``h`` the
+    FCC grid step ``a/sqrt(2)``), which the box's ``W D`` misses by up to a grid step on each
+    side: 2-6 % at 6-8 nodes per diameter on a sample a few diameters wide.
+    """
+    if len(shape) == 2:
+        return float(size[0])
+    return shape[0] * shape[1] * 2.0 * fcc.grid_step(spacing) ** 2
+
+
 def cell_volume(dimension: int, spacing: float) -> float:
     """Area (2D: ``sqrt(3)/2 a^2``) or volume (3D: ``a^3/sqrt(2)``) of a node's cell."""
     return math.sqrt(3.0) / 2.0 * spacing**2 if dimension == 2 else fcc.cell_volume(spacing)

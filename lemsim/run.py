@@ -19,7 +19,6 @@ files (:mod:`lemsim.fracture_file`) start from the same base.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +27,7 @@ import xarray as xr
 from lemsim import forces as lforces
 from lemsim import stress as lstress
 from lemsim.contract import RUN_VARS, layout
-from lemsim.lattice import BOND_PP, VOID, Lattice, cell_volume, lattice_base
+from lemsim.lattice import BOND_PP, VOID, Lattice, cell_volume, cross_section, lattice_base
 from lemsim.params import SolveParams
 from lemsim.solver import Solution, bond_geometry, solve
 
@@ -50,11 +49,12 @@ class Run:
         Forces between particle pairs (:class:`lemsim.forces.ContactForces`).
     grains
         Grain and matrix stresses (:class:`lemsim.stress.GrainStress`).
-    macro_stress_yy
-        ``F_top / W`` (``F_top / (W D)`` in 3D): the axial stress, tension positive (the
-        name keeps the 2D axis).
+    macro_stress
+        ``F_top / W`` (3D: ``F_top`` over the cells' cross-section,
+        :func:`lemsim.lattice.cross_section`): the axial stress, tension positive (the file's
+        ``macro_stress_yy``, ``macro_stress_zz`` in 3D).
     effective_modulus
-        ``macro_stress_yy / strain``.
+        ``macro_stress / strain``.
     virial_mismatch
         ``|sum_i V sigma^i_axial - F_top L| / |F_top L|``: an exact identity, so round-off.
     """
@@ -64,7 +64,7 @@ class Run:
     node_class: np.ndarray
     contacts: lforces.ContactForces
     grains: lstress.GrainStress
-    macro_stress_yy: float
+    macro_stress: float
     effective_modulus: float
     virial_mismatch: float
 
@@ -87,7 +87,7 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
     )  # fmt: skip
     grains = lstress.grain_stress(lattice.node_phase, lattice.node_particle, sigma,
                                   lattice.particles.radius.size, lattice.spacing)  # fmt: skip
-    macro = sol.f_top / math.prod(lattice.size[:-1])
+    macro = sol.f_top / cross_section(lattice.shape, lattice.spacing, lattice.size)
     total = float(np.sum(sigma[:, dim - 1])) * cell_volume(dim, lattice.spacing)
     expected = sol.f_top * sol.platen_distance
     mismatch = abs(total - expected) / abs(expected) if expected != 0 else 0.0
@@ -97,7 +97,7 @@ def run(lattice: Lattice, params: SolveParams, name: str = "lattice") -> Run:
         node_class=cls,
         contacts=contacts,
         grains=grains,
-        macro_stress_yy=macro,
+        macro_stress=macro,
         effective_modulus=macro / sol.strain,
         virial_mismatch=mismatch,
     )
@@ -109,6 +109,7 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
     c = result.contacts
     dim = sol.u.shape[1]
     names = lstress.component_names(dim)
+    axis = lstress.axial(dim)
     ds = lattice_base(lattice_ds)
     ds = ds.assign(
         layout(
@@ -128,8 +129,8 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
                 **{f"normal_{a}": c.normal[:, k] for k, a in enumerate("xyz"[:dim])},
                 **grain_vars(result.grains),
                 "force_mismatch": c.mismatch,
-                "macro_stress_yy": result.macro_stress_yy,
-                "macro_strain_yy": sol.strain,
+                f"macro_stress_{axis}": result.macro_stress,
+                f"macro_strain_{axis}": sol.strain,
                 "effective_modulus": result.effective_modulus,
                 "solver_residual": sol.residual,
                 "active_set_iterations": sol.newton_iterations,

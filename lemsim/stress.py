@@ -72,6 +72,14 @@ def component_names(dimension: int) -> tuple[str, ...]:
     return tuple("xyz"[a] + "xyz"[b] for a, b in components(dimension))
 
 
+def axial(dimension: int) -> str:
+    """The stress component along the loading axis, the last: ``"yy"`` (2D), ``"zz"`` (3D).
+
+    The files name the axial quantities after it (``macro_stress_yy``, ``pdf_sigma_zz``).
+    """
+    return ("yy", "zz")[dimension - 2]
+
+
 def node_stress(
     n_nodes: int,
     bond_i: np.ndarray,

@@ -11,6 +11,9 @@ as ``comparison_*`` variables with a ``loading`` dim.
 cells included), which the virial makes ``F_top L / (N V)``: the paper's "total stress of
 the lattice". It equals ``F_top / W`` up to the lattice's edge cells (``L W`` against
 ``N V``, below 1 % here); the ratio is kept as ``sigma_bar_over_macro``.
+
+The stress along the loading axis names the variables: ``sigma_yy`` in 2D, ``sigma_zz`` in
+3D (``pdf_sigma_zz``, ``bin_sigma_zz``, ``macro_stress_zz``, ...); the rest is the same.
 """
 
 from __future__ import annotations
@@ -35,23 +38,29 @@ def sigma_bins(lo: float = -2.0, hi: float = 8.0, count: int = 100) -> np.ndarra
     return np.linspace(lo, hi, count + 1)
 
 
+def axis_of(ds: xr.Dataset) -> str:
+    """The axial component of a run, summary or study file: ``"yy"`` (2D) or ``"zz"`` (3D)."""
+    return "zz" if "sigma_zz" in ds or "pdf_sigma_zz" in ds else "yy"
+
+
 def normalized_sigma(run: xr.Dataset) -> tuple[np.ndarray, np.ndarray, float]:
-    """``sigma_yy / sigma_bar`` of the non-void nodes, their classes, and ``sigma_bar``."""
-    sigma = run["sigma_yy"].values
+    """``sigma_yy / sigma_bar`` (3D: zz) of the non-void nodes, their classes, ``sigma_bar``."""
+    sigma = run[f"sigma_{axis_of(run)}"].values
     bar = float(sigma.mean())
     solid = run["node_phase"].values != 0
     return sigma[solid] / bar, run["node_class"].values[solid], bar
 
 
 def grain_sigma(run: xr.Dataset) -> np.ndarray:
-    """``sigma^p_yy / <sigma^p_yy>`` of the grains with nodes (mean over those grains)."""
+    """``sigma^p_yy / <sigma^p_yy>`` (3D: zz) of the grains with nodes (mean over those)."""
     has = run["grain_area"].values > 0
-    g = run["grain_sigma_yy"].values[has]
+    g = run[f"grain_sigma_{axis_of(run)}"].values[has]
     return g / g.mean()
 
 
 def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> xr.Dataset:
-    """The summary of one run file (see the module docstring)."""
+    """The summary of one run file (module docstring; 3D names say ``zz`` for ``yy``)."""
+    a = axis_of(run)
     s, cls, bar = normalized_sigma(run)
     centres = 0.5 * (edges[1:] + edges[:-1])
     pdfs, counts, moments = [], [], []
@@ -71,22 +80,23 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
     def field(name: str, values: object) -> tuple:
         return SUMMARY_VARS[name].variable(np.asarray(values)[(None,) * 4])
 
+    macro = float(run[f"macro_stress_{a}"])
     data = {
-        "pdf_sigma_yy": field("pdf_sigma_yy", pdfs),
-        "count_sigma_yy": field("count_sigma_yy", counts),
-        "moment_sigma_yy": field("moment_sigma_yy", moments),
+        f"pdf_sigma_{a}": field(f"pdf_sigma_{a}", pdfs),
+        f"count_sigma_{a}": field(f"count_sigma_{a}", counts),
+        f"moment_sigma_{a}": field(f"moment_sigma_{a}", moments),
         "effective_modulus": field("effective_modulus", float(run["effective_modulus"])),
-        "macro_stress_yy": field("macro_stress_yy", float(run["macro_stress_yy"])),
-        "sigma_bar_over_macro": field("sigma_bar_over_macro",
-                                      bar / float(run["macro_stress_yy"])),
+        f"macro_stress_{a}": field(f"macro_stress_{a}", macro),
+        "sigma_bar_over_macro": field("sigma_bar_over_macro", bar / macro),
         "rho_m_obtained": field("rho_m_obtained", float(run.attrs["rho_m"])),
     }  # fmt: skip
-    if "grain_sigma_yy" in run:
+    grains = f"grain_sigma_{a}" in run
+    if grains:
         gs = grain_sigma(run)
-        data["pdf_grain_sigma_yy"] = field("pdf_grain_sigma_yy",
-                                           lstats.pdf(gs, edges[::GRAIN_BIN_MERGE]))  # fmt: skip
-        data["moment_grain_sigma_yy"] = field(
-            "moment_grain_sigma_yy",
+        data[f"pdf_grain_sigma_{a}"] = field(f"pdf_grain_sigma_{a}",
+                                             lstats.pdf(gs, edges[::GRAIN_BIN_MERGE]))  # fmt: skip
+        data[f"moment_grain_sigma_{a}"] = field(
+            f"moment_grain_sigma_{a}",
             [gs.mean(), gs.std(), sps.skew(gs), np.mean(gs > 3.0)] if gs.size > 2 else [0.0] * 4,
         )
     for name, fedges in lstats.BINS.items():
@@ -95,13 +105,13 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
         **grid,
         "node_class": list(CLASSES),
         "moment": ["mean", "std", "skewness", "fraction_above_3"],
-        "bin_sigma_yy": centres,
+        f"bin_sigma_{a}": centres,
         **(
             {
-                "bin_grain_sigma_yy": 0.5
+                f"bin_grain_sigma_{a}": 0.5
                 * (edges[::GRAIN_BIN_MERGE][1:] + edges[::GRAIN_BIN_MERGE][:-1])
             }
-            if "grain_sigma_yy" in run
+            if grains
             else {}
         ),
         **{f"bin_{k}": 0.5 * (e[1:] + e[:-1]) for k, e in lstats.BINS.items()},
@@ -122,6 +132,12 @@ def aggregate(summaries: list[xr.Dataset], comparisons: list[xr.Dataset]) -> xr.
     """The study dataset: summaries combined by coordinates, comparisons merged in."""
     if not summaries:
         raise ValueError("aggregate: no run summaries given")
+    axes = {axis_of(s) for s in summaries}
+    if len(axes) > 1:
+        raise ValueError(
+            "aggregate: the summaries mix 2D (sigma_yy) and 3D (sigma_zz) runs; "
+            "expected one dimension per study"
+        )
     study = xr.combine_by_coords(summaries, combine_attrs="drop")
     if comparisons:
         entries = [comparison_entry(c) for c in comparisons]

@@ -31,6 +31,14 @@ SOURCES = {
     "grains": "gravel/grains.nc",
 }
 DEM_RUN = "runs/n500_s1/nd8_rho_m0.05/tension_kp25.nc"
+#: The 3D corner's files (config/ci.yaml, spheres), which hold the variables named on the
+#: z axis (``macro_stress_zz``, ``pdf_sigma_zz``, ``sigma_zz_width``, ...).
+SOURCES_3D = {
+    "run": "3d/runs/n50_s1/nd5_rho_m0.08/tension_kp25.nc",
+    "summary": "3d/summaries/n50_s1/nd5_rho_m0.08/tension_kp25.nc",
+    "study": "3d/study.nc",
+    "convergence": "3d/convergence.nc",
+}
 
 
 def command(kind, path, results, out):
@@ -75,8 +83,8 @@ def results(ci_grid):
     return ci_grid / "results"
 
 
-def load(results, kind):
-    with xr.open_dataset(results / SOURCES[kind]) as ds:
+def load(results, kind, source=None):
+    with xr.open_dataset(results / (source or SOURCES[kind])) as ds:
         return ds.load()
 
 
@@ -248,11 +256,14 @@ def _corrupt(ds, name, check):
 @pytest.mark.parametrize(("kind", "name", "check"), list(_generic_cases()))
 def test_a_variable_breaking_its_rule_is_refused_by_name(tmp_path, capsys, results, kind, name,
                                                          check):  # fmt: skip
-    ds = load(results, kind)
+    source = SOURCES[kind]
+    if kind in SOURCES_3D and "zz" in name and (kind, name) not in OTHER_ROUTES:
+        source = SOURCES_3D[kind]  # named on the 3D loading axis: a 3D file of the CI grid
+    ds = load(results, kind, source)
     if (kind, name) in OTHER_ROUTES:  # written on a route the CI grid does not take
         ds[name] = OTHER_ROUTES[kind, name](ds)
     # Optional variables too: the CI grid's files hold every one, so each rule is exercised.
-    assert name in ds.variables, f"the {kind} file {SOURCES[kind]} lacks {name}"
+    assert name in ds.variables, f"the {kind} file {source} lacks {name}"
     ds, index = _corrupt(ds, name, check)
     expect = {"missing": "lacks the variable", "dims": "expected dims", "dtype": "integer dtype",
               "finite": "finite values", "positive": "values > 0", "lo": "values >=",
@@ -557,6 +568,16 @@ def _others():
         ds.attrs["n_shared_pairs"] = 0
         return "'n_shared_pairs'"
 
+    def run_other_axis(ds):  # a 2D run with a 3D run's axial stress as well
+        ds["macro_stress_zz"] = ds["macro_stress_yy"].copy()
+        return "variable 'macro_stress_zz'"
+
+    def run_axis_missing(ds):
+        return ds.drop_vars("macro_strain_yy"), "variable 'macro_strain_yy'"
+
+    def study_axis_missing(ds):
+        return ds.drop_vars("moment_sigma_yy"), "variable 'moment_sigma_yy'"
+
     return [
         ("packing", "packing", packing_nan), ("packing", "packing", packing_box),
         ("packing", "packing", packing_phi), ("packing", "packing", packing_rattlers),
@@ -564,7 +585,8 @@ def _others():
         ("lattice", "parameters", lattice_rho_requested),
         ("run", "run", run_kp), ("run", "run", run_loading), ("run", "run", run_strain),
         ("run", "run", run_modulus), ("run", "run", run_node_class),
-        ("run", "run", contact_order),
+        ("run", "run", contact_order), ("run", "run", run_other_axis),
+        ("run", "run", run_axis_missing), ("study", "study", study_axis_missing),
         ("fracture", "fracture", fracture_status), ("fracture", "fracture", fracture_events),
         ("fracture", "fracture", fracture_class), ("fracture", "fracture", fracture_broken),
         ("fracture", "fracture", fracture_tooth), ("fracture", "fracture", fracture_bond_tooth),

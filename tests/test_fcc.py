@@ -1,6 +1,7 @@
 """The 3D lattice (docs/model.md, "Three dimensions"): FCC geometry, isotropic elasticity,
 and the solver, stresses and forces of the 2D code serving it unchanged."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ from lemsim import fcc
 from lemsim import io as lio
 from lemsim.lattice import (
     BOND_P,
+    MATRIX,
     PARTICLE,
     Lattice,
     LatticeParams,
@@ -18,6 +20,7 @@ from lemsim.lattice import (
     bond_classes,
     build_lattice,
     cell_volume,
+    cross_section,
     lattice_shape,
     node_positions,
     solid_bonds,
@@ -390,3 +393,45 @@ def test_the_modulus_is_the_same_along_a_cube_axis_and_along_111():
     # Nearest neighbours alone would give E_111 / E_100 = 1.8 (C11 = 2 C12 = 2 C44).
     assert e_111 == pytest.approx(e_100, rel=1e-2)
     assert e_111 == pytest.approx(E_3D, rel=1e-2)
+
+
+def laminate(spacing: float, normal: int) -> tuple[Lattice, float]:
+    """A 2 d̄ cube of two layers, grain (z or x below 1) and matrix, cut normal to axis
+    ``normal``; and the particle share that the exact laminate modulus weighs: the platen
+    gaps in the grain (the gap across the interface half-half) for layers normal to z, the
+    nodes for layers along it."""
+    size = (2.0, 2.0, 2.0)
+    lat = block(size, spacing)
+    pos = lat.positions
+    phase = np.where(pos[:, normal] < 1.0, PARTICLE, MATRIX).astype(np.int8)
+    part = np.where(phase == PARTICLE, 0, -1)
+    cls = bond_classes(phase, part, lat.bond_i, lat.bond_j)
+    lat = dataclasses.replace(lat, node_phase=phase, node_particle=part, bond_class=cls)
+    if normal == 2:
+        layers = np.unique(pos[:, 2])
+        share = (np.sum(layers < 1.0) - 0.5) / (layers.size - 1)
+    else:
+        share = float(np.mean(phase == PARTICLE))
+    return lat, share
+
+
+@pytest.mark.parametrize("normal", [2, 0], ids=["series", "parallel"])
+def test_laminate_modulus_converges_to_the_exact_series_and_parallel_values(normal):
+    # Two layers of the same Poisson ratio, k_p = 2 k_m: loaded across the layers (normal
+    # z) the exact modulus is the series 1 / (f / E_p + (1 - f) / E_m), along them the
+    # parallel f E_p + (1 - f) E_m (no lateral mismatch either way). The lattice is softer
+    # where the interface meets the free lateral faces, over about a spacing, so that the
+    # deficit goes as the spacing over the width: first order (measured: -6.5 % / -2.9 % in
+    # series, -7.0 % / -3.4 % in parallel at 6 / 12 nodes per diameter; in series at 8,
+    # -7.8 / -4.6 / -2.3 % on blocks 1 / 2 / 4 d̄ wide).
+    kp = 2.0
+    deviation = []
+    for spacing in (1.0 / 6.0, 1.0 / 12.0):
+        lat, f = laminate(spacing, normal)
+        sol = solve(lat, SolveParams(kp_over_km=kp, loading="tension", contact_law="bilateral"))
+        modulus = sol.f_top / cross_section(lat.shape, spacing, lat.size) / sol.strain
+        exact = (1.0 / (f / (kp * E_3D) + (1.0 - f) / E_3D) if normal == 2
+                 else f * kp * E_3D + (1.0 - f) * E_3D)  # fmt: skip
+        deviation.append(modulus / exact - 1.0)
+    assert abs(deviation[1]) < 0.04
+    assert abs(deviation[1]) <= max(0.65 * abs(deviation[0]), 0.005)

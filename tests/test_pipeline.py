@@ -258,6 +258,69 @@ def _check_gravel(workdir, cfg):
         check_png(base / f"figures/{name}.png", *size)
 
 
+def test_ci_grid_runs_the_3d_corner(ci_grid):
+    # The 3D study's corner (config/ci.yaml, spheres): sphere packings, runs loaded along z,
+    # the study and ladder on sigma_zz, their figures and the 2D-3D figure.
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
+    sp = cfg["spheres"]
+    base = ci_grid / "results/3d"
+    n, nd = sp["n_particles"], sp["nodes_per_diameter"]
+    for seed in sp["seeds"]:
+        with xr.open_dataset(base / f"packings/n{n}_s{seed}.nc") as pk:
+            assert pk.attrs["dimension"] == 3 and pk.sizes["particle"] == n
+            assert 0.60 <= pk.attrs["solid_fraction"] <= 0.67  # random close packing
+    with xr.open_dataset(base / "study.nc") as st:
+        assert st.attrs["dimension"] == 3
+        assert "pdf_sigma_zz" in st and "pdf_sigma_yy" not in st
+        assert list(st["rho_m"].values) == sorted(str(r) for r in sp["rho_m"])
+        assert sorted(st["kp_over_km"].values) == sorted(sp["kp_over_km"])
+        modulus = st["effective_modulus"]
+        # Stiffer grains and more matrix make a stiffer sample, in every cell of the grid.
+        assert (modulus.sel(kp_over_km=25) > modulus.sel(kp_over_km=1)).all()
+        assert (modulus.sel(rho_m="max") > modulus.sel(rho_m=str(sp["rho_m"][0]))).all()
+        for seed in sp["seeds"]:
+            for rho in sp["rho_m"]:
+                for loading in cfg["solve"]["loadings"]:
+                    for kp in sp["kp_over_km"]:
+                        path = base / f"runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+                        cell = st.sel(rho_m=str(rho), kp_over_km=kp, loading=loading, seed=seed)
+                        with xr.open_dataset(path) as r:
+                            assert r.attrs["dimension"] == 3 and "u_z" in r
+                            sign = 1 if loading == "tension" else -1
+                            assert sign * float(r["macro_stress_zz"]) > 0
+                            assert float(cell["effective_modulus"]) == float(r["effective_modulus"])
+                            # sigma_bar is the mean over every cell, voids (stress 0)
+                            # included: the mean of sigma_zz / sigma_bar over the solid nodes
+                            # is exactly the node count over the solid count.
+                            m = cell["moment_sigma_zz"].sel(node_class="all")
+                            count = float(cell["count_sigma_zz"].sel(node_class="all"))
+                            assert count == int((r["node_phase"] != 0).sum())
+                            assert float(m.sel(moment="mean")) * count == pytest.approx(
+                                r.sizes["node"], rel=1e-9
+                            )
+        width = np.diff(st["bin_sigma_zz"].values).mean()
+        total = (st["pdf_sigma_zz"].sel(node_class="all").sum("bin_sigma_zz") * width).values
+        assert np.all((total > 0.95) & (total <= 1 + 1e-9))
+    ladder = sp["ladder"]
+    with xr.open_dataset(base / "convergence.nc") as conv:
+        assert list(conv["nodes_per_diameter"].values) == ladder["nodes_per_diameter"]
+        assert {"sigma_zz_width", "sigma_zz_tail", "effective_modulus"} <= set(conv.data_vars)
+        with xr.open_dataset(base / "study.nc") as st:  # the grid's resolution: its own runs
+            at = {"rho_m": str(ladder["rho_m"][0]), "kp_over_km": ladder["kp_over_km"][0],
+                  "seed": ladder["seeds"][0]}  # fmt: skip
+            assert np.array_equal(
+                conv["effective_modulus"].sel(nodes_per_diameter=nd, **at).squeeze().values,
+                st["effective_modulus"].sel(**at).sel(loading=conv["loading"]).values,
+            )
+    for name in ("section", "fig4", "fig5"):
+        size = ((7, None), 150) if name == "section" else ((12, 4.5), 150)
+        check_png(base / f"figures/{name}.png", *size)
+        check_pdf(base / f"figures/{name}.pdf", size[0][0])
+    for obs in ("effective_modulus", "sigma_zz_width", "sigma_zz_tail"):
+        assert (base / f"figures/convergence/{obs}.png").stat().st_size > 0
+    check_png(ci_grid / "results/figures/dimensions.png", (14, 4.2), 100)
+
+
 def test_fig4_draws_the_pdfs_of_the_runs_summaries(ci_grid):
     # Fig. 4's curves, read off the figure, are the seed means of the pdfs in the runs'
     # own summary files (the study file aggregates them; the figure draws the study).
@@ -290,7 +353,7 @@ def test_fig4_draws_the_pdfs_of_the_runs_summaries(ci_grid):
 
 def test_full_grid_plans(tmp_path):
     proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"),
-                     str(ROOT / "config/gravel.yaml"))  # fmt: skip
+                     str(ROOT / "config/gravel.yaml"), str(ROOT / "config/3d.yaml"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
     samples = cfg["packing"]["samples"]
@@ -361,6 +424,23 @@ def test_full_grid_plans(tmp_path):
     assert f"convergence_compare_forces {counts['dem_runs']}" in out
     n_obs = sum(len(v) for v in OBSERVABLES.values())
     assert "convergence_table 1" in out and f"convergence_figure {n_obs}" in out
+    sp = yaml.safe_load((ROOT / "config/3d.yaml").read_text())["spheres"]
+    lad = sp["ladder"]
+    grid = {(seed, sp["nodes_per_diameter"], str(rho)) for seed in sp["seeds"]
+            for rho in sp["rho_m"]}  # fmt: skip
+    rungs = {(seed, nd, str(rho)) for seed in lad["seeds"] for nd in lad["nodes_per_diameter"]
+             for rho in lad["rho_m"]}  # fmt: skip
+    runs = {(*lat, kp, lo) for lat in grid for kp in sp["kp_over_km"]
+            for lo in cfg["solve"]["loadings"]}  # fmt: skip
+    runs |= {(*lat, kp, lo) for lat in rungs for kp in lad["kp_over_km"]
+             for lo in cfg["solve"]["loadings"]}  # fmt: skip
+    for rule, count in (("pack", len({*sp["seeds"], *lad["seeds"]})),
+                        ("discretize", len(grid | rungs)), ("solve", len(runs)),
+                        ("summarize", len(runs)), ("aggregate", 1), ("convergence", 1),
+                        ("section_figure", 1), ("pdf_figure", 2),
+                        ("convergence_figure", 3)):  # fmt: skip
+        assert f"spheres_{rule} {count}" in out, rule
+    assert "dimensions_figure 1" in out
     listed = re.search(
         r"CONVERGENCE_OBSERVABLES = (\{.*?\n\})",
         (ROOT / "workflow/rules/common.smk").read_text(),

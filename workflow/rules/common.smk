@@ -405,5 +405,90 @@ def gravel_outputs():
     ]
 
 
+# --- the 3D study (config/3d.yaml, workflow/rules/spheres.smk) ---------------------------
+
+SPHERE_PACKING = "results/3d/packings/n{n}_s{seed}.nc"
+SPHERE_LATTICE = "results/3d/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"
+SPHERE_RUN = "results/3d/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+SPHERE_SUMMARY = "results/3d/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+#: The 3D ladder's observables: the stress part's, on the z axis.
+SPHERE_OBSERVABLES = tuple(o.replace("_yy", "_zz") for o in CONVERGENCE_OBSERVABLES["stress"])
+
+
+def spheres_section(key):
+    """One entry of the config's spheres section (config/3d.yaml)."""
+    if "spheres" not in config:
+        raise WorkflowError("config: no 'spheres' section (config/3d.yaml, loaded by the "
+                            "Snakefile when no --configfile is given; add it to yours)")
+    return config["spheres"][key]
+
+
+def sphere_pack_options(wildcards):
+    """lemsim pack options of a sphere packing: the packing section's, in 3D."""
+    return f"{pack_options(wildcards)} --dimension 3"
+
+
+def sphere_files(pattern, ladder=False):
+    """``pattern`` over the 3D grid, or over its ladder (``ladder``), sorted."""
+    sp = spheres_section("ladder") if ladder else config["spheres"]
+    return sorted(set(expand(pattern, n=config["spheres"]["n_particles"], seed=sp["seeds"],
+                             nd=sp["nodes_per_diameter"], rho=[fmt(r) for r in sp["rho_m"]],
+                             loading=config["solve"]["loadings"],
+                             kp=[fmt(k) for k in sp["kp_over_km"]])))  # fmt: skip
+
+
+def sphere_map_run():
+    """The run the section figure draws: first seed, thinnest bridges, compression, k_p/k_m =
+    25 (or the largest)."""
+    sp = config["spheres"]
+    rho = min(sp["rho_m"], key=lambda r: float("inf") if r == "max" else float(r))
+    kp = 25 if 25 in sp["kp_over_km"] else max(sp["kp_over_km"])
+    loading = "compression" if "compression" in config["solve"]["loadings"] else "tension"
+    return SPHERE_RUN.format(n=sp["n_particles"], seed=sp["seeds"][0],
+                             nd=sp["nodes_per_diameter"], rho=fmt(rho), loading=loading,
+                             kp=fmt(kp))  # fmt: skip
+
+
+def spheres_outputs():
+    """The 3D target's files; none when the config has no spheres section."""
+    if "spheres" not in config:
+        return []
+    figs = [f"results/3d/figures/{f}.{e}" for f in ("section", "fig4", "fig5")
+            for e in ("png", "pdf")]  # fmt: skip
+    ladder = [f"results/3d/figures/convergence/{o}.{e}" for o in SPHERE_OBSERVABLES
+              for e in ("png", "pdf")]  # fmt: skip
+    return ["results/3d/study.nc", "results/3d/convergence.nc", *figs, *ladder]
+
+
+def dimensions_outputs():
+    """The 2D-against-3D figure (needs both studies); none without a spheres section."""
+    if "spheres" not in config:
+        return []
+    return [f"results/figures/dimensions.{e}" for e in ("png", "pdf")]
+
+
+def check_spheres():
+    """Stop before any job if the spheres section makes no valid parameter set."""
+    if "spheres" not in config:
+        return
+    sp = config["spheres"]
+    for seed in {*sp["seeds"], *sp["ladder"]["seeds"]}:
+        try:
+            dataclasses.replace(packing_params(sp["n_particles"], seed), dimension=3)
+        except ValueError as exc:
+            raise WorkflowError(f"config spheres (with the packing section): {exc}") from None
+    nds = [sp["nodes_per_diameter"], *sp["ladder"]["nodes_per_diameter"]]
+    for nd, rho in itertools.product(nds, [*sp["rho_m"], *sp["ladder"]["rho_m"]]):
+        try:
+            LatticeParams(nodes_per_diameter=nd, rho_m=rho, contact_gap=float(sp["contact_gap"]))
+        except ValueError as exc:
+            raise WorkflowError(f"config spheres: {exc}") from None
+    ladder = sp["ladder"]["nodes_per_diameter"]
+    if ladder != sorted(ladder):
+        raise WorkflowError(f"config spheres.ladder.nodes_per_diameter: expected increasing "
+                            f"values, got {ladder}")  # fmt: skip
+
+
 check_config()
 check_convergence()
+check_spheres()

@@ -431,6 +431,89 @@ properties:
           tension_pm: {type: number, exclusiveMinimum: 0, description: Interface tensile threshold (k_m a).}
           stop_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.3, description: Stop when the stress falls below this fraction of the peak.}
           critical_distance: {type: number, minimum: 0, default: 0.0, description: Critical distance of the fracture criterion (fracture.critical_distance).}
+  spheres:
+    description: >
+      The 3D study (snakemake spheres, config/3d.yaml): jammed sphere packings (lemsim pack
+      --dimension 3), FCC lattices at each rho_m, solved along z in the solve section's
+      loadings and settings at each k_p / k_m, summarized into results/3d/study.nc (bins of
+      study.sigma_yy_bins, here of sigma_zz / sigma_bar), its figures, and a resolution
+      ladder into results/3d/convergence.nc; under results/3d/. The packing section's
+      settings apply (friction must be 0 in 3D).
+    type: object
+    additionalProperties: false
+    required: [n_particles, seeds, nodes_per_diameter, rho_m, kp_over_km, contact_gap, ladder]
+    properties:
+      n_particles:
+        description: Number of spheres in each packing.
+        type: integer
+        minimum: 2
+      seeds:
+        description: Random seeds, one packing each (error bars over them).
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
+      nodes_per_diameter:
+        description: Lattice nodes per mean sphere diameter of the grid (spacing 1 / n_d).
+        type: integer
+        minimum: 2
+      rho_m:
+        description: Matrix fractions of the sample volume; 'max' fills every pore.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          oneOf:
+            - type: number
+              minimum: 0
+            - const: max
+      kp_over_km:
+        description: Particle over matrix bond stiffness k_p / k_m, one run per value.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: number, exclusiveMinimum: 0}
+      contact_gap:
+        description: Contact-zone gap in mean diameters (lattice.contact_gap), grid and ladder.
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+      ladder:
+        description: >
+          The resolution ladder (results/3d/convergence.nc): the grid's first samples at
+          increasing nodes per diameter; the run at the grid's resolution is the grid's own.
+        type: object
+        additionalProperties: false
+        required: [seeds, nodes_per_diameter, rho_m, kp_over_km]
+        properties:
+          seeds:
+            description: Seeds of the ladder's packings (the grid's sample size).
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: integer, minimum: 0}
+          nodes_per_diameter:
+            description: At least 2 increasing resolutions.
+            type: array
+            minItems: 2
+            uniqueItems: true
+            items: {type: integer, minimum: 2}
+          rho_m:
+            description: Matrix fractions of the ladder.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items:
+              oneOf:
+                - type: number
+                  minimum: 0
+                - const: max
+          kp_over_km:
+            description: k_p / k_m of the ladder.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: number, exclusiveMinimum: 0}
   convergence:
     description: >
       The resolution-convergence study (snakemake convergence): the same samples at a ladder
