@@ -459,13 +459,11 @@ def _cmd_aggregate(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     summaries = [lio.read(f, "summary") for f in args.summaries]
     comparisons = [lio.read(f, "comparison") for f in args.comparison]
-    for ds in summaries:
-        ds.attrs = {}
     ds = study.aggregate(summaries, comparisons)
     # One checksum over every input (path as given and SHA-256 of each, sorted by path).
     files, digest = lio.combined_sha256([*args.summaries, *args.comparison])
     ds.attrs.update(n_runs=len(summaries), n_comparisons=len(comparisons), input_files=files,
-                    input_sha256=digest, dimension=2 + (study.axis_of(ds) == "zz"))  # fmt: skip
+                    input_sha256=digest)  # fmt: skip
     lio.write_output(ds, out, kind="study",
                      title="Study: stress and force distributions over the parameter grid",
                      command="aggregate")  # fmt: skip

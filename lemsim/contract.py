@@ -58,7 +58,7 @@ from lemsim.params import (
     ball_volume,
 )
 from lemsim.stress import NODE_CLASSES as NODE_CLASS_NAMES
-from lemsim.stress import axial
+from lemsim.stress import axial, on_axis
 
 #: The flag codes of node phases, bond classes and node classes, and of 0/1 flags.
 PHASES = tuple(range(len(PHASE_NAMES)))
@@ -162,9 +162,9 @@ def _along_z(declared: dict[str, Var]) -> dict[str, Var]:
     file holds the set of its own dimension (checked by its kind's rule).
     """
     twins = {
-        name.replace("_yy", "_zz"): dataclasses.replace(
-            var, dims=tuple(d.replace("_yy", "_zz") for d in var.dims),
-            long_name=var.long_name.replace("_yy", "_zz"))
+        on_axis(name, "zz"): dataclasses.replace(
+            var, dims=tuple(on_axis(d, "zz") for d in var.dims),
+            long_name=on_axis(var.long_name, "zz"))
         for name, var in declared.items()
     }  # fmt: skip
     return {**declared, **twins}
@@ -875,9 +875,7 @@ def _axial_vars(f: _File, dim: int, *names: str) -> str:
 
 def _run_consistency(f: _File) -> None:
     _params(f, SolveParams, none="default")
-    a = _axial_vars(
-        f, 3 if "node_z" in f.ds or "u_z" in f.ds else 2, "macro_stress_{a}", "macro_strain_{a}"
-    )
+    a = _axial_vars(f, _dimension(f, "u_z"), "macro_stress_{a}", "macro_strain_{a}")
     strain = float(f.values(f"macro_strain_{a}"))
     sign = 1.0 if f.ds.attrs["loading"] == "tension" else -1.0
     expected = sign * float(f.ds.attrs["strain"])
@@ -969,7 +967,7 @@ def _grid_labels(f: _File, dims: tuple[str, ...]) -> None:
 
 def _study_consistency(f: _File) -> None:
     _grid_labels(f, _STUDY_GRID)
-    _axial_vars(f, 3 if "pdf_sigma_zz" in f.ds else 2, "pdf_sigma_{a}", "moment_sigma_{a}")
+    _axial_vars(f, _dimension(f, "pdf_sigma_zz"), "pdf_sigma_{a}", "moment_sigma_{a}")
     kp = f.values("kp_over_km")
     f.mismatch("coordinate 'kp_over_km' (k_p / k_m > 0)", "> 0", ~(kp > 0), kp)
 

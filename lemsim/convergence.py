@@ -37,6 +37,7 @@ from lemsim import fracture_file as lfracture
 from lemsim.contract import CONVERGENCE_VARS
 from lemsim.lattice import BOND_PM, geometry_of
 from lemsim.params import FractureParams
+from lemsim.stress import on_axis
 from lemsim.study import axis_of
 
 #: The stress observables: name -> (summary variable, node class, moment) or the scalar;
@@ -50,7 +51,7 @@ STRESS = {
 
 def stress_observables(axis: str) -> dict[str, tuple[str, str | None, str | None]]:
     """:data:`STRESS` named on the loading axis ``axis`` (``"yy"`` 2D, ``"zz"`` 3D)."""
-    return {name.replace("yy", axis): (var.replace("yy", axis), cls, moment)
+    return {on_axis(name, axis): (on_axis(var, axis), cls, moment)
             for name, (var, cls, moment) in STRESS.items()}  # fmt: skip
 
 

@@ -80,6 +80,11 @@ def axial(dimension: int) -> str:
     return ("yy", "zz")[dimension - 2]
 
 
+def on_axis(name: str, axis: str) -> str:
+    """A file name declared on the 2D axis (``"sigma_yy_width"``) named on ``axis`` instead."""
+    return name.replace("_yy", f"_{axis}")
+
+
 def node_stress(
     n_nodes: int,
     bond_i: np.ndarray,

@@ -24,7 +24,8 @@ from scipy import stats as sps
 
 from lemsim import stats as lstats
 from lemsim.contract import GRAIN_BIN_MERGE, STUDY_VARS, SUMMARY_VARS
-from lemsim.stress import NODE_CLASSES
+from lemsim.lattice import dimension_of
+from lemsim.stress import NODE_CLASSES, axial
 
 #: Node classes of the sigma_yy pdfs: every non-void node, then each class.
 CLASSES = ("all", *NODE_CLASSES[1:])
@@ -39,8 +40,11 @@ def sigma_bins(lo: float = -2.0, hi: float = 8.0, count: int = 100) -> np.ndarra
 
 
 def axis_of(ds: xr.Dataset) -> str:
-    """The axial component of a run, summary or study file: ``"yy"`` (2D) or ``"zz"`` (3D)."""
-    return "zz" if "sigma_zz" in ds or "pdf_sigma_zz" in ds else "yy"
+    """The axial component of a run, summary or study file: ``"yy"`` (2D) or ``"zz"`` (3D).
+
+    Read from the file's ``dimension`` (:func:`lemsim.lattice.dimension_of`).
+    """
+    return axial(dimension_of(ds))
 
 
 def normalized_sigma(run: xr.Dataset) -> tuple[np.ndarray, np.ndarray, float]:
@@ -116,7 +120,7 @@ def summarize(run: xr.Dataset, seed: int, rho_label: str, edges: np.ndarray) -> 
         ),
         **{f"bin_{k}": 0.5 * (e[1:] + e[:-1]) for k, e in lstats.BINS.items()},
     }
-    return xr.Dataset(data, coords=coords)
+    return xr.Dataset(data, coords=coords, attrs={"dimension": dimension_of(run)})
 
 
 def comparison_entry(cmp: xr.Dataset) -> xr.Dataset:
@@ -132,8 +136,8 @@ def aggregate(summaries: list[xr.Dataset], comparisons: list[xr.Dataset]) -> xr.
     """The study dataset: summaries combined by coordinates, comparisons merged in."""
     if not summaries:
         raise ValueError("aggregate: no run summaries given")
-    axes = {axis_of(s) for s in summaries}
-    if len(axes) > 1:
+    dims = sorted({dimension_of(s) for s in summaries})
+    if len(dims) > 1:
         raise ValueError(
             "aggregate: the summaries mix 2D (sigma_yy) and 3D (sigma_zz) runs; "
             "expected one dimension per study"
@@ -148,4 +152,5 @@ def aggregate(summaries: list[xr.Dataset], comparisons: list[xr.Dataset]) -> xr.
         study[name].attrs = STUDY_VARS[name].attrs()
     study["rho_m"].attrs.update(long_name="matrix fraction requested (max: filled pores)")
     study["kp_over_km"].attrs.update(units="1", long_name="k_p / k_m")
+    study.attrs["dimension"] = dims[0]
     return study
