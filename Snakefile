@@ -8,6 +8,7 @@ min_version("8.0")
 configfile: "config/config.yaml"
 configfile: "config/gravel.yaml"
 configfile: "config/3d.yaml"
+configfile: "config/ct.yaml"
 
 
 validate(config, "workflow/schemas/config.schema.yaml")
@@ -44,6 +45,7 @@ include: "workflow/rules/fracture.smk"
 include: "workflow/rules/convergence.smk"
 include: "workflow/rules/gravel.smk"
 include: "workflow/rules/spheres.smk"
+include: "workflow/rules/ct.smk"
 
 
 rule all:
@@ -54,6 +56,7 @@ rule all:
         gravel_outputs(),
         spheres_outputs(),
         dimensions_outputs(),
+        ct_outputs(),
 
 
 rule paper:
@@ -74,6 +77,11 @@ rule gravel:
 rule spheres:
     input:
         spheres_outputs(),
+
+
+rule ct:
+    input:
+        ct_outputs(),
 
 
 rule dimensions:

@@ -4,7 +4,8 @@ Run by hand; it prints Markdown tables for docs/benchmarks.md::
 
     python benchmarks/bench_fracture.py --n 500 --nd 10 --events 400 --against /tmp/old
 
-On one lattice (a packing of ``--n`` disks, ``--seed``, at ``--nd`` nodes per diameter,
+On one lattice (a packing of ``--n`` disks, or spheres with ``--dimension 3``, ``--seed``, at
+``--nd`` nodes per diameter,
 ρ^m ``--rho``, contact zones 0.05), with the pipeline's bond law (the local criterion, 5
 geometric teeth, crack strain 6e-3; ``config/config.yaml``), unilateral contacts, k_p = 25
 k_m, one MKL thread as the pipeline's rules run it, ``--events`` events of
@@ -117,15 +118,16 @@ def lattice_file(args: argparse.Namespace, where: Path) -> tuple[Path, int]:
     from lemsim.packing import make_packing
     from lemsim.params import LatticeParams, PackingParams
 
-    path = where / f"lattice_n{args.n}_nd{args.nd}_s{args.seed}_rho{args.rho}.pkl"
+    path = where / f"lattice_{args.dimension}d_n{args.n}_nd{args.nd}_s{args.seed}_rho{args.rho}.pkl"
     if not path.exists():
-        pk = make_packing(PackingParams(n_particles=args.n, seed=args.seed))
+        pk = make_packing(PackingParams(n_particles=args.n, seed=args.seed,
+                                        dimension=args.dimension))  # fmt: skip
         lp = LatticeParams(nodes_per_diameter=args.nd, rho_m=args.rho, contact_gap=0.05)
         with open(path, "wb") as f:
             pickle.dump(build_lattice(pk.x, pk.radius, pk.box, lp), f)
     with open(path, "rb") as f:
         lat = pickle.load(f)
-    return path, 2 * lat.node_x.size
+    return path, lat.dimension * lat.node_x.size
 
 
 def start(code: str, lattice: Path, events: int, period: int | None, log: Path,
@@ -157,6 +159,7 @@ def run_one(code: str, lattice: Path, args: argparse.Namespace, period: int | No
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=500)
+    ap.add_argument("--dimension", type=int, choices=(2, 3), default=2)
     ap.add_argument("--nd", type=int, default=10)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--rho", type=float, default=0.05)
@@ -180,7 +183,8 @@ def main() -> None:
         for i, (label, code, period) in enumerate(codes):
             logs[label] = Path(args.cache) / f"bench_fracture_log_{i}.npz"
             runs[label].append(run_one(code, lattice, args, period, logs[label]))
-    print(f"{args.n} disks (seed {args.seed}), {args.nd} nodes/d, rho_m {args.rho}, contact zones "
+    kind = ("disks", "spheres")[args.dimension - 2]
+    print(f"{args.n} {kind} (seed {args.seed}), {args.nd} nodes/d, rho_m {args.rho}, contact zones "
           f"0.05: {dofs} dofs; compression, unilateral, k_p = 25 k_m, 5 geometric teeth, "
           f"crack strain 6e-3; {args.events} events; {platform.machine()}, {os.cpu_count()} "
           f"cores, one MKL thread; {time.strftime('%Y-%m-%d')}; medians of {args.repeat} "

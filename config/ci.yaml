@@ -120,3 +120,27 @@ spheres:
     nodes_per_diameter: [4, 5]
     rho_m: [0.08]
     kp_over_km: [25]
+# The CT corner: two 50-sphere scans at 12 voxels per diameter, segmented and solved at 6
+# nodes per diameter in both loadings (the narrowest grains kept, 130 voxels, are 3
+# spacings wide there).
+ct:
+  n_particles: 50
+  seeds: [1, 2]
+  voxelize:
+    voxels_per_diameter: 12
+    grow: 1.08
+    output: scan
+    blur: 1.0
+    noise: 0.1
+  segment:
+    pixel_size: 1.0
+    unit: px
+    min_distance: 3
+    min_grain_area: 130
+  lattice:
+    nodes_per_diameter: 6
+    rho_m: [0.08]
+    rho_m_map: 0.08
+    contact_gap: 0.05
+  solve:
+    kp_over_km: 25

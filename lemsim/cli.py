@@ -33,6 +33,7 @@ from lemsim.params import (
     FractureParams,
     LatticeParams,
     PackingParams,
+    ScanParams,
     SegmentParams,
     SolveParams,
 )
@@ -124,8 +125,9 @@ def _cmd_segment(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     image = segment.read_image(args.image)
-    resources.require(resources.image_estimate(image.shape[0] * image.shape[1]),
-                      f"{args.image}: {image.shape[0]} x {image.shape[1]} pixels",
+    resources.require(resources.image_estimate(image.size),
+                      f"{args.image}: {' x '.join(map(str, image.shape))} "
+                      f"{('pixels', 'voxels')[segment.is_volume(image)]}",
                       "crop or downsample the image")  # fmt: skip
     result = segment.segment(image, params, name=args.image)
     shown = None
@@ -148,6 +150,31 @@ def _cmd_segment(args: argparse.Namespace) -> None:
         ds.attrs["solid_fraction"], ds.attrs["mean_diameter"], params.unit,
         ds.attrs["measured_mean_diameter_px"], time.perf_counter() - start,
     )  # fmt: skip
+
+
+def _cmd_voxelize(args: argparse.Namespace) -> None:
+    from lemsim import scan
+
+    params = _dataclass_from_args(ScanParams, args)
+    lio.check_output_path(args.out)
+    packing = lio.read(args.packing, "packing")
+    x = np.column_stack([packing[a].values for a in "xyz" if a in packing])
+    box = float(packing.attrs["width"])
+    voxels = round(box * params.voxels_per_diameter) ** x.shape[1]
+    resources.require(resources.image_estimate(voxels), f"{voxels:.3g} voxels at "
+                      f"voxels_per_diameter={params.voxels_per_diameter}",
+                      "lower --voxels-per-diameter")  # fmt: skip
+    start = time.perf_counter()
+    label = scan.render(x, packing["radius"].values, box, params)
+    if params.output == "scan":
+        volume = scan.gray_levels(label, params)
+    else:
+        volume = label.astype(np.uint16 if label.max() < 2**16 else np.uint32)
+    scan.write_volume(volume, args.out)
+    log.info("voxelize: wrote %s: %s %s of %s, %d grains, solid fraction %.4f, %.1f s",
+             args.out, params.output, "x".join(map(str, volume.shape)), volume.dtype,
+             np.unique(label[label > 0]).size, float(np.mean(label > 0)),
+             time.perf_counter() - start)  # fmt: skip
 
 
 def _number_or(word: str) -> Callable[[str], float | str]:
@@ -188,7 +215,7 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
     n_nodes = math.prod(llat.lattice_shape(
         tuple(getattr(params, side) or float(sample.attrs[side]) for side in sides),
         1.0 / params.nodes_per_diameter))  # fmt: skip
-    pixels = sample.sizes["row"] * sample.sizes["col"] if image else 0
+    pixels = sample["label"].size if image else 0
     resources.require(
         resources.lattice_estimate(n_nodes) + resources.image_estimate(pixels),
         f"{n_nodes:.3g} lattice nodes at nodes_per_diameter={params.nodes_per_diameter}",
@@ -197,19 +224,22 @@ def _cmd_discretize(args: argparse.Namespace) -> None:
     if image:
         lattice = llat.build_grain_lattice(
             sample["label"].values, float(sample.attrs["pixel_size_d_mean"]),
-            np.column_stack([sample["grain_x"].values, sample["grain_y"].values]),
+            np.column_stack([sample[f"grain_{a}"].values for a in "xyz"
+                             if f"grain_{a}" in sample]),
             sample["grain_diameter"].values, params,
             sample["grain_on_edge"].values if "grain_on_edge" in sample else None,
         )  # fmt: skip
         # What maps a node back to its pixel: col = x / pixel_size_d_mean, row =
-        # image_rows - 1 - y / pixel_size_d_mean (the lattice starts at the image's
-        # bottom-left corner).
+        # image_rows - 1 - y / pixel_size_d_mean (3D: plane = z / pixel_size_d_mean; the
+        # lattice starts at the image's bottom-left corner).
         origin = {"packing_seed": 0, "packing_n_particles": sample.sizes["grain"],
                   "pixel_size": float(sample.attrs["pixel_size"]),
                   "pixel_unit": str(sample.attrs["unit"]),
                   "pixel_size_d_mean": float(sample.attrs["pixel_size_d_mean"]),
                   "image_rows": int(sample.sizes["row"]),
-                  "image_cols": int(sample.sizes["col"])}  # fmt: skip
+                  "image_cols": int(sample.sizes["col"]),
+                  **({"image_planes": int(sample.sizes["plane"])} if "plane" in sample.dims
+                     else {})}  # fmt: skip
     else:
         x = np.column_stack([sample[a].values for a in "xyz" if a in sample])
         lattice = llat.build_lattice(x, sample["radius"].values, float(sample.attrs["width"]),
@@ -250,7 +280,7 @@ def _read_lattice(
     if params.solver == "auto":
         log.info("solver: auto chose %s for %.3g dofs in %dD", backend, dofs, dim)
     estimate = (resources.solve_estimate(dofs, backend, dim) if refactor_period is None
-                else resources.fracture_estimate(dofs, refactor_period))  # fmt: skip
+                else resources.fracture_estimate(dofs, refactor_period, dim))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
                       "coarsen the lattice (lemsim discretize --nodes-per-diameter)",
                       solver=True)  # fmt: skip
@@ -300,7 +330,6 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
     out = lio.check_output_path(args.out)
     start = time.perf_counter()
     ds, lattice, name, resolved = _read_lattice(args.lattice, params, fparams.refactor_period)
-    _two_dimensional(args.lattice, lattice.dimension, "fracture runs")
     result = fracture.fracture(lattice, resolved, fparams, name=name)
     frac_ds = fracture_file.to_dataset(ds, result, params, fparams)
     frac_ds.attrs.update(lio.input_attrs(args.lattice))
@@ -446,8 +475,10 @@ def _cmd_summarize(args: argparse.Namespace) -> None:
     for key in ("packing_seed", "rho_m_requested"):
         if key not in run.attrs:
             raise lio.InputFileError(f"{args.run}: run file lacks the attribute {key!r}")
-    ds = study.summarize(run, int(run.attrs["packing_seed"]), str(run.attrs["rho_m_requested"]),
-                         edges)  # fmt: skip
+    seed = int(run.attrs["packing_seed"]) if args.seed is None else args.seed
+    if seed < 0:
+        raise ValueError(f"--seed: expected an integer >= 0, got {seed}")
+    ds = study.summarize(run, seed, str(run.attrs["rho_m_requested"]), edges)
     ds.attrs.update(**_resolution(run), **lio.input_attrs(args.run))
     lio.write_output(ds, out, kind="summary", title="Summary of one lattice run",
                      command="summarize")  # fmt: skip
@@ -510,7 +541,9 @@ def _cmd_figure(args: argparse.Namespace) -> None:
     if maps.get(args.kind):
         _guard_map(maps[args.kind])
     planar = {**maps, "fig2": args.run}
-    if args.kind != "section" and planar.get(args.kind) and _is_3d(planar[args.kind]):
+    # The section, the segmentation and the crack map draw 3D samples too (on a section).
+    if (args.kind not in ("section", "segmentation", "cracks") and planar.get(args.kind)
+            and _is_3d(planar[args.kind])):  # fmt: skip
         raise ValueError(
             f"figure {args.kind}: {planar[args.kind]} is a 3D file; the 2D maps "
             "take 2D files (figure section draws a 3D sample's mid-plane)"
@@ -629,8 +662,10 @@ COMMANDS: tuple[_Command, ...] = (
         params=(PackingParams,), out="output packing netCDF file",
     ),
     _Command(
-        "discretize", _cmd_discretize, "discretize a packing on a triangular lattice",
-        "Grains, matrix and voids on a triangular lattice (docs/model.md §2).",
+        "discretize", _cmd_discretize,
+        "discretize a packing or grain map on a lattice (triangular, or FCC in 3D)",
+        "Grains, matrix and voids on a triangular lattice, or an FCC one for spheres and "
+        "volumes (docs/model.md §2).",
         before=(
             _arg("packing", help="packing netCDF file (lemsim pack) or grain map (lemsim "
                  "segment)"),
@@ -648,14 +683,25 @@ COMMANDS: tuple[_Command, ...] = (
     ),
     _Command(
         "segment", _cmd_segment,
-        "grain map from an image: a photograph, a grain/pore mask or a label image",
-        "Integer grain labels of an image (lemsim.segment): a photograph thresholded and "
-        "split by a distance-transform watershed, a mask split the same way, or the user's "
-        "labels; small grains merged or dropped; grain statistics.",
-        before=(_arg("image", help="image file (PNG, TIFF, ...) or skimage:gravel, "
-                     "skimage:coins (scikit-image's example photographs)"),),
+        "grain map from an image or a volume: a photograph or CT scan, a grain/pore mask or "
+        "labels",
+        "Integer grain labels of an image or a 3D volume (lemsim.segment): a photograph or "
+        "scan thresholded and split by a distance-transform watershed, a mask split the same "
+        "way, or the user's labels; small grains merged or dropped; grain statistics.",
+        before=(_arg("image", help="image file (PNG, TIFF, ...), volume (.npy, multi-page "
+                     ".tif/.tiff: planes bottom to top) or skimage:gravel, skimage:coins "
+                     "(scikit-image's example photographs)"),),
         params=(SegmentParams,), types={"threshold": _threshold},
         out="output grain map netCDF file",
+    ),
+    _Command(
+        "voxelize", _cmd_voxelize,
+        "label volume or synthetic CT scan of a packing (.npy or .tif)",
+        "Render a packing's sample on voxels (lemsim.scan): its grains' labels, or a CT-like "
+        "scan of them (gray levels, partial-volume blur, noise) for lemsim segment; grown "
+        "particles give faceted grains. A 2D packing gives an image.",
+        before=(_arg("packing", help="packing netCDF file (lemsim pack)"),),
+        params=(ScanParams,), out="output volume: a .npy or .tif/.tiff file",
     ),
     _Command(
         "solve", _cmd_solve,
@@ -704,6 +750,9 @@ COMMANDS: tuple[_Command, ...] = (
                  metavar=("LO", "HI", "N"),
                  help="bins of the axial stress over its mean, sigma_yy / sigma_bar "
                  "(3D: sigma_zz) (default: -2 8 100)"),
+            _arg("--seed", type=int, default=None,
+                 help="the sample's seed coordinate in the study (default: the run's "
+                 "packing_seed; a grain map's is 0, so several scans need their own)"),
         ),
         out="output summary netCDF file",
     ),

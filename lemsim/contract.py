@@ -107,6 +107,9 @@ class Var:
     flags
         With ``codes``: their meanings, space separated (``flag_meanings``; the writers
         store the codes as ``flag_values``, int8).
+    dims_3d, units_3d
+        Its dimensions and units in a 3D file, where they differ (a volume's voxels, a
+        grain's volume); ``None``: as in 2D.
     """
 
     dims: tuple[str, ...]
@@ -123,6 +126,15 @@ class Var:
     long_name: str = ""
     store: str | None = None
     flags: str | None = None
+    dims_3d: tuple[str, ...] | None = None
+    units_3d: str | None = None
+
+    def in_dimension(self, dimension: int) -> Var:
+        """The declaration as a ``dimension``-D file holds the variable."""
+        if dimension == 2:
+            return self
+        return dataclasses.replace(self, dims=self.dims_3d or self.dims,
+                                   units=self.units_3d or self.units)  # fmt: skip
 
     def attrs(self) -> dict:
         """The variable's attributes as the writers store them."""
@@ -141,13 +153,15 @@ class Var:
         return self.dims, data, self.attrs()
 
 
-def layout(declared: dict[str, Var], values: dict[str, object]) -> dict:
+def layout(declared: dict[str, Var], values: dict[str, object], dimension: int = 2) -> dict:
     """The variables ``values`` (name to array) as declared, in the order given.
 
     The writers build their files with it, so a variable's dims, stored dtype, units and
-    long name come from its one declaration here, which :func:`validate` also checks.
+    long name come from its one declaration here, which :func:`validate` also checks;
+    ``dimension`` picks a 3D file's dims and units (:meth:`Var.in_dimension`).
     """
-    return {name: declared[name].variable(v) for name, v in values.items()}
+    return {name: declared[name].in_dimension(dimension).variable(v)
+            for name, v in values.items()}  # fmt: skip
 
 
 #: Units of the stresses and forces in the files: lemsim's scales, k_m and the mean diameter.
@@ -252,8 +266,8 @@ RUN_VARS: dict[str, Var] = {
                    long_name="unit normal from p to q, y"),
     "normal_z": _f("contact", lo=-1.0 - 1e-9, hi=1.0 + 1e-9, optional=True,
                    long_name="unit normal from p to q, z"),
-    "grain_area": _f("particle", lo=0.0, optional=True, units="d_mean2",
-                     long_name="grain area n_p V (0: no node in the sample)"),
+    "grain_area": _f("particle", lo=0.0, optional=True, units="d_mean2", units_3d="d_mean3",
+                     long_name="grain area n_p V (3D: volume; 0: no node in the sample)"),
     **{f"grain_sigma_{c}": _f("particle", optional=True, **_STRESS, long_name=name)
        for c, name in _GRAIN_SIGMA.items()},
     "grain_load_share": _f("particle", optional=True, long_name="A_p sigma^p_yy over the "
@@ -300,6 +314,7 @@ FRACTURE_VARS: dict[str, Var] = {
                       "at the break, tension positive"),
     "event_x": _f("event", optional=True, units="d_mean", long_name="bond midpoint x"),
     "event_y": _f("event", optional=True, units="d_mean", long_name="bond midpoint y"),
+    "event_z": _f("event", optional=True, units="d_mean", long_name="bond midpoint z (3D)"),
     "event_contacts_changed": _i("event", lo=0, optional=True, store="int32",
                                  long_name="contacts opened or closed by the break"),
     "event_residual": _f("event", lo=0.0, optional=True, long_name="out-of-balance force "
@@ -367,17 +382,22 @@ DEM_VARS: dict[str, Var] = {
 }  # fmt: skip
 
 GRAINS_VARS: dict[str, Var] = {
-    "label": _i("row", "col", lo=0, store="int32", long_name="grain label of each pixel, 0 "
-                "pore (row 0 at the top of the image)"),
+    "label": _i("row", "col", lo=0, store="int32", dims_3d=("plane", "row", "col"),
+                long_name="grain label of each pixel (3D: voxel), 0 pore (row 0 at the top of "
+                "the image; 3D: plane 0 at the bottom of the volume)"),
     # gray levels, drawn by the figures only
-    "image": _i("row", "col", optional=True, long_name="the segmented image, gray"),
-    "grain_area": _f("grain", positive=True, units="d_mean2", long_name="grain area"),
+    "image": _i("row", "col", optional=True, dims_3d=("plane", "row", "col"),
+                long_name="the segmented image, gray"),
+    "grain_area": _f("grain", positive=True, units="d_mean2", units_3d="d_mean3",
+                     long_name="grain area (3D: volume)"),
     "grain_x": _f("grain", **_LENGTH, long_name="centroid x"),
     "grain_y": _f("grain", **_LENGTH, long_name="centroid y (up)"),
+    "grain_z": _f("grain", optional=True, **_LENGTH, long_name="centroid z (3D)"),
     "grain_diameter": _f("grain", positive=True, **_LENGTH,
-                         long_name="equivalent diameter sqrt(4 A / pi)"),
+                         long_name="equivalent diameter sqrt(4 A / pi) (3D: (6 V / pi)^(1/3))"),
     "grain_aspect_ratio": _f("grain", lo=1.0 - 1e-9, optional=True,
-                             long_name="major over minor axis of the inertia ellipse"),
+                             long_name="major over minor axis of the inertia ellipse "
+                             "(3D: ellipsoid)"),
     "grain_on_edge": _i("grain", codes=FLAG, optional=True, store="int8",
                         flags="inside cut_by_border", long_name="grain touches the image border"),
     "grain_n_contacts": _i("grain", lo=0, optional=True, store="int32",
@@ -990,21 +1010,26 @@ def _convergence_consistency(f: _File) -> None:
 
 
 def _grains_consistency(f: _File) -> None:
+    dim = _dimension(f, "grain_z")
     pixel = f.number("pixel_size_d_mean", positive=True)
     label = f.values("label")
-    rows, cols = label.shape
     n = f.size("grain")
     if f.number("n_grains", integer=True) != n:
         f.fail("attribute 'n_grains'", f"the grain count {n}", f.ds.attrs["n_grains"])
-    for name, side in (("width", cols), ("height", rows)):
+    # (rows, cols) or (planes, rows, cols): the sides along x, y (3D: depth) and z.
+    sides = (("width", -1), ("height", -2)) if dim == 2 else (("width", -1), ("depth", -2),
+                                                               ("height", -3))  # fmt: skip
+    for name, axis in sides:
+        side = label.shape[axis]
         if not math.isclose(f.number(name, positive=True), side * pixel, rel_tol=1e-9):
             f.fail(f"attribute {name!r}", f"{side} pixels of {pixel:.9g} = {side * pixel:.9g}",
                    _r(f.ds.attrs[name]))  # fmt: skip
-    f.mismatch(f"variable 'label' (0 for pore or a grain 1..{n}; flat index row * {cols} + "
-               "col)", f"at most {n}", label.ravel() > n, label.ravel())  # fmt: skip
-    area = np.bincount(label.ravel(), minlength=n + 1)[1:] * pixel**2
+    f.mismatch(f"variable 'label' (0 for pore or a grain 1..{n}; flat index in C order)",
+               f"at most {n}", label.ravel() > n, label.ravel())  # fmt: skip
+    area = np.bincount(label.ravel(), minlength=n + 1)[1:] * pixel**dim
     got = f.values("grain_area")
-    f.mismatch("variable 'grain_area' (the grain's pixels times the pixel area)", area,
+    f.mismatch(f"variable 'grain_area' (the grain's {('pixels', 'voxels')[dim - 2]} times "
+               f"the {('pixel area', 'voxel volume')[dim - 2]})", area,
                ~np.isclose(got, area, rtol=1e-9, atol=0.0), got)  # fmt: skip
     if "grain_source_label" in f.ds:  # renumbered in the order of the input's labels
         source = f.values("grain_source_label")
@@ -1092,7 +1117,9 @@ def validate(ds: xr.Dataset, kind: str, path: str | Path) -> None:
     f = _File(ds, path, kind)
     for name in spec.attrs:
         f.attr(name)
+    # The dims a 3D file declares; a bad dimension attribute is its kind's rule to report.
+    dim = 3 if str(ds.attrs.get("dimension", 2)) == "3" else 2
     for name, var in spec.variables.items():
-        _check_var(f, name, var)
+        _check_var(f, name, var.in_dimension(dim))
     for rule in spec.rules:
         rule.check(f)

@@ -86,6 +86,11 @@ def bond_weight(length: np.ndarray, spacing: float) -> np.ndarray:
     return np.where(second, SECOND_STIFFNESS * spacing, spacing)
 
 
+def bond_span(length: np.ndarray, spacing: float) -> np.ndarray:
+    """Each bond's rest length in spacings, exactly: 1 (nearest) or sqrt(2) (second)."""
+    return np.where(length > 1.2 * spacing, math.sqrt(2.0), 1.0)
+
+
 def affine_moduli(spacing: float, second: float = SECOND_STIFFNESS) -> np.ndarray:
     """Voigt elastic constants ``(6, 6)`` of the infinite lattice under an affine strain.
 

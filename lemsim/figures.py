@@ -214,7 +214,8 @@ def _sigma_map(run: xr.Dataset) -> tuple[np.ndarray, tuple, np.ndarray]:
 def _outlines(ax: plt.Axes, run: xr.Dataset, colour: str = "#555555") -> None:
     """Grain outlines: the disks' circles, or the cell edges between grains of any shape."""
     if run.attrs.get("grain_shape", "disk") != "disk":
-        _grain_edges(ax, run, colour)
+        pos = node_positions(shape_of(run), float(run.attrs["spacing"]))
+        _grain_edges(ax, pos, run["node_particle"].values, float(run.attrs["spacing"]), colour)
         return
     circles = [
         Circle((cx, cy), r)
@@ -229,11 +230,11 @@ def _outlines(ax: plt.Axes, run: xr.Dataset, colour: str = "#555555") -> None:
                                       linewidth=0.25))  # fmt: skip
 
 
-def _grain_edges(ax: plt.Axes, ds: xr.Dataset, colour: str) -> None:
-    """Pixels of the cell image where the grain changes (a grain's edge), in ``colour``."""
-    pos = node_positions(shape_of(ds), float(ds.attrs["spacing"]))
-    owner, extent = cell_image(pos[:, 0], pos[:, 1], ds["node_particle"].values,
-                               float(ds.attrs["spacing"]))  # fmt: skip
+def _grain_edges(
+    ax: plt.Axes, pos: np.ndarray, particle: np.ndarray, spacing: float, colour: str
+) -> None:
+    """Pixels of the cell image of nodes ``pos`` ``(n, 2)`` where the grain changes, drawn."""
+    owner, extent = cell_image(pos[:, 0], pos[:, 1], particle, spacing)
     edge = np.zeros(owner.shape, dtype=bool)
     for axis in (0, 1):
         d = np.diff(owner, axis=axis) != 0
@@ -298,7 +299,8 @@ def section_figure(ds: xr.Dataset) -> plt.Figure:
 
     The x-z section through the layer of nodes nearest y = D/2 (:func:`mid_section`), the
     loading axis up; ``sigma_bar`` is the mean of sigma_zz over every node of the sample, as
-    in Fig. 1; the spheres' outlines are their circles in the plane.
+    in Fig. 1; the spheres' outlines are their circles in the plane (grains of any shape,
+    from a volume: the cell edges where the grain changes).
     """
     index, xz, y0 = mid_section(ds)
     spacing = float(ds.attrs["spacing"])
@@ -316,6 +318,9 @@ def section_figure(ds: xr.Dataset) -> plt.Figure:
         ax.imshow(image, origin="lower", extent=extent, cmap=ListedColormap(PHASE_COLOURS),
                   vmin=-0.5, vmax=2.5, interpolation="nearest")  # fmt: skip
         title = f"Phases on the plane y = {y0:.2f}, $\\rho^m$ = {float(ds.attrs['rho_m']):.3f}"
+    if ds.attrs.get("grain_shape", "disk") != "disk":
+        _grain_edges(ax, xz, ds["node_particle"].values[index], spacing, "#555555")
+        return _section_frame(ax, title, w, h)
     cy, r = ds["particle_y"].values, ds["particle_radius"].values
     cut = np.abs(cy - y0) < r
     radius = np.sqrt(r[cut] ** 2 - (cy[cut] - y0) ** 2)
@@ -323,13 +328,17 @@ def section_figure(ds: xr.Dataset) -> plt.Figure:
                ds["particle_z"].values[cut], radius, strict=True)]  # fmt: skip
     ax.add_collection(PatchCollection(circles, facecolor="none", edgecolor="#555555",
                                       linewidth=0.25))  # fmt: skip
+    return _section_frame(ax, title, w, h)
+
+
+def _section_frame(ax: plt.Axes, title: str, w: float, h: float) -> plt.Figure:
     ax.set_xlim(0, w)
     ax.set_ylim(0, h)
     ax.set_aspect("equal")
     ax.set_xlabel(r"$x/\bar d$")
     ax.set_ylabel(r"$z/\bar d$")
     ax.set_title(title, fontsize=9)
-    return fig
+    return ax.figure
 
 
 def fig2(study: xr.Dataset, run: xr.Dataset) -> plt.Figure:
@@ -434,17 +443,29 @@ CLASS_COLOURS = ("#8e44ad", "#c0392b", "#e67e22", "#111111")
 
 
 def crack_figure(ds: xr.Dataset) -> plt.Figure:
-    """Final crack map of a fracture run: broken bonds coloured by class over the phases."""
+    """Final crack map of a fracture run: broken bonds coloured by class over the phases.
+
+    A 3D run's broken bonds are projected along y onto the x-z plane, over the phases of
+    its mid-plane section (:func:`mid_section`).
+    """
     phase = ds["node_phase"].values.astype(int)
     pos, bond_i, bond_j, bond_class = geometry_of(ds)
-    x, y = pos[:, 0], pos[:, 1]
-    image, extent = cell_image(x, y, phase, float(ds.attrs["spacing"]))
+    spacing = float(ds.attrs["spacing"])
+    three = pos.shape[1] == 3
+    if three:
+        index, xz, y0 = mid_section(ds)
+        image, extent = cell_image(xz[:, 0], xz[:, 1], phase[index], spacing)
+        x, y = pos[:, 0], pos[:, 2]
+    else:
+        x, y = pos[:, 0], pos[:, 1]
+        image, extent = cell_image(x, y, phase, spacing)
     w, h = float(ds.attrs["width"]), float(ds.attrs["height"])
     fig, ax = plt.subplots(figsize=(7.0, 7.0 * h / w + 0.6), dpi=150, layout="constrained")
     pale = [PHASE_COLOURS[0], "#e3dccf", "#bcd3f2"]
     ax.imshow(image, origin="lower", extent=extent, cmap=ListedColormap(pale), vmin=-0.5,
               vmax=2.5, interpolation="nearest")  # fmt: skip
-    _outlines(ax, ds, colour="#8a7d6a")
+    if not three:
+        _outlines(ax, ds, colour="#8a7d6a")
     broken = ds["bond_broken"].values.astype(bool)
     i, j, cls = bond_i[broken], bond_j[broken], bond_class[broken]
     for c, (name, colour) in enumerate(zip(BOND_NAMES, CLASS_COLOURS, strict=True)):
@@ -455,15 +476,17 @@ def crack_figure(ds: xr.Dataset) -> plt.Figure:
                          np.column_stack([x[j[on]], y[j[on]]])], axis=1)  # fmt: skip
         frac = float(ds["broken_fraction"].values[c])
         label = f"{name}: {on.sum()} ({100 * frac:.2g} %)"
-        ax.add_collection(LineCollection(segs, colors=colour, linewidths=1.2, label=label))
+        ax.add_collection(LineCollection(segs, colors=colour, linewidths=0.8 if three else 1.2,
+                                         label=label))  # fmt: skip
     ax.set_xlim(0, w)
     ax.set_ylim(0, h)
     ax.set_aspect("equal")
     ax.set_xlabel(r"$x$ / $\bar d$")
-    ax.set_ylabel(r"$y$ / $\bar d$")
+    ax.set_ylabel(r"$z$ / $\bar d$" if three else r"$y$ / $\bar d$")
     ax.legend(loc="upper right", fontsize=7, title="broken bonds", title_fontsize=7)
     ax.set_title(
-        f"{ds.attrs['loading']}, $\\rho^m$ = {float(ds.attrs['rho_m']):.3f}, interface threshold "
+        (f"Broken bonds projected along y, phases on y = {y0:.2f}; " if three else "")
+        + f"{ds.attrs['loading']}, $\\rho^m$ = {float(ds.attrs['rho_m']):.3f}, interface threshold "
         f"{float(ds.attrs['tension_pm']):g}; {ds.attrs['n_events']} events, "
         f"{ds.attrs['status']}",
         fontsize=9,
@@ -696,33 +719,41 @@ def segmentation_figure(grains: xr.Dataset, lattice: xr.Dataset) -> plt.Figure:
 
     The photograph (or, for a label or mask input, the grain map itself) in gray, each
     grain's boundary pixels in red, and the matrix cells of ``lattice`` in translucent blue.
+    A volume is cut by the x-z plane of the lattice's section (:func:`mid_section`): the
+    voxels of the row holding it, and the matrix nodes on it.
     """
     from skimage.segmentation import find_boundaries
 
     label = grains["label"].values
-    w, h = float(grains.attrs["width"]), float(grains.attrs["height"])
     base = grains["image"].values if "image" in grains else np.where(label > 0, 200, 40)
+    spacing = float(lattice.attrs["spacing"])
+    phase = lattice["node_phase"].values
+    three = label.ndim == 3
+    if three:
+        index, pos, y0 = mid_section(lattice)
+        row = label.shape[1] - 1 - int(np.floor(y0 / float(grains.attrs["pixel_size_d_mean"])))
+        label, base, phase = label[::-1, row, :], base[::-1, row, :], phase[index]
+        axes = ("x", "z")
+    else:
+        pos = np.column_stack([lattice["node_x"].values, lattice["node_y"].values])
+        axes = ("x", "y")
+    w, h = float(grains.attrs["width"]), float(grains.attrs["height"])
     fig, ax = plt.subplots(figsize=(7.0, 7.0 * h / w + 0.6), dpi=150, layout="constrained")
     ax.imshow(base, cmap="gray", vmin=0, vmax=255, extent=(0, w, 0, h), origin="upper",
               interpolation="nearest")  # fmt: skip
     edge = find_boundaries(label, mode="inner") & (label > 0)
     ax.imshow(np.where(edge, 1.0, np.nan), cmap=ListedColormap(["#e03c31"]),
               extent=(0, w, 0, h), origin="upper", interpolation="nearest")  # fmt: skip
-    phase = lattice["node_phase"].values
-    matrix, extent = cell_image(
-        lattice["node_x"].values,
-        lattice["node_y"].values,
-        (phase == 2).astype(float),
-        float(lattice.attrs["spacing"]),
-    )
+    matrix, extent = cell_image(pos[:, 0], pos[:, 1], (phase == 2).astype(float), spacing)
     ax.imshow(np.where(matrix > 0, 1.0, np.nan), cmap=ListedColormap(["#2f6fdf"]), alpha=0.55,
               extent=extent, origin="lower", interpolation="nearest")  # fmt: skip
     ax.set_xlim(0, float(lattice.attrs["width"]))
     ax.set_ylim(0, float(lattice.attrs["height"]))
-    ax.set_xlabel(r"$x$ / $\bar d$")
-    ax.set_ylabel(r"$y$ / $\bar d$")
+    ax.set_xlabel(f"${axes[0]}$ / $\\bar d$")
+    ax.set_ylabel(f"${axes[1]}$ / $\\bar d$")
     ax.set_title(
-        f"{grains.attrs['n_grains']} grains (red outlines), solid fraction "
+        (f"Section y = {y0:.2f}: " if three else "")
+        + f"{grains.attrs['n_grains']} grains (red outlines), solid fraction "
         f"{float(grains.attrs['solid_fraction']):.3f}; matrix (blue) $\\rho^m$ = "
         f"{float(lattice.attrs['rho_m']):.3f}, $n_d$ = {lattice.attrs['nodes_per_diameter']}",
         fontsize=9,

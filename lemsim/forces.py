@@ -10,12 +10,12 @@ tangential force has no sign: ``f_t = |F - (F . n) n|``.
 
 The normal of two disks is their line of centres, ``n = (c_q - c_p)/|c_q - c_p|``. Grains
 of any shape (a grain map's) take it from the contact geometry instead: perpendicular to the
-contact line, the major axis of p's and q's nodes on the pair's bonds (contact and bridge
-bonds), oriented from p to q, where that line is within 45 degrees of square to the
-p-to-q direction of the two sides' mean nodes, and that direction otherwise (a short or
-wrapped bridge) (:func:`_interface_normals`). On disks this reproduces the line of centres
-to a median 1.8 degrees at 20 nodes per diameter (4.6 at 10; tests/test_grains.py). A pair
-whose bonds touch one grain only falls back to the centres.
+contact line (3D: plane) of p's and q's nodes on the pair's bonds (contact and bridge
+bonds), the minor axis of their covariance, oriented from p to q, where it is within 45
+degrees of the p-to-q direction of the two sides' mean nodes, and that direction otherwise
+(a short or wrapped bridge) (:func:`_interface_normals`). On disks this reproduces the line
+of centres to a median 1.8 degrees at 20 nodes per diameter (4.6 at 10;
+tests/test_grains.py). A pair whose bonds touch one grain only falls back to the centres.
 """
 
 from __future__ import annotations
@@ -75,9 +75,9 @@ def contact_forces(
 ) -> ContactForces:
     """Inter-particle forces of a solved lattice (see the module docstring).
 
-    ``particle_xy`` is ``(n_particles, D)``. ``node_xy`` (node positions ``(n_nodes, 2)``)
-    selects the normal from the contact geometry, for grains of any shape (2D); None takes
-    the line of centres (disks and spheres).
+    ``particle_xy`` is ``(n_particles, D)``. ``node_xy`` (node positions ``(n_nodes, D)``)
+    selects the normal from the contact geometry, for grains of any shape; None takes the
+    line of centres (disks and spheres).
     """
     n_part, dim = particle_xy.shape
     f_on_i = force[:, None] * e  # force of the bond on its node i; on j it is -f_on_i
@@ -128,9 +128,10 @@ def contact_forces(
 
 
 def _side_means(xy: np.ndarray, pair: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """Mean position ``(m, 2)`` of the entries of each pair, and their count."""
+    """Mean position ``(m, D)`` of the entries of each pair, and their count."""
     count = np.bincount(pair, minlength=m).astype(float)
-    total = np.column_stack([np.bincount(pair, xy[:, c], minlength=m) for c in (0, 1)])
+    total = np.column_stack([np.bincount(pair, xy[:, c], minlength=m)
+                             for c in range(xy.shape[1])])  # fmt: skip
     return total / np.maximum(count, 1)[:, None], count
 
 
@@ -139,27 +140,31 @@ def _interface_normals(
 ) -> np.ndarray:
     """Unit normals to each pair's contact line (module docstring).
 
-    ``xy`` holds the particle node of each bond entry, ``pair`` its pair index and ``side``
-    0 (the pair's p) or 1 (q). The contact line is the major axis of the covariance of the
-    pair's nodes (both sides: the two faces of a bridge, or the rows of a contact zone);
-    the normal is perpendicular to it, oriented from p's mean node to q's, unless it lies
-    more than 45 degrees off that direction, which then is the normal.
+    ``xy`` holds the particle node of each bond entry ``(k, D)``, ``pair`` its pair index
+    and ``side`` 0 (the pair's p) or 1 (q). The contact line (3D: plane) is spanned by the
+    major axes of the covariance of the pair's nodes (both sides: the two faces of a bridge,
+    or the layers of a contact zone); the normal is its minor axis, oriented from p's mean
+    node to q's, unless it lies more than 45 degrees off that direction, which then is the
+    normal; so too where the minor axis is not unique (an isotropic covariance).
     """
+    dim = xy.shape[1]
     mean, _ = _side_means(xy, pair, m)
     d = xy - mean[pair]
-    cxx, cyy, cxy = (np.bincount(pair, w, minlength=m) for w in
-                     (d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1]))  # fmt: skip
-    # The minor axis of [[cxx, cxy], [cxy, cyy]]: the major axis's angle plus 90 degrees.
-    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * np.pi
-    n = np.column_stack([np.cos(theta), np.sin(theta)])
+    cov = np.empty((m, dim, dim))
+    for a in range(dim):
+        for b in range(a, dim):
+            cov[:, a, b] = cov[:, b, a] = np.bincount(pair, d[:, a] * d[:, b], minlength=m)
+    spread, axes = np.linalg.eigh(cov)
+    n = axes[:, :, 0]  # the eigenvector of the smallest eigenvalue: the minor axis
     mean_p, count_p = _side_means(xy[side == 0], pair[side == 0], m)
     mean_q, count_q = _side_means(xy[side == 1], pair[side == 1], m)
     across = mean_q - mean_p
-    length = np.hypot(across[:, 0], across[:, 1])
+    length = np.sqrt(np.sum(across**2, axis=1))
     unit = across / np.maximum(length, 1e-300)[:, None]
     cos = np.sum(n * unit, axis=1)
-    n *= np.where(cos < 0, -1.0, 1.0)[:, None]
-    line = (np.hypot(0.5 * (cxx - cyy), cxy) > 0) & (np.abs(cos) >= MIN_COS_ACROSS)
+    n = n * np.where(cos < 0, -1.0, 1.0)[:, None]
+    unique = spread[:, 1] - spread[:, 0] > 1e-12 * np.abs(spread[:, -1])
+    line = unique & (np.abs(cos) >= MIN_COS_ACROSS)
     out = fallback.copy()
     has = (count_p > 0) & (count_q > 0) & (length > 0)
     out[has] = np.where(line[has, None], n[has], unit[has])

@@ -67,13 +67,20 @@ import numpy as np
 import scipy.sparse as sp
 
 from lemsim.averaging import averaged, averaging_weights
-from lemsim.lattice import BOND_PP, Lattice
+from lemsim.lattice import BOND_PP, Lattice, bond_span, bond_weight, cross_section
 from lemsim.linear import Factorization
 from lemsim.lowrank import LowRankSolver
 from lemsim.newton import HYSTERESIS, iterate, step_length
 from lemsim.params import FractureParams, SolveParams
 from lemsim.sawtooth import check_crack_opening, equivalent_end, teeth_of
-from lemsim.solver import LatticeSystem, Solution, connected_to_both, solve
+from lemsim.solver import (
+    LatticeSystem,
+    Solution,
+    bond_geometry,
+    bond_stiffness_of,
+    connected_to_both,
+    solve,
+)
 
 log = logging.getLogger(__name__)
 
@@ -256,15 +263,25 @@ def _set_up(
     if params.solver == "amg":
         raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
                          "pardiso, cholmod or superlu), got 'amg'")  # fmt: skip
+    if lattice.dimension == 3 and fparams.critical_distance > lattice.spacing:
+        raise ValueError("critical_distance: expected at most the lattice spacing (the local "
+                         "criterion) in 3D, where the nonlocal average is not built, got "
+                         f"{fparams.critical_distance}")  # fmt: skip
     sign = 1.0 if params.loading == "tension" else -1.0
     cls = lattice.bond_class
-    k = params.class_stiffness()[cls]
+    k = bond_stiffness_of(lattice, params.class_stiffness())
     system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
     factorization = Factorization(system.pattern, params.solver)
     intact = solve(lattice, params, name=name, system=system, factorization=factorization)
     unilateral = (cls == BOND_PP) & (params.contact_law == "unilateral")
     t_cls, c_cls = fparams.thresholds()
-    unit = params.k_m * lattice.spacing
+    # Thresholds (k_m a) and the crack opening are stated for a bond of length a and unit
+    # weight, every 2D bond; a 3D bond of weight w and length s a has its forces times
+    # w s and its lengths times s: every bond of a class yields at one elongation strain.
+    length, _ = bond_geometry(lattice)
+    span = np.broadcast_to(bond_span(length, lattice.spacing, lattice.dimension), k.shape)
+    unit = params.k_m * lattice.spacing * bond_weight(length, lattice.spacing,
+                                                      lattice.dimension) * span  # fmt: skip
     weights = (averaging_weights(lattice, fparams.critical_distance)
                if fparams.critical_distance > lattice.spacing else None)  # fmt: skip
     # Residuals are relative to the platen reactions, floored at a fraction of the intact
@@ -273,12 +290,14 @@ def _set_up(
     floor = RESIDUAL_FLOOR * float(np.linalg.norm(intact.reaction.ravel()[system.constrained]))
     f_t = t_cls[cls] * unit
     w_c = fparams.crack_opening_at(lattice.spacing)
-    tooth_end = np.full(k.size, w_c)
+    tooth_end = np.full(k.size, w_c) * span
     if fparams.teeth > 1:
         softens = ~unilateral
-        check_crack_opening(fparams, f_t / k, softens, cls, lattice.spacing)
-        tooth_end[softens] = equivalent_end((f_t / k)[softens], w_c, fparams.teeth,
-                                          fparams.tooth_spacing)  # fmt: skip
+        limit = f_t / k / span  # the elastic limits of bonds of length a
+        check_crack_opening(fparams, limit, softens, cls, lattice.spacing)
+        tooth_end[softens] = span[softens] * equivalent_end(
+            limit[softens], w_c, fparams.teeth, fparams.tooth_spacing
+        )
     teeth = np.arange(fparams.teeth)[:, None]
     tooth_threshold, tooth_secant = teeth_of(k, f_t, teeth, fparams.teeth, tooth_end,
                                              fparams.tooth_spacing)  # fmt: skip
@@ -593,14 +612,15 @@ def fracture(
         steps, with the residual.
     """
     setup, intact, lowrank, state = _set_up(lattice, params, fparams, name)
-    top = setup.system.top
-    f0 = float(state.full[2 * top + 1].sum())
+    lifted = setup.system.dim * setup.system.top + setup.system.dim - 1  # the top's axial dofs
+    section = cross_section(lattice.shape, lattice.spacing, lattice.size)
+    f0 = float(state.full[lifted].sum())
     watch = _Watch(fparams, f0, float(np.abs(state.keff * state.d).max()))
     events: list[_Event] = []
     break_event = np.full(setup.k.size, -1, dtype=np.int64)
     while True:
-        f_top = float(state.full[2 * top + 1].sum())
-        sigma = f_top / lattice.width
+        f_top = float(state.full[lifted].sum())
+        sigma = f_top / section
         if events:
             events[-1] = replace(events[-1], stress_after=events[-1].load_factor * sigma)
         status = watch.before_break(setup, state, f_top, sigma, len(events))
@@ -627,7 +647,8 @@ def fracture(
             log.info("%s: event %d, strain %.4g, stress %.4g (peak %.4g), rank %d",
                      setup.what, event, strain, lam * sigma, watch.peak,
                      lowrank.rank)  # fmt: skip
-    return _result(setup, lowrank, intact, state, events, break_event, f0, status, lattice)
+    modulus = f0 / section / (setup.sign * params.strain)
+    return _result(setup, lowrank, intact, state, events, break_event, modulus, status, lattice)
 
 
 @dataclass(frozen=True)
@@ -699,7 +720,7 @@ def _result(
     state: _State,
     events: list[_Event],
     break_event: np.ndarray,
-    f0: float,
+    modulus: float,
     status: str,
     lattice: Lattice,
 ) -> FractureResult:
@@ -728,7 +749,7 @@ def _result(
         bond_tooth=state.tooth.astype(np.int64),
         bond_force=state.keff * state.d,
         intact=intact,
-        effective_modulus=f0 / lattice.width / (setup.sign * setup.params.strain),
+        effective_modulus=modulus,
         status=status,
         factorizations=lowrank.factorizations,
         triangular_solves=lowrank.pairs,

@@ -34,8 +34,10 @@ def to_dataset(
     total = np.bincount(cls, minlength=len(BOND_NAMES))
     broken = np.bincount(cls[result.broken], minlength=len(BOND_NAMES))
     fraction = np.divide(broken, total, out=np.zeros(len(BOND_NAMES)), where=total > 0)
-    x, y = lattice_ds["node_x"].values, lattice_ds["node_y"].values
     i, j = lattice_ds["bond_i"].values[result.bond], lattice_ds["bond_j"].values[result.bond]
+    axes = "xyz" if "node_z" in lattice_ds else "xy"
+    middle = {f"event_{a}": 0.5 * (lattice_ds[f"node_{a}"].values[i]
+                                   + lattice_ds[f"node_{a}"].values[j]) for a in axes}  # fmt: skip
     ds = ds.assign_coords(bond_class_name=("bond_class", list(BOND_NAMES)))
     ds = ds.assign(
         layout(
@@ -50,8 +52,7 @@ def to_dataset(
                 "event_class": result.bond_class,
                 "event_mode": result.compressive,
                 "event_force": result.force,
-                "event_x": 0.5 * (x[i] + x[j]),
-                "event_y": 0.5 * (y[i] + y[j]),
+                **middle,
                 "event_contacts_changed": result.contacts_changed,
                 "event_residual": result.residual,
                 "bond_broken": result.broken,

@@ -1,17 +1,20 @@
-"""Grain maps: an integer label per pixel, the grains' statistics, and their surfaces.
+"""Grain maps: an integer label per pixel or voxel, the grains' statistics, their surfaces.
 
 A grain map is the sample of the image route (``lemsim segment``), as the packing is that of
-the disk route. Lengths are in mean grain diameters ``d_mean`` (the pixel size
-``pixel_size_d_mean`` converts pixels), the image's physical pixel size and unit kept as
-attributes. Pixel conventions: :mod:`lemsim.segment` (row 0 at the top, y up).
+the disk route: an image ``(rows, cols)`` in 2D, a volume ``(planes, rows, cols)`` in 3D,
+with the same functions for both. Lengths are in mean grain diameters ``d_mean`` (the pixel
+size ``pixel_size_d_mean`` converts pixels), the image's physical pixel size and unit kept
+as attributes. Pixel conventions: :mod:`lemsim.segment` (row 0 at the top, y up; plane 0
+at the bottom, z up).
 
 For the lattice (:func:`lemsim.lattice.build_grain_lattice`), :func:`node_surfaces` gives
 every node its grain (the label of the pixel holding it) and, for pore nodes, the distances
 ``d1 <= d2`` to the nearest and second-nearest grain surfaces and those grains, the
 quantities the disk route computes from centres and radii. A grain's surface is the set of
-midpoints of its pixels' edges with another label (pore or grain), the vertices of its
-marching-squares contour at half height; ``d`` is the distance to the nearest such point of
-the grain. Exact for that point set, which lies within half a pixel of the true outline.
+midpoints of its pixels' edges (voxels' faces) with another label (pore or grain), the
+vertices of its marching-squares contour at half height in 2D; ``d`` is the distance to the
+nearest such point of the grain. Exact for that point set, which lies within half a pixel
+of the true outline.
 """
 
 from __future__ import annotations
@@ -23,30 +26,36 @@ import numpy as np
 import xarray as xr
 
 from lemsim.contract import GRAINS_VARS, layout
+from lemsim.params import ball_volume
 from lemsim.segment import border_lengths
 
 #: Nearest boundary pixels queried at first per pore node; doubled where all are of one grain.
 K_FIRST = 16
+#: Pixels rendered per nearest-centre query in :func:`render_disks`.
+RENDER_BLOCK = 1 << 20
 
 
 @dataclass(frozen=True)
 class GrainStats:
-    """Per-grain and whole-image statistics of a label image (lengths in pixels).
+    """Per-grain and whole-image statistics of a label image or volume (lengths in pixels).
 
     Attributes
     ----------
     area
-        Pixels per grain (grain ``g`` at index ``g - 1``).
-    x, y
-        Centroids in the image's frame (y up, module conventions), pixels.
+        Pixels (3D: voxels) per grain (grain ``g`` at index ``g - 1``).
+    centroid
+        Centroids ``(N, D)``, columns x, y (, z), in the image's frame (module conventions),
+        pixels.
     diameter
-        Equivalent diameters ``sqrt(4 A / pi)``.
+        Equivalent diameters: of the disk of the grain's area, ``sqrt(4 A / pi)``, or the
+        sphere of its volume, ``(6 V / pi)^(1/3)``.
     aspect_ratio
-        Major over minor axis of the grain's inertia ellipse, >= 1.
+        Major over minor axis of the grain's inertia ellipse (3D: ellipsoid, largest over
+        smallest), >= 1.
     on_edge
         Whether the grain touches the image border (cut by it).
     n_contacts
-        Grains each grain shares a pixel edge with.
+        Grains each grain shares a pixel edge (voxel face) with.
     solid_fraction
         Grain pixels over all pixels.
     coordination
@@ -54,8 +63,7 @@ class GrainStats:
     """
 
     area: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
+    centroid: np.ndarray
     diameter: np.ndarray
     aspect_ratio: np.ndarray
     on_edge: np.ndarray
@@ -64,44 +72,60 @@ class GrainStats:
     coordination: float
 
 
-def pixel_centres(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """The x and y of every pixel centre, in pixels, y up (row 0 at the top)."""
-    rows, cols = shape
-    r, c = np.divmod(np.arange(rows * cols), cols)
-    return (c + 0.5).reshape(shape), (rows - r - 0.5).reshape(shape)
+def pixel_centres(shape: tuple[int, ...]) -> np.ndarray:
+    """Pixel (voxel) centres ``(n, D)`` in pixels, columns x, y (, z), in C order of ``shape``.
+
+    ``shape`` is ``(rows, cols)`` or ``(planes, rows, cols)`` (module conventions: x along
+    the columns, y up the rows from the last row, z up the planes).
+    """
+    index = np.indices(shape).reshape(len(shape), -1)
+    x = index[-1] + 0.5
+    y = shape[-2] - index[-2] - 0.5
+    return np.column_stack([x, y] + ([index[0] + 0.5] if len(shape) == 3 else []))
+
+
+def _physical_axes(ndim: int) -> list[tuple[int, int]]:
+    """For each array axis, the position column it moves along and the sign of the move."""
+    return [(2, 1), (1, -1), (0, 1)] if ndim == 3 else [(1, -1), (0, 1)]
 
 
 def grain_stats(label: np.ndarray) -> GrainStats:
-    """Statistics of the grains 1..N of ``label`` (see :class:`GrainStats`)."""
+    """Statistics of the grains 1..N of ``label``, an image or volume (:class:`GrainStats`)."""
     n = int(label.max())
+    dim = label.ndim
     flat = label.ravel()
-    x, y = (v.ravel() for v in pixel_centres(label.shape))
+    solid = np.flatnonzero(flat)
+    g = flat[solid]
+    pos = pixel_centres(label.shape)[solid]
 
     def per_grain(w: np.ndarray | None = None) -> np.ndarray:
-        return np.bincount(flat, w, minlength=n + 1)[1:]
+        return np.bincount(g, w, minlength=n + 1)[1:]
 
     area = per_grain()
-    cx, cy = per_grain(x) / area, per_grain(y) / area
-    dx, dy = x - np.r_[0.0, cx][flat], y - np.r_[0.0, cy][flat]
+    centroid = np.column_stack([per_grain(pos[:, a]) for a in range(dim)]) / area[:, None]
+    d = pos - centroid[g - 1]
     # Inertia of unit pixels (each adds 1/12 to its own second moments).
-    sxx, syy = per_grain(dx * dx) / area + 1 / 12, per_grain(dy * dy) / area + 1 / 12
-    sxy = per_grain(dx * dy) / area
-    mean, dev = 0.5 * (sxx + syy), np.hypot(0.5 * (sxx - syy), sxy)
-    aspect = np.sqrt((mean + dev) / (mean - dev))
-    border = np.concatenate([label[0], label[-1], label[:, 0], label[:, -1]])
-    on_edge = np.bincount(border, minlength=n + 1)[1:] > 0
+    second = np.empty((n, dim, dim))
+    for a in range(dim):
+        for b in range(a, dim):
+            second[:, a, b] = second[:, b, a] = per_grain(d[:, a] * d[:, b]) / area
+        second[:, a, a] += 1 / 12
+    axes = np.linalg.eigvalsh(second)
+    aspect = np.sqrt(axes[:, -1] / axes[:, 0])
+    faces = [np.take(label, end, axis=k).ravel() for k in range(dim) for end in (0, -1)]
+    on_edge = np.bincount(np.concatenate(faces), minlength=n + 1)[1:] > 0
     a, b, _ = border_lengths(label)
     grain_pair = a > 0
     n_contacts = np.bincount(np.concatenate([a[grain_pair], b[grain_pair]]), minlength=n + 1)[1:]
+    omega = float(ball_volume(np.float64(1.0), dim))
     return GrainStats(
         area=area.astype(np.int64),
-        x=cx,
-        y=cy,
-        diameter=np.sqrt(4.0 * area / math.pi),
+        centroid=centroid,
+        diameter=2.0 * (area / omega) ** (1.0 / dim),
         aspect_ratio=aspect,
         on_edge=on_edge,
         n_contacts=n_contacts,
-        solid_fraction=float(np.mean(label > 0)),
+        solid_fraction=float(solid.size / flat.size),
         coordination=2.0 * int(grain_pair.sum()) / n,
     )
 
@@ -122,19 +146,20 @@ def to_dataset(
 ) -> xr.Dataset:
     """The ``grains`` file of the data contract: labels, grains, scale.
 
-    With ``unit == "d_mean"`` the pixel size is in mean diameters already; otherwise the
-    mean diameter is :func:`mean_diameter_px` times the pixel size. ``source_label``
-    (labels route): each grain's label in the user's image, written as
-    ``grain_source_label``.
+    ``label`` is an image ``(rows, cols)`` or a volume ``(planes, rows, cols)``; the file's
+    ``dimension`` is its number of axes. With ``unit == "d_mean"`` the pixel size is in mean
+    diameters already; otherwise the mean diameter is :func:`mean_diameter_px` times the
+    pixel size. ``source_label`` (labels route): each grain's label in the user's image,
+    written as ``grain_source_label``.
     """
     stats = grain_stats(label)
+    dim = label.ndim
     measured = mean_diameter_px(stats)
     pixel_d = pixel_size if unit == "d_mean" else 1.0 / measured
     values = {
         "label": label,
-        "grain_area": stats.area * pixel_d**2,
-        "grain_x": stats.x * pixel_d,
-        "grain_y": stats.y * pixel_d,
+        "grain_area": stats.area * pixel_d**dim,
+        **{f"grain_{a}": stats.centroid[:, k] * pixel_d for k, a in enumerate("xyz"[:dim])},
         "grain_diameter": stats.diameter * pixel_d,
         "grain_aspect_ratio": stats.aspect_ratio,
         "grain_on_edge": stats.on_edge,
@@ -144,8 +169,11 @@ def to_dataset(
         values["grain_source_label"] = source_label
     if image is not None:
         values["image"] = image
-    data = layout(GRAINS_VARS, values)
+    data = layout(GRAINS_VARS, values, dimension=dim)
     ds = xr.Dataset(data, coords={"grain": np.arange(1, stats.area.size + 1, dtype=np.int32)})
+    sides = {"width": label.shape[-1], "height": label.shape[-2]}
+    if dim == 3:
+        sides = {"width": label.shape[2], "depth": label.shape[1], "height": label.shape[0]}
     ds.attrs.update(
         {
             "pixel_size": float(pixel_size),
@@ -153,8 +181,8 @@ def to_dataset(
             "pixel_size_d_mean": float(pixel_d),
             "mean_diameter": float(pixel_size if unit == "d_mean" else measured * pixel_size),
             "measured_mean_diameter_px": measured,
-            "width": label.shape[1] * pixel_d,
-            "height": label.shape[0] * pixel_d,
+            **{side: count * pixel_d for side, count in sides.items()},
+            "dimension": dim,
             "n_grains": int(stats.area.size),
             "n_grains_on_edge": int(stats.on_edge.sum()),
             "solid_fraction": stats.solid_fraction,
@@ -166,49 +194,57 @@ def to_dataset(
 
 
 def render_disks(
-    x: np.ndarray, radius: np.ndarray, width: float, height: float, pixel: float
+    x: np.ndarray, radius: np.ndarray, size: tuple[float, ...], pixel: float
 ) -> np.ndarray:
-    """Label image of disks (ids 1..n in the given order) on pixels of side ``pixel``.
+    """Label image of disks, or volume of spheres (ids 1..n in the given order).
 
-    A pixel whose centre lies in a disk takes that disk's label (in an overlap, the disk
-    with the nearest centre, the disk route's rule); the image covers ``[0, width] x
-    [0, height]`` with row 0 at the top.
+    A pixel (voxel) of side ``pixel`` whose centre lies in a disk takes that disk's label
+    (in an overlap, the disk with the nearest centre, the disk route's rule). ``x`` is
+    ``(n, D)``; the image covers ``[0, W] x [0, H]`` for ``size = (W, H)``, with row 0 at
+    the top; the volume ``[0, W] x [0, D] x [0, H]`` for ``size = (W, D, H)``, plane 0 at
+    the bottom (module conventions).
     """
     from scipy.spatial import cKDTree
 
-    shape = (int(round(height / pixel)), int(round(width / pixel)))
-    px, py = pixel_centres(shape)
-    pts = np.column_stack([px.ravel(), py.ravel()]) * pixel
+    counts = [int(round(side / pixel)) for side in size]
+    shape = tuple(counts[::-1])  # (rows, cols) or (planes, rows, cols)
+    tree = cKDTree(x)
     k = min(8, radius.size)
-    dist, idx = cKDTree(x).query(pts, k=k, workers=-1)
-    dist, idx = dist.reshape(-1, k), idx.reshape(-1, k)
-    inside = dist < radius[idx]
-    first = np.argmax(inside, axis=1)  # neighbours come nearest first
-    rows = np.arange(pts.shape[0])
-    label = np.where(inside.any(axis=1), idx[rows, first] + 1, 0)
-    return label.reshape(shape).astype(np.int32)
+    label = np.empty(math.prod(shape), dtype=np.int32)
+    centres = pixel_centres(shape)
+    for start in range(0, label.size, RENDER_BLOCK):  # blocks: the queries' memory is k n
+        pts = centres[start : start + RENDER_BLOCK] * pixel
+        dist, idx = tree.query(pts, k=k, workers=-1)
+        dist, idx = dist.reshape(-1, k), idx.reshape(-1, k)
+        inside = dist < radius[idx]
+        first = np.argmax(inside, axis=1)  # neighbours come nearest first
+        chosen = idx[np.arange(pts.shape[0]), first] + 1
+        label[start : start + pts.shape[0]] = np.where(inside.any(axis=1), chosen, 0)
+    return label.reshape(shape)
 
 
-def boundary_points(label: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The grains' surface points: midpoints of pixel edges between a grain and another label.
+def boundary_points(label: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The grains' surface points: midpoints of pixel edges (voxel faces) with another label.
 
-    Returns x and y in pixels (y up) and the grain label of each point. These are the
-    vertices of the grain's marching-squares contour at half height (module docstring).
+    Returns their positions ``(m, D)`` in pixels (module conventions) and the grain label of
+    each point. In 2D these are the vertices of the grain's marching-squares contour at half
+    height (module docstring).
     """
-    xs, ys, gs = [], [], []
-    cx, cy = pixel_centres(label.shape)
-    for axis, sign, step in ((1, 1, (0.5, 0.0)), (1, -1, (-0.5, 0.0)),
-                             (0, 1, (0.0, -0.5)), (0, -1, (0.0, 0.5))):  # fmt: skip
-        nb = np.roll(label, -sign, axis=axis)
-        edge = (label > 0) & (nb != label)
-        # No surface on the image border: np.roll wrapped the far side in.
-        end = [slice(None)] * 2
-        end[axis] = slice(-1, None) if sign == 1 else slice(0, 1)
-        edge[tuple(end)] = False
-        xs.append(cx[edge] + step[0])
-        ys.append(cy[edge] + step[1])
-        gs.append(label[edge])
-    return np.concatenate(xs), np.concatenate(ys), np.concatenate(gs).astype(np.int64)
+    centres = pixel_centres(label.shape).reshape(*label.shape, label.ndim)
+    points, owners = [], []
+    for axis, (column, direction) in enumerate(_physical_axes(label.ndim)):
+        for sign in (1, -1):
+            nb = np.roll(label, -sign, axis=axis)
+            edge = (label > 0) & (nb != label)
+            # No surface on the image border: np.roll wrapped the far side in.
+            end = [slice(None)] * label.ndim
+            end[axis] = slice(-1, None) if sign == 1 else slice(0, 1)
+            edge[tuple(end)] = False
+            p = centres[edge]
+            p[:, column] += 0.5 * sign * direction
+            points.append(p)
+            owners.append(label[edge])
+    return np.concatenate(points), np.concatenate(owners).astype(np.int64)
 
 
 def node_surfaces(
@@ -219,11 +255,11 @@ def node_surfaces(
     Parameters
     ----------
     label
-        Grain map, 0 pore, grains 1..N (grain ``g`` is particle ``g - 1``).
+        Grain map, image or volume, 0 pore, grains 1..N (grain ``g`` is particle ``g - 1``).
     pixel
         Pixel side, in the units of ``pos``.
     pos
-        Node positions ``(n, 2)`` inside the image's rectangle.
+        Node positions ``(n, D)`` inside the image's rectangle (the volume's box).
 
     Returns
     -------
@@ -233,23 +269,26 @@ def node_surfaces(
     """
     from scipy.spatial import cKDTree
 
-    rows, cols = label.shape
     n_grains = int(label.max())
     if n_grains < 2:
         raise ValueError(f"the grain map holds {n_grains} grain(s); expected at least 2")
-    col = np.clip(np.floor(pos[:, 0] / pixel).astype(np.int64), 0, cols - 1)
-    row = np.clip(rows - 1 - np.floor(pos[:, 1] / pixel).astype(np.int64), 0, rows - 1)
-    owner = label[row, col].astype(np.int64) - 1
+    index = [None] * label.ndim
+    for axis, (column, direction) in enumerate(_physical_axes(label.ndim)):
+        cell = np.floor(pos[:, column] / pixel).astype(np.int64)
+        if direction < 0:
+            cell = label.shape[axis] - 1 - cell
+        index[axis] = np.clip(cell, 0, label.shape[axis] - 1)
+    owner = label[tuple(index)].astype(np.int64) - 1
     inside = owner >= 0
     n = pos.shape[0]
     d1 = np.full(n, np.nan)
     d2 = np.full(n, np.nan)
     pair = np.full((n, 2), -1, dtype=np.int64)
     nearest = owner.copy()
-    ex, ey, edge_grain = boundary_points(label)
+    points, edge_grain = boundary_points(label)
     edge_grain -= 1
     n_points = edge_grain.size
-    tree = cKDTree(np.column_stack([ex, ey]) * pixel)
+    tree = cKDTree(points * pixel)
     todo = np.flatnonzero(~inside)
     k = min(K_FIRST, n_points)
     while todo.size:

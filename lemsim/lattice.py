@@ -236,6 +236,11 @@ def bond_weight(length: np.ndarray, spacing: float, dimension: int) -> np.ndarra
     return 1.0 if dimension == 2 else fcc.bond_weight(length, spacing)
 
 
+def bond_span(length: np.ndarray, spacing: float, dimension: int) -> np.ndarray | float:
+    """Each bond's rest length in spacings: 1 in 2D; 1 or sqrt(2) exactly in 3D (FCC)."""
+    return 1.0 if dimension == 2 else fcc.bond_span(length, spacing)
+
+
 def _triangular_positions(nx: int, ny: int, spacing: float) -> np.ndarray:
     """Positions ``(nx ny, 2)`` of the lattice nodes, row by row (odd rows shifted by a/2)."""
     j, i = np.divmod(np.arange(nx * ny), nx)
@@ -388,6 +393,7 @@ def build_grain_lattice(
 ) -> Lattice:
     """Discretize a grain map (grains of any shape, :mod:`lemsim.grains`) at ``rho_m``.
 
+    An image gives a triangular lattice, a volume an FCC one, as disks and spheres do.
     The same rule as :func:`build_lattice`: a node in a grain's pixel is a particle node,
     the pore nodes are ranked by their distance to the second-nearest grain surface
     (:func:`lemsim.grains.node_surfaces`), contact zones and bridges likewise. Particles are
@@ -398,14 +404,16 @@ def build_grain_lattice(
     Parameters
     ----------
     label
-        Grain map, 0 pore, grains 1..N.
+        Grain map, 0 pore, grains 1..N: an image ``(rows, cols)`` or a volume ``(planes,
+        rows, cols)`` (:mod:`lemsim.segment`'s conventions).
     pixel
-        Pixel side, mean diameters.
+        Pixel (voxel) side, mean diameters.
     centroid, diameter
-        Grain centroids ``(N, 2)`` and equivalent diameters, mean diameters.
+        Grain centroids ``(N, D)`` and equivalent diameters, mean diameters.
     params
-        Resolution, matrix fraction, contact zones; ``width``/``height`` cut the
-        rectangle from the image's bottom-left corner (None: the whole image).
+        Resolution, matrix fraction, contact zones; ``width``/``height`` (3D also
+        ``depth``) cut the rectangle (box) from the image's bottom-left corner (None: the
+        whole image).
     on_edge
         Grains cut by the image border, whose equivalent diameter does not measure their
         width; they are exempt from the narrow-grain check (None: none is).
@@ -418,7 +426,8 @@ def build_grain_lattice(
     """
     from lemsim.grains import node_surfaces
 
-    size = _sample_size(params, (label.shape[1] * pixel, label.shape[0] * pixel), "the image's")
+    full = tuple(count * pixel for count in label.shape[::-1])  # (W, H) or (W, D, H)
+    size = _sample_size(params, full, "the image's")
     spacing = 1.0 / params.nodes_per_diameter
     whole = np.ones(diameter.size, dtype=bool) if on_edge is None else ~on_edge.astype(bool)
     small = np.flatnonzero(whole & (diameter < MIN_GRAIN_SPACINGS * spacing))

@@ -333,6 +333,60 @@ class SegmentParams:
 
 
 @dataclass(frozen=True)
+class ScanParams:
+    """Parameters of a synthetic scan of a packing (:mod:`lemsim.scan`, ``lemsim voxelize``).
+
+    Parameters
+    ----------
+    voxels_per_diameter
+        Voxels (2D: pixels) per mean diameter, an integer >= 4.
+    grow
+        The particles' radii are multiplied by it, >= 1 and <= 1.5, before they are
+        rendered; where two grown particles overlap, each voxel goes to the nearer centre,
+        so that grown spheres become faceted grains pressed together along flat faces
+        (1: the packing's own spheres, touching at points).
+    output
+        ``"labels"`` (an integer label volume, 0 = pore, grains 1..N) or ``"scan"`` (8-bit
+        gray levels, pore 64 and grain 192 before blur and noise, as a CT scan would give).
+    blur
+        Standard deviation of the Gaussian point spread, voxels, >= 0 (scan): the partial
+        volume at the grains' surfaces.
+    noise
+        Standard deviation of the Gaussian noise, in units of the grain-pore contrast
+        (128 gray levels), >= 0 (scan).
+    seed
+        Seed of the noise, an integer >= 0 (scan).
+    """
+
+    voxels_per_diameter: int = 16
+    grow: float = 1.0
+    output: str = "labels"
+    blur: float = 1.0
+    noise: float = 0.1
+    seed: int = 0
+
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"output": ("labels", "scan")}
+
+    def __post_init__(self) -> None:
+        _require_choices(self)
+        _require(isinstance(self.voxels_per_diameter, int)
+                 and not isinstance(self.voxels_per_diameter, bool)
+                 and self.voxels_per_diameter >= 4, "voxels_per_diameter",
+                 "an integer >= 4", self.voxels_per_diameter)  # fmt: skip
+        _require(_is_real(self.grow) and 1.0 <= self.grow <= 1.5, "grow",
+                 "a number in [1, 1.5]", self.grow)  # fmt: skip
+        for name in ("blur", "noise"):
+            value = getattr(self, name)
+            _require(_is_real(value) and value >= 0.0, name, "a number >= 0", value)
+        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool)
+                 and self.seed >= 0, "seed", "an integer >= 0", self.seed)  # fmt: skip
+
+    def as_attrs(self) -> dict[str, int | float | str]:
+        """The parameters as attributes (the scan's provenance)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
 class SolveParams:
     """Parameters of one elastic solve of a lattice (docs/model.md §2–§4).
 

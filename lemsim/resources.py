@@ -284,12 +284,16 @@ def solve_estimate(n_dofs: int, backend: str = "pardiso", dimension: int = 2) ->
     return SOLVE_BYTES_PER_DOF_3D[backend] * growth * float(n_dofs)
 
 
-def fracture_estimate(n_dofs: int, refactor_period: int) -> float:
+def fracture_estimate(n_dofs: int, refactor_period: int, dimension: int = 2) -> float:
     """Peak bytes of a fracture run: the solve's and the low-rank columns (8 bytes each).
 
-    ``refactor_period`` columns held, as many cached, and a batch's right-hand sides.
+    ``refactor_period`` columns held, as many cached, and a batch's right-hand sides. In
+    3D the held factor is the 3D solve's (:func:`solve_estimate`), the rest as in 2D.
     """
-    return (FRACTURE_BYTES_PER_DOF + 8.0 * (2 * refactor_period + 2)) * float(n_dofs)
+    columns = 8.0 * (2 * refactor_period + 2) * float(n_dofs)
+    if dimension == 2:
+        return FRACTURE_BYTES_PER_DOF * float(n_dofs) + columns
+    return solve_estimate(n_dofs, "pardiso", 3) + columns
 
 
 def particles_estimate(n_particles: int) -> float:

@@ -135,6 +135,7 @@ def to_dataset(lattice_ds: xr.Dataset, result: Run, params: SolveParams) -> xr.D
                 "solver_residual": sol.residual,
                 "active_set_iterations": sol.newton_iterations,
             },
+            dimension=dim,
         )
     )
     mean_fn = float(np.mean(np.abs(c.f_n))) if c.f_n.size else 0.0

@@ -1,25 +1,33 @@
-"""Grains from an image: a label image, a grain/pore mask, or a grayscale photograph.
+"""Grains from an image or a volume: labels, a grain/pore mask, or gray levels.
 
-Three routes give one integer label per pixel (0 = pore, grains 1..N, consecutive):
+Three routes give one integer label per pixel, or per voxel of a 3D volume (0 = pore,
+grains 1..N, consecutive):
 
-- **labels**: the user's own label image (integer dtype required, 0 = pore), renumbered
-  1..N in the order of its label values; each grain keeps its label in the image as
+- **labels**: the user's own label image or volume (integer dtype required, 0 = pore),
+  renumbered 1..N in the order of its label values; each grain keeps its label as
   ``source_label`` (the grains file's ``grain_source_label``);
-- **mask**: a two-valued grain/pore image (grain = the higher value), split into grains
-  by the watershed below;
-- **photo**: a grayscale (or colour, turned gray) photograph or micrograph. It is smoothed
-  by a Gaussian of ``smoothing`` pixels, thresholded (Otsu's threshold, or a given
-  fraction of the intensity range; grains ``bright`` or ``dark``), holes in grains smaller
-  than ``min_grain_area`` filled, and split into grains: markers at the maxima of the
-  distance transform at least ``min_distance`` pixels apart, then a watershed of the
-  negated distance transform inside the mask (scikit-image).
+- **mask**: a two-valued grain/pore image or volume (grain = the higher value), split into
+  grains by the watershed below;
+- **photo**: a grayscale (or colour, turned gray) photograph or micrograph, or a grayscale
+  volume (a CT scan). It is smoothed by a Gaussian of ``smoothing`` pixels, thresholded
+  (Otsu's threshold, or a given fraction of the intensity range; grains ``bright`` or
+  ``dark``), holes in grains smaller than ``min_grain_area`` filled, and split into grains:
+  markers at the maxima of the distance transform at least ``min_distance`` pixels apart,
+  then a watershed of the negated distance transform inside the mask (scikit-image; the
+  same functions in 2D and 3D).
 
 Then, on every route, grains of fewer than ``min_grain_area`` pixels merge into the grain
-they share the longest border with (4-neighbour pixel edges), or become pore where they
-touch no grain; the counts come out with the labels. ``min_grain_area = 1`` keeps every
-grain as it is (labels renumbered only). Pixel ``(row, col)`` covers
-``x in [col s, (col + 1) s]``, ``y in [(R - 1 - row) s, (R - row) s]`` for an image of
-``R`` rows and a pixel size ``s``: row 0 is the top of the image, y points up.
+they share the longest border with (face-neighbour pixel edges, voxel faces in 3D), or
+become pore where they touch no grain; the counts come out with the labels.
+``min_grain_area = 1`` keeps every grain as it is (labels renumbered only).
+
+Pixel ``(row, col)`` covers ``x in [col s, (col + 1) s]``, ``y in [(R - 1 - row) s,
+(R - row) s]`` for an image of ``R`` rows and a pixel size ``s``: row 0 is the top of the
+image, y points up. A volume is a stack of such images, ``(plane, row, col)``: plane ``k``
+covers ``z in [k s, (k + 1) s]``, so plane 0 is the bottom and z, the loading axis of 3D
+samples, runs along the stack. Volumes are read from ``.npy`` files (numpy) or multi-page
+TIFF stacks (tifffile); a 2D array is an image, a 3D one a volume (an ``(R, C, 3)`` or
+``(R, C, 4)`` array from an image file is a colour image).
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ class Segmentation:
     Attributes
     ----------
     label
-        ``(rows, cols)`` int32, 0 pore, grains 1..N.
+        ``(rows, cols)`` (3D: ``(planes, rows, cols)``) int32, 0 pore, grains 1..N.
     threshold
         The intensity threshold used (photo route; NaN otherwise), image units.
     n_merged, n_dropped
@@ -64,13 +72,22 @@ class Segmentation:
 EXAMPLES = ("gravel", "coins")
 
 
+#: File endings read as volumes or stacks: numpy arrays, and TIFF (every page).
+VOLUME_SUFFIXES = (".npy", ".tif", ".tiff")
+
+
 def read_image(path: str) -> np.ndarray:
-    """The pixels of an image file (PNG, TIFF, JPEG, ... by imageio), or ``skimage:NAME``.
+    """The pixels of an image file, or the voxels of a volume, or ``skimage:NAME``.
+
+    ``.npy``: the array as saved (numpy, no pickles). ``.tif``/``.tiff``: every page, a
+    multi-page stack as ``(planes, rows, cols)`` (tifffile). Other images (PNG, JPEG, ...)
+    by imageio.
 
     Raises
     ------
     OSError
-        Naming the file, if it is missing or not an image imageio can read.
+        Naming the file, if it is missing, truncated or not an image or array the readers
+        can decode.
     ValueError
         For an unknown ``skimage:`` example.
     """
@@ -82,25 +99,51 @@ def read_image(path: str) -> np.ndarray:
         import skimage.data
 
         return np.asarray(getattr(skimage.data, name)())
-    import imageio.v3 as iio
-
     if not Path(path).is_file():
         raise OSError(f"{path}: no such image file")
+    suffix = Path(path).suffix.lower()
     try:
+        if suffix == ".npy":
+            return np.load(path, allow_pickle=False)
+        if suffix in (".tif", ".tiff"):
+            import tifffile
+
+            return np.asarray(tifffile.imread(path))
+        import imageio.v3 as iio
+
         return np.asarray(iio.imread(path))
-    except Exception as exc:  # imageio raises many types for a file it cannot decode
-        raise OSError(f"{path}: not an image imageio can read ({exc})") from None
+    except Exception as exc:  # the readers raise many types for a file they cannot decode
+        what = {".npy": "a numpy array file", ".tif": "a TIFF", ".tiff": "a TIFF"}
+        raise OSError(
+            f"{path}: not {what.get(suffix, 'an image')} that can be read "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def is_colour(image: np.ndarray) -> bool:
+    """Whether an array holds RGB(A) values on its last axis (module docstring)."""
+    return image.ndim in (3, 4) and image.shape[-1] in (3, 4)
+
+
+def is_volume(image: np.ndarray) -> bool:
+    """Whether an array is a 3D volume (gray, labels or RGB(A) voxels), not an image."""
+    return image.ndim - is_colour(image) == 3
 
 
 def gray(image: np.ndarray, name: str = "image") -> np.ndarray:
-    """A 2D float image from a gray, RGB or RGBA array (alpha dropped; Rec. 709 luma)."""
-    if image.ndim == 3 and image.shape[-1] in (3, 4):
+    """A float image or volume from a gray, RGB or RGBA array (alpha dropped; Rec. 709 luma).
+
+    A 2D array is a gray image, a 3D one a gray volume unless its last axis has 3 or 4
+    entries (an RGB(A) image); a 4D one with 3 or 4 on its last axis an RGB(A) volume.
+    """
+    if is_colour(image):
         from skimage.color import rgb2gray
 
         return rgb2gray(image[..., :3])
-    if image.ndim != 2:
-        raise ValueError(f"{name}: expected a 2D gray image or an RGB(A) image, got an array "
-                         f"of shape {image.shape}")  # fmt: skip
+    if image.ndim not in (2, 3) or image.dtype.kind not in "uifb":
+        raise ValueError(f"{name}: expected a gray image or volume (2D or 3D array of "
+                         f"numbers) or an RGB(A) one, got {image.dtype} of shape "
+                         f"{image.shape}")  # fmt: skip
     return image.astype(float)
 
 
@@ -157,10 +200,14 @@ def photo_mask(image: np.ndarray, params: SegmentParams, name: str) -> tuple[np.
 def border_lengths(label: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs ``(a, b)``, ``a < b``, of different labels sharing pixel edges, and the count.
 
-    Label 0 (pore) is included as a label. 4-neighbour edges, each counted once.
+    Label 0 (pore) is included as a label. Face-neighbour edges (4 neighbours in 2D, 6 in
+    3D: voxel faces), each counted once.
     """
     pairs = []
-    for a, b in ((label[:, :-1], label[:, 1:]), (label[:-1, :], label[1:, :])):
+    for axis in range(label.ndim):
+        lo = tuple(slice(None, -1) if k == axis else slice(None) for k in range(label.ndim))
+        hi = tuple(slice(1, None) if k == axis else slice(None) for k in range(label.ndim))
+        a, b = label[lo], label[hi]
         diff = a != b
         pairs.append(np.column_stack([np.minimum(a[diff], b[diff]), np.maximum(a[diff], b[diff])]))
     edge = np.concatenate(pairs).astype(np.int64)
@@ -217,10 +264,10 @@ def segment(image: np.ndarray, params: SegmentParams, name: str = "image") -> Se
     threshold = float("nan")
     values = None
     if params.input == "labels":
-        if image.ndim != 2 or not np.issubdtype(image.dtype, np.integer):
-            raise ValueError(f"{name}: expected integer labels (a 2D image of an integer "
-                             f"dtype, 0 = pore) for input=labels, got {image.dtype} of shape "
-                             f"{image.shape}")  # fmt: skip
+        if image.ndim not in (2, 3) or not np.issubdtype(image.dtype, np.integer):
+            raise ValueError(f"{name}: expected integer labels (a 2D image or a 3D volume of "
+                             f"an integer dtype, 0 = pore) for input=labels, got "
+                             f"{image.dtype} of shape {image.shape}")  # fmt: skip
         if image.min() < 0:
             raise ValueError(f"{name}: expected labels >= 0 (0 = pore), got {image.min()}")
         label = image.astype(np.int64)

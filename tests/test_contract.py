@@ -34,6 +34,7 @@ DEM_RUN = "runs/n500_s1/nd8_rho_m0.05/tension_kp25.nc"
 #: The 3D corner's files (config/ci.yaml, spheres), which hold the variables named on the
 #: z axis (``macro_stress_zz``, ``pdf_sigma_zz``, ``sigma_zz_width``, ...).
 SOURCES_3D = {
+    "grains": "ct/grains/n50_s1.nc",  # the CT corner's: a grain volume
     "run": "3d/runs/n50_s1/nd5_rho_m0.08/tension_kp25.nc",
     "summary": "3d/summaries/n50_s1/nd5_rho_m0.08/tension_kp25.nc",
     "study": "3d/study.nc",
@@ -158,7 +159,7 @@ def test_every_variable_written_is_declared_once_with_its_attributes(results):
                     continue
                 if base != name:
                     continue  # derived: its own long name says from what
-                want = var.attrs()
+                want = var.in_dimension(int(ds.attrs.get("dimension", 2))).attrs()
                 got = {k: da.attrs.get(k) for k in want}
                 if any(not np.array_equal(np.asarray(got[k]), np.asarray(want[k])) for k in want):
                     differing.append(f"{path.name}: {kind} {name}: {got} != {want}")
@@ -189,6 +190,7 @@ OTHER_ROUTES = {
     ("lattice", "node_z"): _like("node_y"),
     **{(kind, "particle_z"): _like("particle_y") for kind in ("lattice", "run", "fracture")},
     ("run", "u_z"): _like("u_y"),
+    ("fracture", "event_z"): _like("event_y"),
     **{("run", f"sigma_{c}"): _like("sigma_yy") for c in ("zz", "yz", "xz")},
     **{("run", f"{v}_z"): _like(f"{v}_y") for v in ("branch", "normal")},
     **{("run", f"grain_sigma_{c}"): _like("grain_sigma_yy") for c in ("zz", "yz", "xz", "3")},
@@ -257,8 +259,9 @@ def _corrupt(ds, name, check):
 def test_a_variable_breaking_its_rule_is_refused_by_name(tmp_path, capsys, results, kind, name,
                                                          check):  # fmt: skip
     source = SOURCES[kind]
-    if kind in SOURCES_3D and "zz" in name and (kind, name) not in OTHER_ROUTES:
-        source = SOURCES_3D[kind]  # named on the 3D loading axis: a 3D file of the CI grid
+    three = "zz" in name or (kind, name) == ("grains", "grain_z")
+    if kind in SOURCES_3D and three and (kind, name) not in OTHER_ROUTES:
+        source = SOURCES_3D[kind]  # a 3D file's own variable: a 3D file of the CI grid
     ds = load(results, kind, source)
     if (kind, name) in OTHER_ROUTES:  # written on a route the CI grid does not take
         ds[name] = OTHER_ROUTES[kind, name](ds)

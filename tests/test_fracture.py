@@ -52,6 +52,18 @@ def lattice_12(packing_100):
     return lattice_of(packing_100, 0.12)
 
 
+def first_break(lat: Lattice, inner: np.ndarray, loading: str, k: float, f: float):
+    """The first event of ``lat`` with one threshold ``f`` (tension and compression) on the
+    bonds ``inner`` (class m) and one no bond reaches elsewhere (class p), every class of
+    stiffness ``k``, bilateral contacts; returns the lattice, the solve's parameters and it."""
+    lat = dataclasses.replace(lat, bond_class=np.where(inner, BOND_M, BOND_P).astype(np.int8))
+    params = SolveParams(loading=loading, contact_law="bilateral", kp_over_km=1.0, k_m=k,
+                         k_pm=k, k_pp=k)  # fmt: skip
+    fp = FractureParams(tension_m=f, compression_m=f, tension_p=STRONG, compression_p=STRONG,
+                        max_events=1)  # fmt: skip
+    return lat, params, fracture(lat, params, fp)
+
+
 @pytest.mark.parametrize("loading", ["tension", "compression"])
 def test_first_event_of_a_homogeneous_lattice_is_the_analytic_one(loading):
     # Uniaxial stress in a triangular lattice with nu = 1/3: the +-60 degree bonds are
@@ -66,14 +78,8 @@ def test_first_event_of_a_homogeneous_lattice_is_the_analytic_one(loading):
     ym = 0.5 * (lat.node_y[lat.bond_i] + lat.node_y[lat.bond_j])
     margin = 16 * a
     inner = (xm > margin) & (xm < 16 - margin) & (ym > margin) & (ym < lat.node_y.max() - margin)
-    cls = np.where(inner, BOND_M, BOND_P).astype(np.int8)
-    lat = dataclasses.replace(lat, bond_class=cls)
     k, f = 2.0, 1e-3
-    params = SolveParams(loading=loading, contact_law="bilateral", kp_over_km=1.0, k_m=k,
-                         k_pm=k, k_pp=k)  # fmt: skip
-    fp = FractureParams(tension_m=f, compression_m=f, tension_p=STRONG, compression_p=STRONG,
-                        max_events=1)  # fmt: skip
-    result = fracture(lat, params, fp)
+    lat, params, result = first_break(lat, inner, loading, k, f)
     expected = f / (2.0 / 3.0 * params.strain)  # thresholds are in units of k_m a
     assert result.load_factor[0] == pytest.approx(expected, rel=0.01)
     b = result.bond[0]
@@ -617,3 +623,153 @@ def test_fracture_cli_rejects_a_packing_and_leaves_no_output(tmp_path, capsys):
     assert not out.exists() and list(tmp_path.iterdir()) == [path]
     assert cli.main(["fracture", str(path), "--tension-pm", "-1", "--out", str(out)]) == 2
     assert "tension_pm" in capsys.readouterr().err
+
+
+# --- three dimensions --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("loading", ["tension", "compression"])
+def test_first_event_of_a_homogeneous_3d_lattice_is_the_analytic_one(loading):
+    # Uniaxial stress along z in the isotropic FCC lattice (nu = 1/4): a bond along the
+    # unit vector n is strained by n.eps.n, so the second neighbours along z by the whole
+    # imposed strain, the <101> nearest neighbours by (1 - nu) / 2 = 3/8 of it and the
+    # bonds normal to z by -nu = -1/4. Every bond of a class yields at one elongation
+    # strain, f k_m / k_c (thresholds in k_m a for a bond of length a; docs/model.md), so
+    # with one threshold f in tension and compression the first to go is a z second
+    # neighbour at lambda = f / strain, in tension under tension, in compression under
+    # compression. The faces' bonds get a threshold none reaches (class p, same stiffness).
+    from test_fcc import block
+
+    from lemsim.lattice import cross_section
+
+    size = (4.0, 4.0, 4.0)
+    lat = block(size, 0.25)
+    mid = 0.5 * (lat.positions[lat.bond_i] + lat.positions[lat.bond_j])
+    margin = 4 * lat.spacing  # a core of 2 x 2 x 2 mean diameters
+    inner = np.all((mid > margin) & (mid < np.array(size) - margin), axis=1)
+    k, f = 2.0, 1e-3
+    lat, params, result = first_break(lat, inner, loading, k, f)
+    length, e = bond_geometry(lat)
+    b = result.bond[0]
+    assert length[b] == pytest.approx(math.sqrt(2) * lat.spacing) and abs(e[b, 2]) == 1.0
+    assert bool(result.compressive[0]) == (loading == "compression")
+    # The bond's own elongation strain at the unit strain sets lambda exactly; the core's
+    # strains are the analytic ones to 2 % (the layers at the platens, with fewer second
+    # neighbours, take a little more: 1.3 % on this 4 d block).
+    sol = solve(lat, params)
+    strain = (
+        sol.bond_force
+        / (
+            params.class_stiffness()[lat.bond_class]
+            * lat.spacing
+            * np.where(length > 1.2 * lat.spacing, 0.25, 1.0)
+        )
+        / length
+    )
+    assert result.load_factor[0] * abs(strain[b]) == pytest.approx(f, rel=1e-9)
+    assert result.load_factor[0] == pytest.approx(f / params.strain, rel=0.02)
+    core_z = inner & (np.abs(e[:, 2]) == 1.0)
+    core_101 = inner & np.isclose(np.abs(e[:, 2]), math.sqrt(0.5))
+    sign = 1.0 if loading == "tension" else -1.0
+    along_z = sign * strain[core_z]
+    np.testing.assert_allclose(along_z / params.strain, 1.0, rtol=0.02)
+    # Poisson's 1/4: the <101> bonds at (1 - nu) / 2 of the core's axial strain.
+    ratio = sign * strain[core_101] / along_z.mean()
+    assert ratio.mean() == pytest.approx(3 / 8, rel=0.01)
+    np.testing.assert_allclose(ratio, 3 / 8, rtol=0.03)
+    # Its force is the threshold: f k_m a times the bond's weight (a / 4) and length (sqrt 2).
+    assert abs(result.force[0]) == pytest.approx(f * k * lat.spacing**2 / 4 * math.sqrt(2))
+    # Linear up to the first event, with the solver's modulus: below the bulk's 5 k / (2
+    # sqrt 2), whose core it has, by the softer skin at the free faces and platens (-5 %).
+    modulus = sol.f_top / cross_section(lat.shape, lat.spacing, lat.size) / sol.strain
+    assert result.stress[0] / result.strain[0] == pytest.approx(modulus, rel=1e-9)
+    assert result.effective_modulus == pytest.approx(modulus, rel=1e-9)
+    assert 0.9 < modulus / (5 * k / (2 * math.sqrt(2))) < 1.0
+
+
+@pytest.fixture(scope="module")
+def lattice_3d():
+    p = make_packing(PackingParams(n_particles=50, seed=2, dimension=3))
+    return build_lattice(p.x, p.radius, p.box, LatticeParams(nodes_per_diameter=5, rho_m=0.08,
+                                                             contact_gap=0.05))  # fmt: skip
+
+
+@pytest.mark.parametrize("loading", ["tension", "compression"])
+def test_every_tenth_3d_event_equals_a_fresh_solve_of_the_damaged_lattice(lattice_3d, loading):
+    from lemsim.solver import bond_stiffness_of
+
+    lat = lattice_3d
+    params = SolveParams(loading=loading, tolerance=1e-10)
+    k = bond_stiffness_of(lat, params.class_stiffness())
+    checked: list[tuple[int, float, float]] = []
+
+    def check(event, force, broken, elongation, stiffness) -> None:
+        assert np.array_equal(stiffness == 0.0, broken)
+        assert np.all(stiffness <= k)
+        if event % 10 != 9:
+            return
+        fresh = solve(lat, params, bond_stiffness=stiffness)
+        scale = np.abs(fresh.bond_force).max()
+        checked.append((event, float(np.abs(force - fresh.bond_force).max() / scale),
+                        fresh.f_top))  # fmt: skip
+
+    fp = FractureParams(refactor_period=16, max_events=80, teeth=4, crack_strain=6e-3)
+    result = fracture(lat, params, fp, callback=check)
+    assert result.bond.size >= 40 and len(checked) >= 4
+    assert result.factorizations > 2
+    from lemsim.lattice import cross_section
+
+    section = cross_section(lat.shape, lat.spacing, lat.size)
+    for event, error, f_top in checked:
+        assert error <= 3e-8, f"event {event}: bond forces off by {error:.2e}"
+        after = result.stress_after[event] / result.load_factor[event]
+        assert after == pytest.approx(f_top / section, rel=3e-8)
+    assert max(result.residual) <= params.tolerance
+    # Each tensile event meets its tooth's threshold: f k_m a w s (1 - i / teeth) for a
+    # bond of weight w and span s (a: 1 and sqrt 2), k_m a for 2D's bonds.
+    length, _ = bond_geometry(lat)
+    second = length > 1.2 * lat.spacing
+    w = np.where(second, lat.spacing / 4 * math.sqrt(2), lat.spacing)
+    t_cls, c_cls = fp.thresholds()
+    b, cls = result.bond, result.bond_class
+    tensile = ~result.compressive
+    before = np.array([np.sum(b[:e] == bb) for e, bb in enumerate(b)])
+    assert tensile.any() and second[b].any()
+    limit = t_cls[cls] * params.k_m * lat.spacing * w[b]
+    np.testing.assert_allclose(result.force[tensile], (limit * (1.0 - before / 4))[tensile],
+                               rtol=1e-9)  # fmt: skip
+    comp = result.compressive
+    np.testing.assert_allclose(result.force[comp], -c_cls[cls[comp]] * params.k_m
+                               * lat.spacing * w[b[comp]], rtol=1e-9)  # fmt: skip
+
+
+def test_3d_fracture_cli_writes_the_event_positions_and_its_crack_map(tmp_path, capsys):
+    pk, lat, out = (str(tmp_path / n) for n in ("p.nc", "l.nc", "f.nc"))
+    assert cli.main(["pack", "-q", "--n-particles", "50", "--seed", "2", "--dimension", "3",
+                     "--out", pk]) == 0  # fmt: skip
+    assert cli.main(["discretize", "-q", pk, "--nodes-per-diameter", "5", "--rho-m", "0.08",
+                     "--contact-gap", "0.05", "--out", lat]) == 0  # fmt: skip
+    assert cli.main(["fracture", "-q", lat, "--loading", "tension", "--max-events", "30",
+                     "--out", out]) == 0  # fmt: skip
+    import xarray as xr
+
+    from lemsim.lattice import geometry_of
+
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["dimension"] == 3 and ds.sizes["event"] == 30
+        pos, bi, bj, _ = geometry_of(ds)
+        bonds = ds["event_bond"].values
+        for a, name in enumerate("xyz"):
+            np.testing.assert_allclose(ds[f"event_{name}"].values,
+                                       0.5 * (pos[bi[bonds], a] + pos[bj[bonds], a]))  # fmt: skip
+    png = tmp_path / "cracks.png"
+    assert cli.main(["figure", "-q", "cracks", out, "--out", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+    vtu = tmp_path / "f.vtu"
+    assert cli.main(["export", "-q", out, "--out", str(vtu)]) == 0
+    import meshio
+
+    mesh = meshio.read(vtu)
+    broken = mesh.cell_data["bond_broken"][0]
+    with xr.open_dataset(out) as ds:
+        np.testing.assert_array_equal(broken, ds["bond_broken"].values)

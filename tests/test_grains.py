@@ -29,7 +29,7 @@ def _image_route(packing, params, oversample=8):
     parts = llat.sample_particles(packing.x, packing.radius, packing.box,
                                   (packing.box, packing.box))  # fmt: skip
     label, *_ = segment.remove_small(
-        grains.render_disks(parts.x, parts.radius, packing.box, packing.box, pixel), 1
+        grains.render_disks(parts.x, parts.radius, (packing.box, packing.box), pixel), 1
     )
     ds = grains.to_dataset(label, pixel, "d_mean")
     lat = llat.build_grain_lattice(
@@ -150,7 +150,7 @@ def test_label_statistics_are_exact_on_rectangles():
     assert np.allclose(s.diameter, np.sqrt(4 * s.area / np.pi))
     assert np.allclose(s.aspect_ratio, [4.0, 2.0, 1.0])
     assert s.n_contacts.tolist() == [1, 1, 0] and s.coordination == pytest.approx(2 / 3)
-    assert np.allclose([s.x[0], s.y[0]], [30.0, 45.0])  # y up: rows 10-19 of 60
+    assert np.allclose(s.centroid[0], [30.0, 45.0])  # y up: rows 10-19 of 60
     assert s.solid_fraction == pytest.approx(950 / 4800)
 
 

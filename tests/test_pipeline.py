@@ -321,6 +321,53 @@ def test_ci_grid_runs_the_3d_corner(ci_grid):
     check_png(ci_grid / "results/figures/dimensions.png", (14, 4.2), 100)
 
 
+def test_ci_grid_runs_the_ct_corner(ci_grid):
+    # The CT corner (config/ci.yaml, ct): each 3D packing rendered into a scan, segmented
+    # back into grains with no knowledge of them, and its lattice solved along z.
+    import tifffile
+
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
+    ct = cfg["ct"]
+    base = ci_grid / "results/ct"
+    n, nd, vpd = ct["n_particles"], ct["lattice"]["nodes_per_diameter"], 12
+    assert ct["voxelize"]["voxels_per_diameter"] == vpd
+    for seed in ct["seeds"]:
+        scan = tifffile.imread(base / f"scans/n{n}_s{seed}.tif")
+        with xr.open_dataset(ci_grid / f"results/3d/packings/n{n}_s{seed}.nc") as pk:
+            side = round(float(pk.attrs["width"]) * vpd)
+        assert scan.shape == (side,) * 3 and scan.dtype == np.uint8
+        # Two gray levels blurred and noised: the grains' mean well above the pores'.
+        lo, hi = np.percentile(scan, [2, 98])
+        assert 40 < lo < 90 < 170 < hi < 230
+        with xr.open_dataset(base / f"grains/n{n}_s{seed}.nc") as g:
+            assert g.attrs["dimension"] == 3 and g["label"].shape == scan.shape
+            # Grown spheres: a denser solid than the packing's, its grains found again at
+            # about the packing's mean diameter (measured: the scan's pixel size is 1 px).
+            assert 0.68 < g.attrs["solid_fraction"] < 0.82
+            assert 0.9 * vpd < g.attrs["measured_mean_diameter_px"] < 1.25 * vpd
+            assert 0.7 * n < g.sizes["grain"] < 1.8 * n
+            assert (g["grain_area"] >= ct["segment"]["min_grain_area"]
+                    * g.attrs["pixel_size_d_mean"] ** 3 * (1 - 1e-9)).all()  # fmt: skip
+    with xr.open_dataset(base / "study.nc") as st:
+        assert st.attrs["dimension"] == 3 and "pdf_sigma_zz" in st
+        assert sorted(st["seed"].values) == sorted(ct["seeds"])
+        for seed in ct["seeds"]:
+            for loading in cfg["solve"]["loadings"]:
+                rho = ct["lattice"]["rho_m"][0]
+                path = base / f"runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp25.nc"
+                with xr.open_dataset(path) as r:
+                    assert r.attrs["grain_shape"] == "image" and "u_z" in r
+                    assert r.attrs["image_planes"] > 0 and r.attrs["dimension"] == 3
+                    cell = st.sel(seed=seed, loading=loading, rho_m=str(rho), kp_over_km=25)
+                    assert float(cell["effective_modulus"]) == float(r["effective_modulus"]) > 0
+                    share = float(r["grain_load_share"].sum() + r["matrix_load_share"])
+                    assert share == pytest.approx(1, rel=1e-9)
+    check_png(base / "figures/segmentation.png", (7, None), 150)
+    for loading in cfg["solve"]["loadings"]:
+        check_png(base / f"figures/section_{loading}.png", (7, None), 150)
+    check_png(base / "figures/pdfs.png", (12, 4.6), 150)
+
+
 def test_fig4_draws_the_pdfs_of_the_runs_summaries(ci_grid):
     # Fig. 4's curves, read off the figure, are the seed means of the pdfs in the runs'
     # own summary files (the study file aggregates them; the figure draws the study).
@@ -353,7 +400,8 @@ def test_fig4_draws_the_pdfs_of_the_runs_summaries(ci_grid):
 
 def test_full_grid_plans(tmp_path):
     proc = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config/config.yaml"),
-                     str(ROOT / "config/gravel.yaml"), str(ROOT / "config/3d.yaml"))  # fmt: skip
+                     str(ROOT / "config/gravel.yaml"), str(ROOT / "config/3d.yaml"),
+                     str(ROOT / "config/ct.yaml"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
     samples = cfg["packing"]["samples"]
@@ -441,6 +489,13 @@ def test_full_grid_plans(tmp_path):
                         ("convergence_figure", 3)):  # fmt: skip
         assert f"spheres_{rule} {count}" in out, rule
     assert "dimensions_figure 1" in out
+    ct = yaml.safe_load((ROOT / "config/ct.yaml").read_text())["ct"]
+    scans, n_ct = len(ct["seeds"]), len(ct["seeds"]) * len(ct["lattice"]["rho_m"])
+    for rule, count in (("voxelize", scans), ("segment", scans), ("discretize", n_ct),
+                        ("solve", 2 * n_ct), ("summarize", 2 * n_ct), ("aggregate", 1),
+                        ("segmentation_figure", 1), ("section_figure", 2),
+                        ("pdfs_figure", 1)):  # fmt: skip
+        assert f"ct_{rule} {count}" in out, rule
     listed = re.search(
         r"CONVERGENCE_OBSERVABLES = (\{.*?\n\})",
         (ROOT / "workflow/rules/common.smk").read_text(),

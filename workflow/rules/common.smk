@@ -5,7 +5,15 @@ import itertools
 
 from snakemake.exceptions import WorkflowError
 
-from lemsim.params import DemParams, FractureParams, LatticeParams, PackingParams, SolveParams
+from lemsim.params import (
+    DemParams,
+    FractureParams,
+    LatticeParams,
+    PackingParams,
+    ScanParams,
+    SegmentParams,
+    SolveParams,
+)
 
 STUDIES = ("stress", "dem", "fracture")
 
@@ -489,6 +497,78 @@ def check_spheres():
                             f"values, got {ladder}")  # fmt: skip
 
 
+# --- a CT volume (config/ct.yaml, workflow/rules/ct.smk) ---------------------------------
+
+CT_PACKING = SPHERE_PACKING
+CT_SCAN = "results/ct/scans/n{n}_s{seed}.tif"
+CT_GRAINS = "results/ct/grains/n{n}_s{seed}.nc"
+CT_LATTICE = "results/ct/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"
+CT_RUN = "results/ct/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+CT_SUMMARY = "results/ct/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+
+
+def ct_section(key):
+    """One entry of the config's ct section (config/ct.yaml)."""
+    if "ct" not in config:
+        raise WorkflowError("config: no 'ct' section (config/ct.yaml, loaded by the "
+                            "Snakefile when no --configfile is given; add it to yours)")
+    return config["ct"][key]
+
+
+def ct_lattice_options(wildcards):
+    """lemsim discretize options of the scans' lattices."""
+    return options({"contact_gap": ct_section("lattice").get("contact_gap")})
+
+
+def ct_files(pattern):
+    """``pattern`` over the scans' runs (every seed and rho_m, the solve section's loadings)."""
+    lat = ct_section("lattice")
+    return sorted(expand(pattern, n=ct_section("n_particles"), seed=ct_section("seeds"),
+                         nd=lat["nodes_per_diameter"], rho=[fmt(r) for r in lat["rho_m"]],
+                         loading=config["solve"]["loadings"],
+                         kp=fmt(ct_section("solve")["kp_over_km"])))  # fmt: skip
+
+
+def ct_map(pattern, loading="compression"):
+    """``pattern`` for the figures' sample: the first seed at rho_m_map, in ``loading``."""
+    lat = ct_section("lattice")
+    return pattern.format(n=ct_section("n_particles"), seed=ct_section("seeds")[0],
+                          nd=lat["nodes_per_diameter"], rho=fmt(lat["rho_m_map"]),
+                          loading=loading, kp=fmt(ct_section("solve")["kp_over_km"]))  # fmt: skip
+
+
+def ct_outputs():
+    """The CT target's files; none when the config has no ct section."""
+    if "ct" not in config:
+        return []
+    sections = [f"results/ct/figures/section_{loading}.{e}"
+                for loading in config["solve"]["loadings"] for e in ("png", "pdf")]  # fmt: skip
+    return ["results/ct/study.nc", "results/ct/figures/segmentation.png",
+            "results/ct/figures/pdfs.png", *sections]
+
+
+def check_ct():
+    """Stop before any job if the ct section makes no valid parameter set."""
+    if "ct" not in config:
+        return
+    ct = config["ct"]
+    try:
+        for seed in ct["seeds"]:
+            dataclasses.replace(packing_params(ct["n_particles"], seed), dimension=3)
+        ScanParams(**ct["voxelize"])
+        SegmentParams(**ct["segment"])
+        lat = ct["lattice"]
+        for rho in lat["rho_m"]:
+            LatticeParams(nodes_per_diameter=lat["nodes_per_diameter"], rho_m=rho,
+                          contact_gap=float(lat.get("contact_gap", 0.0)))  # fmt: skip
+    except ValueError as exc:
+        raise WorkflowError(f"config ct: {exc}") from None
+    if lat["rho_m_map"] not in lat["rho_m"]:
+        raise WorkflowError(f"config ct.lattice.rho_m_map: expected one of rho_m "
+                            f"{lat['rho_m']}, got {lat['rho_m_map']}")  # fmt: skip
+
+
 check_config()
 check_convergence()
 check_spheres()
+check_ct()

@@ -348,49 +348,7 @@ properties:
         type: string
         minLength: 1
       segment:
-        description: lemsim segment options (lemsim.params.SegmentParams).
-        type: object
-        additionalProperties: false
-        required: [pixel_size]
-        properties:
-          pixel_size:
-            description: Side of a pixel in unit (required).
-            type: number
-            exclusiveMinimum: 0
-          unit:
-            description: Unit of pixel_size; d_mean (already in mean grain diameters) or a length name, the mean diameter then measured.
-            type: string
-            minLength: 1
-            default: d_mean
-          input:
-            description: photo (segmented), mask (two values, split into grains) or labels (integer labels, 0 pore).
-            enum: [photo, mask, labels]
-            default: photo
-          smoothing:
-            description: Gaussian smoothing before the threshold, pixels.
-            type: number
-            minimum: 0
-            default: 1.0
-          threshold:
-            description: otsu, or the fraction of the smoothed intensity range above its minimum.
-            oneOf:
-              - const: otsu
-              - {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
-            default: otsu
-          grains:
-            description: Grains lighter (bright) or darker (dark) than the pores.
-            enum: [bright, dark]
-            default: bright
-          min_distance:
-            description: Smallest distance between two grain centres, pixels.
-            type: integer
-            minimum: 1
-            default: 6
-          min_grain_area:
-            description: Grains of fewer pixels merge into a neighbour or become pore.
-            type: integer
-            minimum: 1
-            default: 20
+        $ref: "#/$defs/segment_set"
       lattice:
         description: The stress runs' lattices.
         type: object
@@ -514,6 +472,65 @@ properties:
             minItems: 1
             uniqueItems: true
             items: {type: number, exclusiveMinimum: 0}
+  ct:
+    description: >
+      A CT volume end to end (snakemake ct, config/ct.yaml): the 3D study's sphere packings
+      (lemsim pack --dimension 3, the packing section's settings) rendered into synthetic CT
+      scans (lemsim voxelize), segmented back into grains (lemsim segment), cemented at each
+      rho_m on FCC lattices, solved along z in the solve section's loadings, summarized
+      into results/ct/study.nc with its figures; under results/ct/.
+    type: object
+    additionalProperties: false
+    required: [n_particles, seeds, voxelize, segment, lattice, solve]
+    properties:
+      n_particles:
+        description: Number of spheres in each packing.
+        type: integer
+        minimum: 2
+      seeds:
+        description: Random seeds, one packing and one scan each (error bars over them).
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
+      voxelize:
+        description: lemsim voxelize options (lemsim.params.ScanParams).
+        type: object
+        additionalProperties: false
+        properties:
+          voxels_per_diameter: {type: integer, minimum: 4, default: 16, description: Voxels per mean diameter.}
+          grow: {type: number, minimum: 1, maximum: 1.5, default: 1.0, description: Radii times this before rendering; overlaps cut by the nearest centre (faceted grains).}
+          output: {enum: [labels, scan], default: labels, description: Integer labels or an 8-bit CT-like scan.}
+          blur: {type: number, minimum: 0, default: 1.0, description: Gaussian point spread of the scan, voxels.}
+          noise: {type: number, minimum: 0, default: 0.1, description: Gaussian noise of the scan, in units of the grain-pore contrast.}
+          seed: {type: integer, minimum: 0, default: 0, description: Seed of the noise.}
+      segment:
+        $ref: "#/$defs/segment_set"
+      lattice:
+        description: The stress runs' FCC lattices.
+        type: object
+        additionalProperties: false
+        required: [nodes_per_diameter, rho_m, rho_m_map]
+        properties:
+          nodes_per_diameter: {type: integer, minimum: 2, description: Lattice nodes per mean grain diameter (measured on the segmented grains).}
+          rho_m:
+            description: Matrix fractions, one lattice each; max fills every pore.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items:
+              oneOf:
+                - {type: number, minimum: 0}
+                - const: max
+          rho_m_map: {description: The rho_m of the figures' sample (one of rho_m)., oneOf: [{type: number, minimum: 0}, {const: max}]}
+          contact_gap: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.0, description: Contact zones (lattice.contact_gap).}
+      solve:
+        description: The stress runs' stiffness ratio (the other settings are the solve section's).
+        type: object
+        additionalProperties: false
+        required: [kp_over_km]
+        properties:
+          kp_over_km: {type: number, exclusiveMinimum: 0, description: k_p / k_m.}
   convergence:
     description: >
       The resolution-convergence study (snakemake convergence): the same samples at a ladder
@@ -668,3 +685,47 @@ $defs:
         items:
           type: integer
           minimum: 0
+  segment_set:
+    description: lemsim segment options (lemsim.params.SegmentParams).
+    type: object
+    additionalProperties: false
+    required: [pixel_size]
+    properties:
+      pixel_size:
+        description: Side of a pixel in unit (required).
+        type: number
+        exclusiveMinimum: 0
+      unit:
+        description: Unit of pixel_size; d_mean (already in mean grain diameters) or a length name, the mean diameter then measured.
+        type: string
+        minLength: 1
+        default: d_mean
+      input:
+        description: photo (segmented), mask (two values, split into grains) or labels (integer labels, 0 pore).
+        enum: [photo, mask, labels]
+        default: photo
+      smoothing:
+        description: Gaussian smoothing before the threshold, pixels.
+        type: number
+        minimum: 0
+        default: 1.0
+      threshold:
+        description: otsu, or the fraction of the smoothed intensity range above its minimum.
+        oneOf:
+          - const: otsu
+          - {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+        default: otsu
+      grains:
+        description: Grains lighter (bright) or darker (dark) than the pores.
+        enum: [bright, dark]
+        default: bright
+      min_distance:
+        description: Smallest distance between two grain centres, pixels.
+        type: integer
+        minimum: 1
+        default: 6
+      min_grain_area:
+        description: Grains of fewer pixels merge into a neighbour or become pore.
+        type: integer
+        minimum: 1
+        default: 20
