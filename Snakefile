@@ -56,6 +56,7 @@ rule all:
         gravel_outputs(),
         spheres_outputs(),
         dimensions_outputs(),
+        fracture3d_outputs(),
         ct_outputs(),
 
 
@@ -77,6 +78,11 @@ rule gravel:
 rule spheres:
     input:
         spheres_outputs(),
+
+
+rule fracture3d:
+    input:
+        fracture3d_outputs(),
 
 
 rule ct:

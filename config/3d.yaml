@@ -16,3 +16,19 @@ spheres:
     nodes_per_diameter: [6, 8, 10]
     rho_m: [0.04, 0.16]
     kp_over_km: [25]
+  # 3D fracture (snakemake fracture3d): 50-sphere packings at 5 nodes per diameter (2.2e4
+  # dofs), thin and thick bridges, two interface thresholds, both loadings, three seeds,
+  # with the fracture section's bond law (5 geometric teeth, the local criterion; in 3D the
+  # thresholds hold per elongation strain, docs/model.md, "Fracture"). The ladder at 4, 5
+  # and 6 nodes per diameter gives the strength's resolution error (5 to 6).
+  fracture:
+    n_particles: 50
+    seeds: [1, 2, 3]
+    nodes_per_diameter: 5
+    rho_m: [0.04, 0.16]
+    tension_pm: [5.0e-4, 1.0e-3]
+    ladder:
+      seeds: [1]
+      nodes_per_diameter: [4, 5, 6]
+      rho_m: [0.04]
+      tension_pm: [5.0e-4]

@@ -120,6 +120,19 @@ spheres:
     nodes_per_diameter: [4, 5]
     rho_m: [0.08]
     kp_over_km: [25]
+  # The 3D fracture corner: one 50-sphere packing at 4 nodes per diameter, both loadings,
+  # and a ladder from 3.
+  fracture:
+    n_particles: 50
+    seeds: [1]
+    nodes_per_diameter: 4
+    rho_m: [0.08]
+    tension_pm: [5.0e-4]
+    ladder:
+      seeds: [1]
+      nodes_per_diameter: [3, 4]
+      rho_m: [0.08]
+      tension_pm: [5.0e-4]
 # The CT corner: two 50-sphere scans at 12 voxels per diameter, segmented and solved at 6
 # nodes per diameter in both loadings (the narrowest grains kept, 130 voxels, are 3
 # spacings wide there).

@@ -141,7 +141,8 @@ def _cmd_segment(args: argparse.Namespace) -> None:
         **(lio.input_attrs(args.image) if not args.image.startswith("skimage:")
            else {"input_file": args.image}),
     })  # fmt: skip
-    lio.write_output(ds, out, kind="grains", title="Grain map segmented from an image",
+    source = ("an image", "a volume")[result.label.ndim - 2]
+    lio.write_output(ds, out, kind="grains", title=f"Grain map segmented from {source}",
                      command="segment")  # fmt: skip
     log.info(
         "segment: wrote %s: %d grains (%d merged, %d dropped under %d pixels), solid "

@@ -485,7 +485,7 @@ def crack_figure(ds: xr.Dataset) -> plt.Figure:
     ax.set_ylabel(r"$z$ / $\bar d$" if three else r"$y$ / $\bar d$")
     ax.legend(loc="upper right", fontsize=7, title="broken bonds", title_fontsize=7)
     ax.set_title(
-        (f"Broken bonds projected along y, phases on y = {y0:.2f}; " if three else "")
+        (f"Broken bonds projected along y, phases on y = {y0:.2f}\n" if three else "")
         + f"{ds.attrs['loading']}, $\\rho^m$ = {float(ds.attrs['rho_m']):.3f}, interface threshold "
         f"{float(ds.attrs['tension_pm']):g}; {ds.attrs['n_events']} events, "
         f"{ds.attrs['status']}",

@@ -43,7 +43,11 @@ are carried across from the held ones (:func:`_refactor_when_full`): a bond that
 its teeth over several periods pays one pair. None of this changes the equilibria, only
 how they are reached: the event sequence is the same, the forces the same to the Newton
 tolerance. The intact solve and the event loop share one
-:class:`lemsim.linear.Factorization` (one backend, one symbolic analysis).
+:class:`lemsim.linear.Factorization` (one backend, one symbolic analysis). The low-rank
+update loses its accuracy where the changes leave a part held by the regularization alone
+(met in 3D: a step off by O(1), no descent); a step the line search shrinks below
+``SUSPECT_STEP`` is checked against its matrix and, if off, taken again from a fresh
+factorization, which the log says.
 
 The regularization ``eps`` of :mod:`lemsim.solver` is proximal here too: each Newton step
 is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the breaks stay put and the
@@ -98,6 +102,11 @@ HEADROOM = 8
 #: are fetched ahead for the bonds nearest their thresholds and the contacts nearest to
 #: opening or closing (a batch of 8 costs about 3.5 single solves).
 AHEAD = 8
+#: A damped Newton step shorter than this has its direction checked against the matrix it
+#: solves; one off by more than STEP_ERROR (relative to the out-of-balance force) is
+#: taken again from a fresh factorization (:meth:`_Settling.advance`).
+SUSPECT_STEP = 2.0**-20
+STEP_ERROR = 1e-6
 
 
 @dataclass(frozen=True)
@@ -419,11 +428,32 @@ class _Settling:
         t = 1.0
         if damped:
             t = step_length(self.d, dstep, self.state.stiffness, self.uni, float(self.g @ step))
+            error = self._step_error(step, dstep) if t < SUSPECT_STEP else 0.0
+            if error > STEP_ERROR:
+                # The low-rank update loses its accuracy where the changes leave a part held
+                # by eps alone (a grain whose bonds and contacts have all gone): the step
+                # then is no descent. Refactorize with the current bonds and take it again.
+                log.info("%s: low-rank step off by %.1e (relative), step length %.1e; "
+                         "refactorizing", self.what, error, t)  # fmt: skip
+                self.lowrank.reset(setup.system.values(self.keff, setup.eps))
+                step = -self.lowrank.solve(self.g)
+                dstep = setup.system.B @ step
+                t = step_length(self.d, dstep, self.state.stiffness, self.uni,
+                                float(self.g @ step))  # fmt: skip
         self.u = self.u + t * step
         self.d = self.d + t * dstep
         self.full = setup.system.BT @ (self.keff * self.d)
         self.g, self.res = _out_of_balance(setup, self.full)
         return t
+
+    def _step_error(self, step: np.ndarray, dstep: np.ndarray) -> float:
+        """``|(K + eps I) step + g|`` on the free dofs over ``|g|``: how far off a step is."""
+        setup = self.setup
+        free = setup.system.free
+        r = setup.system.BT @ (self.keff * dstep) + setup.eps * step + self.g
+        return float(np.linalg.norm(np.where(free, r, 0.0))) / max(
+            float(np.linalg.norm(self.g)), 1e-300
+        )
 
 
 def _settle(

@@ -84,7 +84,7 @@ def to_dataset(
 
 #: Attributes a fracture study's runs share (the model and the criterion, not a grid dim):
 #: the study records them, and refuses runs that differ in one.
-STUDY_MODEL_ATTRS = ("nodes_per_diameter", "contact_gap", "kp_over_km", "contact_law",
+STUDY_MODEL_ATTRS = ("dimension", "nodes_per_diameter", "contact_gap", "kp_over_km", "contact_law",
                      "critical_distance", "average_over", "softening", "stop_fraction",
                      "teeth", "crack_opening", "crack_strain", "tooth_spacing")  # fmt: skip
 

@@ -31,7 +31,7 @@ from lemsim.segment import border_lengths
 
 #: Nearest boundary pixels queried at first per pore node; doubled where all are of one grain.
 K_FIRST = 16
-#: Pixels rendered per nearest-centre query in :func:`render_disks`.
+#: Pixels rendered per nearest-centre query in :func:`render_particles`.
 RENDER_BLOCK = 1 << 20
 
 
@@ -193,7 +193,7 @@ def to_dataset(
     return ds
 
 
-def render_disks(
+def render_particles(
     x: np.ndarray, radius: np.ndarray, size: tuple[float, ...], pixel: float
 ) -> np.ndarray:
     """Label image of disks, or volume of spheres (ids 1..n in the given order).

@@ -1,7 +1,7 @@
 """Synthetic scans of packings: label volumes and CT-like gray volumes of known grains.
 
 A packing's sample (every periodic image that meets the box, clipped by it) is rendered on
-voxels of side ``1 / voxels_per_diameter`` mean diameters (:func:`lemsim.grains.render_disks`:
+voxels of side ``1 / voxels_per_diameter`` mean diameters (:func:`lemsim.grains.render_particles`:
 a voxel whose centre lies in a particle takes its label; in an overlap, the particle with
 the nearest centre's). Grown particles (radii times ``grow``) overlap their neighbours and
 are cut there by the nearest-centre rule: faceted grains pressed together along flat faces,
@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from lemsim.grains import render_disks
+from lemsim.grains import render_particles
 from lemsim.lattice import sample_particles
 from lemsim.params import ScanParams
 
@@ -41,7 +41,7 @@ def render(x: np.ndarray, radius: np.ndarray, box: float, params: ScanParams) ->
     size = (box,) * x.shape[1]
     parts = sample_particles(x, radius, box, size)
     pixel = box / round(box * params.voxels_per_diameter)
-    return render_disks(parts.x, parts.radius * params.grow, size, pixel)
+    return render_particles(parts.x, parts.radius * params.grow, size, pixel)
 
 
 def gray_levels(label: np.ndarray, params: ScanParams) -> np.ndarray:

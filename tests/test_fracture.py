@@ -762,6 +762,20 @@ def test_3d_fracture_cli_writes_the_event_positions_and_its_crack_map(tmp_path, 
         for a, name in enumerate("xyz"):
             np.testing.assert_allclose(ds[f"event_{name}"].values,
                                        0.5 * (pos[bi[bonds], a] + pos[bj[bonds], a]))  # fmt: skip
+    # A fracture study records its runs' dimension and holds one.
+    study = str(tmp_path / "fs.nc")
+    assert cli.main(["fracture-summary", "-q", out, "--out", study]) == 0
+    with xr.open_dataset(study) as fs:
+        assert fs.attrs["dimension"] == 3
+    from lemsim import fracture_file
+
+    with xr.open_dataset(out) as ds:
+        three = fracture_file.summarize(ds.load(), 2, "0.08")
+        flat = ds.copy()
+        del flat.attrs["dimension"]
+        two = fracture_file.summarize(flat, 3, "0.08")
+    with pytest.raises(ValueError, match="differ in 'dimension'"):
+        fracture_file.aggregate([three, two])
     png = tmp_path / "cracks.png"
     assert cli.main(["figure", "-q", "cracks", out, "--out", str(png)]) == 0
     assert png.stat().st_size > 10_000
@@ -773,3 +787,39 @@ def test_3d_fracture_cli_writes_the_event_positions_and_its_crack_map(tmp_path, 
     broken = mesh.cell_data["bond_broken"][0]
     with xr.open_dataset(out) as ds:
         np.testing.assert_array_equal(broken, ds["bond_broken"].values)
+
+
+def test_a_lost_low_rank_step_is_taken_again_from_a_fresh_factorization(lattice_3d, caplog,
+                                                                          monkeypatch):  # fmt: skip
+    # The Woodbury update can lose its accuracy (a part left held by the regularization
+    # alone): its Newton step is then off by O(1), no descent, and the iteration stalled.
+    # Once the line search shrinks a step below SUSPECT_STEP it is checked against the
+    # matrix and, if off, taken again from a fresh factorization. Here the low-rank path is
+    # given the wrong sign from the 30th Newton step until a fresh factorization: without
+    # the check that settling stalls; with it the run logs the same events.
+    import logging
+
+    from lemsim import fracture as lfracture
+
+    params = SolveParams(loading="tension")
+    fp = FractureParams(max_events=40, teeth=4, crack_strain=6e-3)
+    clean = fracture(lattice_3d, params, fp)
+    direction = lfracture._Settling.direction
+    calls = {"n": 0, "settling": None}
+
+    def once_wrong(self, iteration, residual):
+        calls["n"] += 1
+        if calls["n"] == 30:
+            calls["settling"] = self
+        step = direction(self, iteration, residual)
+        wrong = calls["settling"] is self and self.lowrank.rank > 0
+        return -step if wrong else step
+
+    monkeypatch.setattr(lfracture._Settling, "direction", once_wrong)
+    with caplog.at_level(logging.INFO, logger="lemsim.fracture"):
+        caught = fracture(lattice_3d, params, fp)
+    redone = [r.getMessage() for r in caplog.records if "refactorizing" in r.getMessage()]
+    assert redone and all("low-rank step off by" in m for m in redone), redone
+    np.testing.assert_array_equal(caught.bond, clean.bond)
+    np.testing.assert_array_equal(caught.tooth, clean.tooth)
+    np.testing.assert_allclose(caught.load_factor, clean.load_factor, rtol=1e-7)

@@ -29,7 +29,7 @@ def _image_route(packing, params, oversample=8):
     parts = llat.sample_particles(packing.x, packing.radius, packing.box,
                                   (packing.box, packing.box))  # fmt: skip
     label, *_ = segment.remove_small(
-        grains.render_disks(parts.x, parts.radius, (packing.box, packing.box), pixel), 1
+        grains.render_particles(parts.x, parts.radius, (packing.box, packing.box), pixel), 1
     )
     ds = grains.to_dataset(label, pixel, "d_mean")
     lat = llat.build_grain_lattice(

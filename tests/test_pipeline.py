@@ -321,6 +321,49 @@ def test_ci_grid_runs_the_3d_corner(ci_grid):
     check_png(ci_grid / "results/figures/dimensions.png", (14, 4.2), 100)
 
 
+def test_ci_grid_runs_the_3d_fracture_corner(ci_grid):
+    # The 3D fracture corner (config/ci.yaml, spheres.fracture): fracture runs on FCC
+    # lattices in both loadings, their study, ladder and figures.
+    cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
+    fr = cfg["spheres"]["fracture"]
+    base = ci_grid / "results/3d"
+    n, nd, rho, pm = (
+        fr["n_particles"],
+        fr["nodes_per_diameter"],
+        fr["rho_m"][0],
+        fr["tension_pm"][0],
+    )
+    kp = cfg["fracture"]["kp_over_km"]
+    with xr.open_dataset(base / "fracture_study.nc") as st:
+        assert st.attrs["dimension"] == 3 and st.attrs["nodes_per_diameter"] == nd
+        peak = {}
+        for loading in cfg["fracture"]["loadings"]:
+            path = base / f"fracture/n{n}_s1/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm:g}.nc"
+            cell = st.sel(rho_m=str(rho), tension_pm=pm, loading=loading, seed=1)
+            with xr.open_dataset(path) as f:
+                assert f.attrs["dimension"] == 3 and "event_z" in f
+                assert f.attrs["status"] == "softened"
+                assert float(cell["peak_stress"]) == float(f["peak_stress"])
+                assert int(cell["n_events"]) == f.sizes["event"] > 100
+                # The peak is the largest |stress| at a break, and its sign the loading's.
+                stress = f["event_stress"].values
+                assert float(f["peak_stress"]) == stress[np.argmax(np.abs(stress))]
+                peak[loading] = abs(float(f["peak_stress"]))
+                # Tension breaks the weak interface first: pm is the most broken class.
+                if loading == "tension":
+                    fraction = f["broken_fraction"].values
+                    assert int(np.argmax(fraction)) == 2  # p, m, pm, pp
+        assert peak["compression"] > 5 * peak["tension"]  # the thresholds' 10x, blunted
+    with xr.open_dataset(base / "fracture_convergence.nc") as conv:
+        assert list(conv["nodes_per_diameter"].values) == fr["ladder"]["nodes_per_diameter"]
+        grid = conv["fracture_peak_stress"].sel(nodes_per_diameter=nd).squeeze()
+        assert sorted(np.abs(grid.values).ravel()) == sorted(peak.values())
+    for name in ("strength", "response"):
+        assert (base / f"figures/{name}.png").stat().st_size > 10_000
+    crack = base / f"figures/cracks/n{n}_s1/nd{nd}_rho_m{rho}/tension_kp{kp}_pm{pm:g}.png"
+    check_png(crack, (7, None), 150)
+
+
 def test_ci_grid_runs_the_ct_corner(ci_grid):
     # The CT corner (config/ci.yaml, ct): each 3D packing rendered into a scan, segmented
     # back into grains with no knowledge of them, and its lattice solved along z.
@@ -489,6 +532,19 @@ def test_full_grid_plans(tmp_path):
                         ("convergence_figure", 3)):  # fmt: skip
         assert f"spheres_{rule} {count}" in out, rule
     assert "dimensions_figure 1" in out
+    fr = sp["fracture"]
+    grid3 = {(seed, fr["nodes_per_diameter"], str(rho), pm) for seed in fr["seeds"]
+             for rho in fr["rho_m"] for pm in fr["tension_pm"]}  # fmt: skip
+    grid3 |= {(seed, nd, str(rho), pm) for seed in fr["ladder"]["seeds"]
+              for nd in fr["ladder"]["nodes_per_diameter"] for rho in fr["ladder"]["rho_m"]
+              for pm in fr["ladder"]["tension_pm"]}  # fmt: skip
+    n_f3 = len(grid3) * len(cfg["fracture"]["loadings"])
+    for rule, count in (("fracture", n_f3), ("fracture_summary", 1), ("strength_figure", 1),
+                        ("response_figure", 1), ("fracture_convergence", 1),
+                        ("fracture_convergence_figure", 3),
+                        ("crack_figure", len(fr["rho_m"]) * len(fr["tension_pm"])
+                         * len(cfg["fracture"]["loadings"]))):  # fmt: skip
+        assert f"spheres_{rule} {count}" in out, rule
     ct = yaml.safe_load((ROOT / "config/ct.yaml").read_text())["ct"]
     scans, n_ct = len(ct["seeds"]), len(ct["seeds"]) * len(ct["lattice"]["rho_m"])
     for rule, count in (("voxelize", scans), ("segment", scans), ("discretize", n_ct),

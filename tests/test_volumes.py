@@ -27,7 +27,7 @@ def _voxelized(packing, voxel):
     size = (packing.box,) * 3
     parts = llat.sample_particles(packing.x, packing.radius, packing.box, size)
     pixel = packing.box / int(round(packing.box / voxel))
-    label, *_ = segment.remove_small(grains.render_disks(parts.x, parts.radius, size, pixel), 1)
+    label, *_ = segment.remove_small(grains.render_particles(parts.x, parts.radius, size, pixel), 1)
     return parts, label, pixel
 
 

@@ -468,6 +468,40 @@ def spheres_outputs():
     return ["results/3d/study.nc", "results/3d/convergence.nc", *figs, *ladder]
 
 
+SPHERE_FRACTURE = "results/3d/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc"
+SPHERE_CRACK_MAP = ("results/3d/figures/cracks/n{n}_s{seed}/nd{nd}_rho_m{rho}/"
+                    "{loading}_kp{kp}_pm{pm}.png")
+#: The 3D fracture ladder's observables, as the 2D convergence file names them.
+SPHERE_FRACTURE_OBSERVABLES = ("fracture_peak_stress", "fracture_peak_strain",
+                               "fracture_broken_fraction")
+
+
+def sphere_fracture_files(pattern, ladder=False, first_seed=False):
+    """``pattern`` over the 3D fracture grid, or its ladder (``ladder``), or the grid's first
+    seed (``first_seed``), in the fracture section's loadings and k_p / k_m, sorted."""
+    fr = spheres_section("fracture")
+    part = fr["ladder"] if ladder else fr
+    seeds = part["seeds"][:1] if first_seed else part["seeds"]
+    return sorted(set(expand(pattern, n=fr["n_particles"], seed=seeds,
+                             nd=part["nodes_per_diameter"], rho=[fmt(r) for r in part["rho_m"]],
+                             loading=config["fracture"]["loadings"],
+                             kp=fmt(config["fracture"]["kp_over_km"]),
+                             pm=[fmt(p) for p in part["tension_pm"]])))  # fmt: skip
+
+
+def fracture3d_outputs():
+    """The 3D fracture target's files; none without a spheres.fracture section."""
+    if "fracture" not in config.get("spheres", {}):
+        return []
+    figs = [f"results/3d/figures/{f}.{e}" for f in ("strength", "response")
+            for e in ("png", "pdf")]  # fmt: skip
+    ladder = [f"results/3d/figures/fracture_convergence/{o}.{e}"
+              for o in SPHERE_FRACTURE_OBSERVABLES for e in ("png", "pdf")]  # fmt: skip
+    cracks = sphere_fracture_files(SPHERE_CRACK_MAP, first_seed=True)
+    return ["results/3d/fracture_study.nc", "results/3d/fracture_convergence.nc", *figs,
+            *ladder, *cracks]
+
+
 def dimensions_outputs():
     """The 2D-against-3D figure (needs both studies); none without a spheres section."""
     if "spheres" not in config:
@@ -495,6 +529,24 @@ def check_spheres():
     if ladder != sorted(ladder):
         raise WorkflowError(f"config spheres.ladder.nodes_per_diameter: expected increasing "
                             f"values, got {ladder}")  # fmt: skip
+    fr = sp.get("fracture")
+    if fr is None:
+        return
+    rungs = fr["ladder"]["nodes_per_diameter"]
+    if rungs != sorted(rungs) or fr["nodes_per_diameter"] not in rungs:
+        raise WorkflowError(f"config spheres.fracture.ladder.nodes_per_diameter: expected "
+                            f"increasing values holding the grid's {fr['nodes_per_diameter']}, "
+                            f"got {rungs}")  # fmt: skip
+    for seed in {*fr["seeds"], *fr["ladder"]["seeds"]}:
+        try:
+            dataclasses.replace(packing_params(fr["n_particles"], seed), dimension=3)
+        except ValueError as exc:
+            raise WorkflowError(f"config spheres.fracture: {exc}") from None
+    for nd, rho in itertools.product(rungs, [*fr["rho_m"], *fr["ladder"]["rho_m"]]):
+        try:
+            LatticeParams(nodes_per_diameter=nd, rho_m=rho, contact_gap=float(sp["contact_gap"]))
+        except ValueError as exc:
+            raise WorkflowError(f"config spheres.fracture: {exc}") from None
 
 
 # --- a CT volume (config/ct.yaml, workflow/rules/ct.smk) ---------------------------------

@@ -171,3 +171,99 @@ rule dimensions_figure:
     shell:
         "lemsim figure dimensions {input.two} {input.three} --out {output.png} {output.pdf}"
         " 2> {log}"
+
+
+# 3D fracture (config/3d.yaml, spheres.fracture): the 2D fracture rules on the 3D lattices.
+
+
+use rule fracture as spheres_fracture with:
+    input:
+        SPHERE_LATTICE,
+    output:
+        SPHERE_FRACTURE,
+    log:
+        "logs/3d/fracture/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
+    benchmark:
+        "results/benchmarks/3d/fracture/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.tsv"
+    message:
+        "Fracture of 3D lattice n{wildcards.n} s{wildcards.seed} nd{wildcards.nd} rho_m {wildcards.rho} in {wildcards.loading} along z, interface threshold {wildcards.pm}"
+
+
+use rule crack_figure as spheres_crack_figure with:
+    input:
+        SPHERE_FRACTURE,
+    output:
+        report(SPHERE_CRACK_MAP, caption="../report/spheres.rst", category="3D",
+               subcategory="Crack maps"),
+    log:
+        "logs/3d/crack_figure/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
+    message:
+        "Crack map of 3D fracture run n{wildcards.n} s{wildcards.seed} rho_m {wildcards.rho} {wildcards.loading} interface {wildcards.pm}"
+
+
+use rule fracture_summary as spheres_fracture_summary with:
+    input:
+        lambda wildcards: sphere_fracture_files(SPHERE_FRACTURE),
+    output:
+        "results/3d/fracture_study.nc",
+    log:
+        "logs/3d/fracture_summary.log",
+    message:
+        "Combining the 3D fracture runs into {output}"
+
+
+use rule strength_figure as spheres_strength_figure with:
+    input:
+        "results/3d/fracture_study.nc",
+    output:
+        png=report("results/3d/figures/strength.png", caption="../report/spheres.rst",
+                   category="3D", subcategory="Fracture"),
+        pdf="results/3d/figures/strength.pdf",
+    log:
+        "logs/3d/strength_figure.log",
+    message:
+        "Drawing the 3D strength against rho_m and the interface threshold"
+
+
+use rule response_figure as spheres_response_figure with:
+    input:
+        lambda wildcards: sphere_fracture_files(SPHERE_FRACTURE, first_seed=True),
+    output:
+        png=report("results/3d/figures/response.png", caption="../report/spheres.rst",
+                   category="3D", subcategory="Fracture"),
+        pdf="results/3d/figures/response.pdf",
+    log:
+        "logs/3d/response_figure.log",
+    message:
+        "Drawing the response curves of the first 3D fracture seed"
+
+
+rule spheres_fracture_convergence:
+    input:
+        lambda wildcards: sphere_fracture_files(SPHERE_FRACTURE, ladder=True),
+    output:
+        "results/3d/fracture_convergence.nc",
+    log:
+        "logs/3d/fracture_convergence.log",
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    message:
+        "Collecting the 3D fracture ladder into {output}"
+    conda:
+        "../envs/lemsim.yaml"
+    shell:
+        "lemsim convergence --fracture {input} --out {output} 2> {log}"
+
+
+use rule spheres_convergence_figure as spheres_fracture_convergence_figure with:
+    input:
+        "results/3d/fracture_convergence.nc",
+    output:
+        png=report("results/3d/figures/fracture_convergence/{observable}.png",
+                   caption="../report/spheres.rst", category="3D", subcategory="Fracture"),
+        pdf="results/3d/figures/fracture_convergence/{observable}.pdf",
+    log:
+        "logs/3d/fracture_convergence_figure_{observable}.log",
+    message:
+        "3D fracture resolution ladder of {wildcards.observable}"

@@ -436,6 +436,69 @@ properties:
         type: number
         minimum: 0
         exclusiveMaximum: 1
+      fracture:
+        description: >
+          The 3D fracture grid (snakemake fracture3d): fracture runs of sphere packings at
+          each rho_m and interface threshold in the fracture section's loadings, with its
+          bond law and k_p / k_m, collected into results/3d/fracture_study.nc, and a
+          resolution ladder of the strength into results/3d/fracture_convergence.nc.
+        type: object
+        additionalProperties: false
+        required: [n_particles, seeds, nodes_per_diameter, rho_m, tension_pm, ladder]
+        properties:
+          n_particles: {type: integer, minimum: 2, description: Number of spheres in each packing.}
+          seeds:
+            description: Random seeds, one packing each.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: integer, minimum: 0}
+          nodes_per_diameter: {type: integer, minimum: 2, description: Lattice nodes per mean diameter of the grid.}
+          rho_m:
+            description: Matrix fractions; max fills every pore.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items:
+              oneOf:
+                - {type: number, minimum: 0}
+                - const: max
+          tension_pm:
+            description: Interface tensile thresholds (k_m a), one run each.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: number, exclusiveMinimum: 0}
+          ladder:
+            description: The strength's resolution ladder; the run at the grid's resolution is the grid's own.
+            type: object
+            additionalProperties: false
+            required: [seeds, nodes_per_diameter, rho_m, tension_pm]
+            properties:
+              seeds:
+                type: array
+                minItems: 1
+                uniqueItems: true
+                items: {type: integer, minimum: 0}
+              nodes_per_diameter:
+                description: At least 2 increasing resolutions.
+                type: array
+                minItems: 2
+                uniqueItems: true
+                items: {type: integer, minimum: 2}
+              rho_m:
+                type: array
+                minItems: 1
+                uniqueItems: true
+                items:
+                  oneOf:
+                    - {type: number, minimum: 0}
+                    - const: max
+              tension_pm:
+                type: array
+                minItems: 1
+                uniqueItems: true
+                items: {type: number, exclusiveMinimum: 0}
       ladder:
         description: >
           The resolution ladder (results/3d/convergence.nc): the grid's first samples at
