@@ -525,14 +525,22 @@ def test_full_grid_plans(tmp_path):
             for lo in cfg["solve"]["loadings"]}  # fmt: skip
     runs |= {(*lat, kp, lo) for lat in rungs for kp in lad["kp_over_km"]
              for lo in cfg["solve"]["loadings"]}  # fmt: skip
-    for rule, count in (("pack", len({*sp["seeds"], *lad["seeds"]})),
-                        ("discretize", len(grid | rungs)), ("solve", len(runs)),
+    # The 3D fracture grid's packings and lattices join the 3D study's (their own n).
+    fr = sp["fracture"]
+    f_lattices = {(seed, fr["nodes_per_diameter"], str(rho)) for seed in fr["seeds"]
+                  for rho in fr["rho_m"]}  # fmt: skip
+    f_ladder = fr["ladder"]
+    f_lattices |= {(seed, nd, str(rho)) for seed in f_ladder["seeds"]
+                   for nd in f_ladder["nodes_per_diameter"]
+                   for rho in f_ladder["rho_m"]}  # fmt: skip
+    packs = len({*sp["seeds"], *lad["seeds"]}) + len({*fr["seeds"], *fr["ladder"]["seeds"]})
+    for rule, count in (("pack", packs),
+                        ("discretize", len(grid | rungs) + len(f_lattices)), ("solve", len(runs)),
                         ("summarize", len(runs)), ("aggregate", 1), ("convergence", 1),
                         ("section_figure", 1), ("pdf_figure", 2),
                         ("convergence_figure", 3)):  # fmt: skip
         assert f"spheres_{rule} {count}" in out, rule
     assert "dimensions_figure 1" in out
-    fr = sp["fracture"]
     grid3 = {(seed, fr["nodes_per_diameter"], str(rho), pm) for seed in fr["seeds"]
              for rho in fr["rho_m"] for pm in fr["tension_pm"]}  # fmt: skip
     grid3 |= {(seed, nd, str(rho), pm) for seed in fr["ladder"]["seeds"]
