@@ -3,6 +3,8 @@
 Run by hand; it prints Markdown tables for docs/benchmarks.md::
 
     python benchmarks/bench_fracture.py --n 500 --nd 10 --events 400 --against /tmp/old
+    python benchmarks/bench_fracture.py --dimension 3 --n 100 --nd 7 --events 30 \
+        --solver amg --against-solver pardiso
 
 On one lattice (a packing of ``--n`` disks, or spheres with ``--dimension 3``, ``--seed``, at
 ``--nd`` nodes per diameter,
@@ -11,15 +13,19 @@ geometric teeth, crack strain 6e-3; ``config/config.yaml``), unilateral contacts
 k_m, one MKL thread as the pipeline's rules run it, ``--events`` events of
 ``lemsim.fracture.fracture``. Each measurement runs in a fresh process, this checkout's and
 (``--against``, a checkout of another commit, e.g. ``git worktree add /tmp/old REV``) the
-other's, alternating, ``--repeat`` times; the tables give medians over the repeats of:
+other's, alternating, ``--repeat`` times (``--solver`` and ``--against-solver`` pick each
+side's backend: ``amg`` is the iterative path; an ``--against-solver`` alone compares two
+backends of this checkout); the tables give medians over the repeats of:
 
 - the time of one event (from the callback's timestamps, so the intact solve is left out):
   median and mean, and events per second (one over the mean);
-- triangular-solve pairs (right-hand sides solved) and factorizations per event;
+- triangular-solve pairs (right-hand sides solved) and factorizations per event (on the
+  iterative path: CG runs, AMG hierarchies, and CG iterations per event);
 - the share of the event loop's time in the triangular solves, the numeric
   refactorizations, the low-rank (Woodbury) bookkeeping outside them, and everything else
   (the force scan, the Newton steps' vector work, Python), timed by wrapping
-  ``Factorization.solve``, ``Factorization.factor`` and ``LowRankSolver``'s methods;
+  ``Factorization.solve``, ``Factorization.factor`` and ``LowRankSolver``'s methods (on the
+  iterative path: V-cycles, hierarchy builds, and CG's products and vector work);
 - whether the two logs agree: the same bonds at the same teeth, and the largest relative
   difference of the load factors.
 """
@@ -47,6 +53,7 @@ def measure(
     refactor_period: int | None,
     log_path: str,
     loading: str = "compression",
+    solver: str = "auto",
 ) -> dict:
     """One run of the event loop, instrumented (in this process, on its ``sys.path``)."""
     from lemsim import linear, lowrank
@@ -67,7 +74,8 @@ def measure(
             finally:
                 depth[0] -= 1
                 dt = time.perf_counter() - t0
-                spent[part] += dt
+                if part != "lowrank" or depth[0] == 0:  # a nested low-rank call: counted
+                    spent[part] += dt
                 if part != "lowrank" and depth[0] > 0:
                     spent["lowrank"] -= dt  # inside a low-rank method: counted as a solve
 
@@ -75,11 +83,18 @@ def measure(
 
     timed(linear.Factorization, "solve", "solve")
     timed(linear.Factorization, "factor", "factor")
-    for name in ("add", "solve", "solve_columns", "reset"):
-        timed(lowrank.LowRankSolver, name, "lowrank")
+    updates = [lowrank.LowRankSolver]
+    if solver == "amg":
+        from lemsim import krylov
+
+        updates.append(krylov.KrylovSolver)
+    for cls in updates:
+        for name in ("add", "solve", "solve_columns", "reset"):
+            timed(cls, name, "lowrank")
     with open(lattice_path, "rb") as f:
         lat = pickle.load(f)
-    params = SolveParams(loading=loading, contact_law="unilateral", kp_over_km=25.0)
+    params = SolveParams(loading=loading, contact_law="unilateral", kp_over_km=25.0,
+                         solver=solver)  # fmt: skip
     law = {"teeth": 5, "crack_strain": 6e-3, "tooth_spacing": "geometric"}
     if refactor_period:
         law["refactor_period"] = refactor_period
@@ -109,6 +124,8 @@ def measure(
         "events": ne,
         "teeth": np.bincount(result.tooth).tolist(),
         "contacts": float(result.contacts_changed.mean()),
+        "cg": float(getattr(result, "cg_iterations", np.zeros(1)).sum()) / ne,
+        "backend": getattr(result, "backend", solver),
     }
 
 
@@ -131,13 +148,14 @@ def lattice_file(args: argparse.Namespace, where: Path) -> tuple[Path, int]:
 
 
 def start(code: str, lattice: Path, events: int, period: int | None, log: Path,
-          loading: str = "compression", threads: int = 1) -> subprocess.Popen:  # fmt: skip
+          loading: str = "compression", threads: int = 1,
+          solver: str = "auto") -> subprocess.Popen:  # fmt: skip
     """Start one measurement in a fresh process whose ``lemsim`` is the one under ``code``."""
     env = dict(os.environ, PYTHONPATH=code, MKL_NUM_THREADS=str(threads),
                OMP_NUM_THREADS=str(threads))  # fmt: skip
     call = (f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
             f"from bench_fracture import measure; print(json.dumps(measure({str(lattice)!r}, "
-            f"{events}, {period!r}, {str(log)!r}, {loading!r})))")  # fmt: skip
+            f"{events}, {period!r}, {str(log)!r}, {loading!r}, {solver!r})))")  # fmt: skip
     return subprocess.Popen([sys.executable, "-c", call], env=env, stdout=subprocess.PIPE,
                             text=True)  # fmt: skip
 
@@ -151,9 +169,9 @@ def result(proc: subprocess.Popen) -> dict:
 
 
 def run_one(code: str, lattice: Path, args: argparse.Namespace, period: int | None,
-            log: Path) -> dict:  # fmt: skip
+            log: Path, solver: str = "auto") -> dict:  # fmt: skip
     """One measurement of ``args.events`` events, in a fresh process (:func:`start`)."""
-    return result(start(code, lattice, args.events, period, log))
+    return result(start(code, lattice, args.events, period, log, solver=solver))
 
 
 def main() -> None:
@@ -170,19 +188,24 @@ def main() -> None:
                     help="refactor_period (default: the default)")  # fmt: skip
     ap.add_argument("--against-period", type=int, default=None,
                     help="its refactor_period (default: its own default)")  # fmt: skip
+    ap.add_argument("--solver", default="auto", help="this side's backend (amg: iterative)")
+    ap.add_argument("--against-solver", default=None,
+                    help="the other side's backend (default: --solver)")  # fmt: skip
     ap.add_argument("--cache", default=tempfile.gettempdir(), help="where the lattice is kept")
     args = ap.parse_args()
     here = str(Path(__file__).resolve().parents[1])
     lattice, dofs = lattice_file(args, Path(args.cache))
-    codes = [("this checkout", here, args.period)]
-    if args.against:
-        codes.append((f"against {args.against}", args.against, args.against_period))
-    runs: dict[str, list[dict]] = {label: [] for label, _, _ in codes}
+    codes = [(f"this checkout, {args.solver}", here, args.period, args.solver)]
+    if args.against or args.against_solver:
+        other = args.against_solver or args.solver
+        codes.append((f"{'against ' + args.against if args.against else 'this checkout'}, "
+                      f"{other}", args.against or here, args.against_period, other))  # fmt: skip
+    runs: dict[str, list[dict]] = {label: [] for label, *_ in codes}
     logs: dict[str, Path] = {}
     for _ in range(args.repeat):
-        for i, (label, code, period) in enumerate(codes):
+        for i, (label, code, period, solver) in enumerate(codes):
             logs[label] = Path(args.cache) / f"bench_fracture_log_{i}.npz"
-            runs[label].append(run_one(code, lattice, args, period, logs[label]))
+            runs[label].append(run_one(code, lattice, args, period, logs[label], solver))
     kind = ("disks", "spheres")[args.dimension - 2]
     print(f"{args.n} {kind} (seed {args.seed}), {args.nd} nodes/d, rho_m {args.rho}, contact zones "
           f"0.05: {dofs} dofs; compression, unilateral, k_p = 25 k_m, 5 geometric teeth, "
@@ -191,9 +214,10 @@ def main() -> None:
           "runs each, alternating\n")  # fmt: skip
     print(
         "| code | event, median | event, mean | events/s | pairs / event | "
-        "factorizations / event | solves | refactorizations | low-rank | other |"
+        "factorizations / event | CG iterations / event | solves | refactorizations | "
+        "low-rank | other |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for label, rs in runs.items():
 
         def med(key, rs=rs):
@@ -202,15 +226,15 @@ def main() -> None:
         share = {k: statistics.median(r["shares"][k] for r in rs) for k in rs[0]["shares"]}
         print(f"| {label} | {1e3 * med('median'):.1f} ms | {1e3 * med('mean'):.1f} ms | "
               f"{1 / med('mean'):.1f} | {med('pairs'):.2f} | {med('factorizations'):.3f} | "
-              f"{100 * share['solve']:.0f} % | {100 * share['factor']:.0f} % | "
+              f"{med('cg'):.0f} | {100 * share['solve']:.0f} % | {100 * share['factor']:.0f} % | "
               f"{100 * share['lowrank']:.0f} % | {100 * share['other']:.0f} % |")  # fmt: skip
     first = runs[codes[0][0]][0]
     print(
         f"\nevents {first['events']}, teeth {first['teeth']}, contact changes / event "
         f"{first['contacts']:.2f}"
     )
-    if args.against:
-        a, b = (np.load(logs[label]) for label, _, _ in codes)
+    if len(codes) > 1:
+        a, b = (np.load(logs[label]) for label, *_ in codes)
         same = np.array_equal(a["bond"], b["bond"]) and np.array_equal(a["tooth"], b["tooth"])
         n = min(a["lam"].size, b["lam"].size)
         rel = float(np.max(np.abs(a["lam"][:n] / b["lam"][:n] - 1.0))) if n else 0.0

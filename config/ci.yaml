@@ -157,3 +157,8 @@ ct:
     contact_gap: 0.05
   solve:
     kp_over_km: 25
+  fracture:
+    seeds: [1]
+    nodes_per_diameter: 4
+    rho_m: 0.08
+    tension_pm: 1.0e-3

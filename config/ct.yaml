@@ -38,3 +38,11 @@ ct:
     contact_gap: 0.05
   solve:
     kp_over_km: 25
+  # Fracture of the first scan's grains at the 3D fracture grid's 5 nodes per diameter
+  # (config/3d.yaml), cemented at rho_m 0.08, with the fracture section's bond law: strength
+  # in tension and compression along z, debonded fractions per bond class, crack maps.
+  fracture:
+    seeds: [1]
+    nodes_per_diameter: 5
+    rho_m: 0.08
+    tension_pm: 1.0e-3

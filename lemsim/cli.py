@@ -158,6 +158,7 @@ def _cmd_voxelize(args: argparse.Namespace) -> None:
 
     params = _dataclass_from_args(ScanParams, args)
     lio.check_output_path(args.out)
+    scan.volume_suffix(args.out)
     packing = lio.read(args.packing, "packing")
     x = np.column_stack([packing[a].values for a in "xyz" if a in packing])
     box = float(packing.attrs["width"])
@@ -281,7 +282,7 @@ def _read_lattice(
     if params.solver == "auto":
         log.info("solver: auto chose %s for %.3g dofs in %dD", backend, dofs, dim)
     estimate = (resources.solve_estimate(dofs, backend, dim) if refactor_period is None
-                else resources.fracture_estimate(dofs, refactor_period, dim))  # fmt: skip
+                else resources.fracture_estimate(dofs, refactor_period, dim, backend))  # fmt: skip
     resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
                       "coarsen the lattice (lemsim discretize --nodes-per-diameter)",
                       solver=True)  # fmt: skip
@@ -341,12 +342,15 @@ def _cmd_fracture(args: argparse.Namespace) -> None:
         title=f"Event-driven fracture under uniaxial {params.loading}",
         command="fracture",
     )
+    work = (f"{result.factorizations} factorizations, {result.triangular_solves} triangular "
+            "solves" if result.backend != "amg" else f"{result.factorizations} AMG "
+            f"hierarchies, {result.triangular_solves} CG runs, "
+            f"{int(result.cg_iterations.sum())} iterations")  # fmt: skip
     log.info(
-        "fracture: wrote %s: %s, %d events (%s), peak stress %.5g at strain %.5g, "
-        "%d factorizations, %d triangular solves, %.1f s",
+        "fracture: wrote %s: %s, %d events (%s), peak stress %.5g at strain %.5g, %s (%s), "
+        "%.1f s",
         out, params.loading, result.bond.size, result.status, result.peak_stress,
-        result.peak_strain, result.factorizations, result.triangular_solves,
-        time.perf_counter() - start,
+        result.peak_strain, work, result.backend, time.perf_counter() - start,
     )  # fmt: skip
 
 

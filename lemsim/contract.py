@@ -319,6 +319,9 @@ FRACTURE_VARS: dict[str, Var] = {
                                  long_name="contacts opened or closed by the break"),
     "event_residual": _f("event", lo=0.0, optional=True, long_name="out-of-balance force "
                          "over the norm of the platen reactions after the break"),
+    "event_cg_iterations": _i("event", lo=0, optional=True, store="int32",
+                              long_name="CG iterations of the equilibrium after the break "
+                              "(the iterative path only)"),
     "bond_broken": _i("bond", codes=FLAG, store="int8", flags="intact broken",
                       long_name="bond broken by the end"),
     "bond_break_event": _i("bond", index_of="event", none=True, optional=True, store="int32",

@@ -49,6 +49,16 @@ update loses its accuracy where the changes leave a part held by the regularizat
 ``SUSPECT_STEP`` is checked against its matrix and, if off, taken again from a fresh
 factorization, which the log says.
 
+Where no factor fits (backend ``amg``, which ``auto`` chooses in 3D by the memory), the
+same loop runs on :class:`lemsim.krylov.KrylovSolver`: the matrices are the same
+``A0 + G S G^T``, solved by CG preconditioned with an AMG hierarchy of ``A0``, rebuilt
+every ``HIERARCHY_PERIOD`` changes. Each Newton step is solved from the last equilibrium
+(CG's zero start on the increment) only to ``FORCING`` times the tolerance over the
+out-of-balance force, so that one step meets the tolerance; the residual that ends an
+equilibrium is the same exact out-of-balance force as on the direct path, so the events
+are the same to that tolerance (a tie between two bonds may go either way). Every
+event's CG iterations are logged.
+
 The regularization ``eps`` of :mod:`lemsim.solver` is proximal here too: each Newton step
 is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the breaks stay put and the
 converged forces carry no bias; the out-of-balance force is checked after every event
@@ -71,8 +81,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from lemsim.averaging import averaged, averaging_weights
+from lemsim.krylov import KrylovSolver, StaleHierarchy
 from lemsim.lattice import BOND_PP, Lattice, bond_span, bond_weight, cross_section
-from lemsim.linear import Factorization
+from lemsim.linear import SolverError
 from lemsim.lowrank import LowRankSolver
 from lemsim.newton import HYSTERESIS, iterate, step_length
 from lemsim.params import FractureParams, SolveParams
@@ -83,6 +94,7 @@ from lemsim.solver import (
     bond_geometry,
     bond_stiffness_of,
     connected_to_both,
+    factorization_for,
     solve,
 )
 
@@ -107,6 +119,17 @@ AHEAD = 8
 #: taken again from a fresh factorization (:meth:`_Settling.advance`).
 SUSPECT_STEP = 2.0**-20
 STEP_ERROR = 1e-6
+#: On the iterative path the AMG hierarchy is rebuilt once it holds this many changes (or
+#: ``refactor_period``, if fewer): a build costs about 20 CG iterations, and CG on a
+#: hierarchy holding 128 took 30 % more iterations than on a fresh one (3D, 2.6e4 dofs).
+HIERARCHY_PERIOD = 16
+#: On the iterative path a Newton step is solved to the relative residual FORCING times
+#: the tolerance over the out-of-balance force, within [MIN_RTOL, MAX_RTOL]: one step then
+#: meets the tolerance where the contacts do not change, unless that asks for more than CG
+#: reaches in double precision (about 1e-10 here), where the next step does the rest.
+FORCING = 0.1
+MIN_RTOL = 1e-8
+MAX_RTOL = 0.1
 
 
 @dataclass(frozen=True)
@@ -152,7 +175,13 @@ class FractureResult:
         ``softened``, ``disconnected`` or ``max_events``.
     factorizations, triangular_solves
         Numeric factorizations and triangular-solve pairs (one per right-hand side) of the
-        event loop, the intact solve excluded.
+        event loop, the intact solve excluded; on the iterative path, AMG hierarchies
+        built and CG runs.
+    backend
+        The linear solver's backend (``amg``: the iterative path, :mod:`lemsim.krylov`).
+    cg_iterations, cg_residual
+        Per event, the CG iterations of its equilibrium (0 on a direct path); the largest
+        relative residual a CG run ended at (each within the accuracy it was asked for).
     """
 
     load_factor: np.ndarray
@@ -176,6 +205,9 @@ class FractureResult:
     status: str
     factorizations: int
     triangular_solves: int
+    backend: str
+    cg_iterations: np.ndarray
+    cg_residual: float
 
     @property
     def peak_event(self) -> int:
@@ -220,6 +252,8 @@ class _Setup:
         bonds the average counts (``FractureParams.average_over``).
     floor
         Lower bound of the residual's scale (a fraction of the intact reactions).
+    backend
+        The linear solver's (:class:`lemsim.linear.Factorization`'s) backend.
     """
 
     system: LatticeSystem
@@ -239,6 +273,7 @@ class _Setup:
     weights: sp.csr_matrix | None
     average_over: str
     floor: float
+    backend: str
 
 
 @dataclass(frozen=True)
@@ -269,9 +304,6 @@ def _set_up(
     lattice: Lattice, params: SolveParams, fparams: FractureParams, name: str
 ) -> tuple[_Setup, Solution, LowRankSolver, _State]:
     """Solve the intact sample and factorize its matrix: the run's fixed part and start."""
-    if params.solver == "amg":
-        raise ValueError("solver: fracture needs an exact factorization (auto, direct, "
-                         "pardiso, cholmod or superlu), got 'amg'")  # fmt: skip
     if lattice.dimension == 3 and fparams.critical_distance > lattice.spacing:
         raise ValueError("critical_distance: expected at most the lattice spacing (the local "
                          "criterion) in 3D, where the nonlocal average is not built, got "
@@ -280,7 +312,7 @@ def _set_up(
     cls = lattice.bond_class
     k = bond_stiffness_of(lattice, params.class_stiffness())
     system = LatticeSystem(lattice, k, sign * params.strain, params.platens, name)
-    factorization = Factorization(system.pattern, params.solver)
+    factorization = factorization_for(lattice, system, params.solver)
     intact = solve(lattice, params, name=name, system=system, factorization=factorization)
     unilateral = (cls == BOND_PP) & (params.contact_law == "unilateral")
     t_cls, c_cls = fparams.thresholds()
@@ -328,12 +360,18 @@ def _set_up(
         weights=weights,
         average_over=fparams.average_over,
         floor=floor,
+        backend=factorization.backend,
     )
     closed = unilateral & intact.bond_active
     keff = np.where(unilateral & ~closed, 0.0, k)
     free = system.free
-    lowrank = LowRankSolver(factorization, (system.B @ sp.diags(free.astype(float))).tocsr(),
-                            fparams.refactor_period, AHEAD)  # fmt: skip
+    elongation = (system.B @ sp.diags(free.astype(float))).tocsr()
+    if factorization.exact:
+        lowrank = LowRankSolver(factorization, elongation, fparams.refactor_period, AHEAD)
+    else:
+        lowrank = KrylovSolver(factorization, elongation,
+                               min(fparams.refactor_period, HIERARCHY_PERIOD),
+                               params.max_cg_iterations)  # fmt: skip
     lowrank.reset(system.values(keff, setup.eps))
     u = intact.u.ravel().copy()
     d = system.B @ u
@@ -378,6 +416,7 @@ class _Settling:
         self.changed = 0
         self.total = 0
         self.cheap = False
+        self.rtol = 0.0
 
     def update(self, iteration: int) -> tuple[float, bool]:
         setup, lowrank, d, closed, keff = self.setup, self.lowrank, self.d, self.closed, self.keff
@@ -417,7 +456,22 @@ class _Settling:
 
     def direction(self, iteration: int, residual: float) -> np.ndarray:
         lowrank = self.lowrank
-        step = -lowrank.solve_columns(self.pos, self.c) if self.cheap else -lowrank.solve(self.g)
+        # What an inexact solve must reach: FORCING of the tolerance after one step.
+        wanted = FORCING * self.setup.params.tolerance / max(residual, 1e-300)
+        self.rtol = min(max(wanted, MIN_RTOL), MAX_RTOL)
+        try:
+            try:
+                if self.cheap:
+                    step = -lowrank.solve_columns(self.pos, self.c, self.rtol)
+                else:
+                    step = -lowrank.solve(self.g, self.rtol)
+            except StaleHierarchy as exc:
+                log.info("%s: %s; rebuilding it", self.what, exc)
+                lowrank.reset(self.setup.system.values(self.keff, self.setup.eps))
+                step = -lowrank.solve(self.g, self.rtol)
+        except SolverError as exc:
+            raise SolverError(f"{self.what}: {exc} (Newton step {iteration}, relative "
+                              f"residual {residual:.3e})") from None  # fmt: skip
         self.bonds, self.dk = np.zeros(0, dtype=np.int64), np.zeros(0)
         return step
 
@@ -429,14 +483,14 @@ class _Settling:
         if damped:
             t = step_length(self.d, dstep, self.state.stiffness, self.uni, float(self.g @ step))
             error = self._step_error(step, dstep) if t < SUSPECT_STEP else 0.0
-            if error > STEP_ERROR:
+            if error > (STEP_ERROR if self.lowrank.exact else max(STEP_ERROR, 10 * self.rtol)):
                 # The low-rank update loses its accuracy where the changes leave a part held
                 # by eps alone (a grain whose bonds and contacts have all gone): the step
                 # then is no descent. Refactorize with the current bonds and take it again.
                 log.info("%s: low-rank step off by %.1e (relative), step length %.1e; "
                          "refactorizing", self.what, error, t)  # fmt: skip
                 self.lowrank.reset(setup.system.values(self.keff, setup.eps))
-                step = -self.lowrank.solve(self.g)
+                step = -self.lowrank.solve(self.g, self.rtol)
                 dstep = setup.system.B @ step
                 t = step_length(self.d, dstep, self.state.stiffness, self.uni,
                                 float(self.g @ step))  # fmt: skip
@@ -619,7 +673,8 @@ def fracture(
         The discretized sample.
     params
         Loading (its sign), unit strain, stiffnesses, contact law, platens, solver and
-        tolerances, as for :func:`lemsim.solver.solve`; the solver must be exact.
+        tolerances, as for :func:`lemsim.solver.solve`: an exact backend holds a
+        factorization, ``amg`` takes the iterative path (module).
     fparams
         Thresholds, the critical distance of the criterion and the stopping rules.
     name
@@ -636,10 +691,11 @@ def fracture(
     Raises
     ------
     ValueError
-        If the solver is ``amg`` or no path of bonds joins the platens.
+        If no path of bonds joins the platens.
     SolverError
         If an equilibrium is not restored within ``max_active_set_iterations`` Newton
-        steps, with the residual.
+        steps, or a CG run of the iterative path does not converge within
+        ``max_cg_iterations`` on a fresh hierarchy, with the residual.
     """
     setup, intact, lowrank, state = _set_up(lattice, params, fparams, name)
     lifted = setup.system.dim * setup.system.top + setup.system.dim - 1  # the top's axial dofs
@@ -662,6 +718,7 @@ def fracture(
             break
         event = len(events)
         _refactor_when_full(setup, lowrank, state)
+        cg = lowrank.cg_iterations
         state, its, changed = _break(setup, lowrank, state, b, seen < 0.0, event + 1, ahead)
         if state.broken[b]:
             break_event[b] = event
@@ -669,7 +726,8 @@ def fracture(
         events.append(_Event(load_factor=lam, strain=strain, stress=lam * sigma,
                              criterion_force=seen, contacts_changed=changed,
                              newton_iterations=its, residual=state.res, bond=b,
-                             tooth=int(state.tooth[b])))  # fmt: skip
+                             tooth=int(state.tooth[b]),
+                             cg_iterations=lowrank.cg_iterations - cg))  # fmt: skip
         if callback is not None:
             callback(event, state.keff * state.d, state.broken.copy(), state.d.copy(),
                      state.stiffness.copy())  # fmt: skip
@@ -698,6 +756,7 @@ class _Event:
     residual: float
     bond: int
     tooth: int
+    cg_iterations: int
     stress_after: float = np.nan
 
 
@@ -783,4 +842,7 @@ def _result(
         status=status,
         factorizations=lowrank.factorizations,
         triangular_solves=lowrank.pairs,
+        backend=setup.backend,
+        cg_iterations=column("cg_iterations", np.int64),
+        cg_residual=lowrank.worst,
     )

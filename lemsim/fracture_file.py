@@ -39,6 +39,12 @@ def to_dataset(
     middle = {f"event_{a}": 0.5 * (lattice_ds[f"node_{a}"].values[i]
                                    + lattice_ds[f"node_{a}"].values[j]) for a in axes}  # fmt: skip
     ds = ds.assign_coords(bond_class_name=("bond_class", list(BOND_NAMES)))
+    # The iterative path's work: CG iterations per event, in all, and the worst residual.
+    cg_events, cg_attrs = {}, {}
+    if result.backend == "amg":
+        cg_events = {"event_cg_iterations": result.cg_iterations}
+        cg_attrs = {"cg_iterations": int(result.cg_iterations.sum()),
+                    "max_cg_residual": result.cg_residual}  # fmt: skip
     ds = ds.assign(
         layout(
             FRACTURE_VARS,
@@ -55,6 +61,7 @@ def to_dataset(
                 **middle,
                 "event_contacts_changed": result.contacts_changed,
                 "event_residual": result.residual,
+                **cg_events,
                 "bond_broken": result.broken,
                 "bond_break_event": result.break_event,
                 "bond_tooth": result.bond_tooth,
@@ -76,6 +83,8 @@ def to_dataset(
             "peak_event": result.peak_event,
             "factorizations": result.factorizations,
             "triangular_solves": result.triangular_solves,
+            "solver_backend": result.backend,
+            **cg_attrs,
             "max_event_residual": float(result.residual.max()) if result.residual.size else 0.0,
         }
     )

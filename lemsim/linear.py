@@ -44,6 +44,7 @@ import ctypes
 import functools
 import glob
 import logging
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -367,6 +368,11 @@ class _SuperLU:
         return self._lu.solve(b)
 
 
+#: Rows of the coarsest AMG matrix, which pyamg inverts densely (a pseudo-inverse: the
+#: coarse Galerkin matrix can be singular where aggregates have fewer modes than dofs).
+COARSE_DOFS = 500
+
+
 class _AMG:
     exact = False
 
@@ -387,9 +393,14 @@ class _AMG:
         state = np.random.get_state()  # noqa: NPY002 (pyamg's, the legacy global)
         np.random.seed(0)  # noqa: NPY002
         try:
+            # pyamg counts max_coarse in block rows, a block being one node's dofs on the
+            # finest level and one aggregate's near-null modes below: the bound is set so
+            # that the coarsest matrix, which it inverts densely, has about COARSE_DOFS rows.
+            modes = 1 if self._near_null is None else self._near_null.shape[1]
             ml = pyamg.smoothed_aggregation_solver(
-                a, B=self._near_null, symmetry="symmetric", strength="symmetric", max_coarse=500
-            )
+                a, B=self._near_null, symmetry="symmetric", strength="symmetric",
+                max_coarse=max(1, COARSE_DOFS // modes),
+            )  # fmt: skip
         finally:
             np.random.set_state(state)  # noqa: NPY002
         self._m = ml.aspreconditioner(cycle="V")
@@ -489,6 +500,10 @@ def symmetric_matvec(upper: sp.csr_matrix) -> Callable[[np.ndarray], np.ndarray]
     return matvec
 
 
+class _Breakdown(ArithmeticError):
+    """CG met a zero or non-finite curvature (the iterate is no longer finite)."""
+
+
 def pcg(
     a: sp.csr_matrix | Callable[[np.ndarray], np.ndarray],
     b: np.ndarray,
@@ -502,7 +517,8 @@ def pcg(
 
     CG stops on its recursive residual, which drifts from the true one, at ``aim *
     tolerance``. Returns ``(x, iterations, relative residual |b - a x| / |b|)``; the caller
-    decides what an unconverged result means (nothing is raised here).
+    decides what an unconverged result means (nothing is raised here). A breakdown (the
+    iterate turns non-finite) ends the run at once with an infinite residual.
     """
     matvec = a if callable(a) else a.dot
     n = b.size
@@ -513,11 +529,23 @@ def pcg(
     m = spla.LinearOperator((n, n), matvec=precondition, dtype=float)
     count = [0]
 
-    def step(_: np.ndarray) -> None:
+    def step(x: np.ndarray) -> None:
         count[0] += 1
+        if not math.isfinite(float(x.sum())):
+            raise _Breakdown
 
-    x, _ = spla.cg(
-        op, b, x0=x0, rtol=aim * tolerance, atol=0.0, maxiter=max_iterations, M=m, callback=step
-    )
+    # Solved for b / |b|: CG's inner products are squares of the residual, which underflow
+    # for a right-hand side as small as the forces of a fragment that carries nothing.
+    start = None if x0 is None else x0 / bnorm
+    try:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x, _ = spla.cg(
+                op, b / bnorm, x0=start, rtol=aim * tolerance, atol=0.0,
+                maxiter=max_iterations, M=m, callback=step,
+            )  # fmt: skip
+    except _Breakdown:
+        return np.zeros(n), count[0], math.inf
+    x *= bnorm
     residual = float(np.linalg.norm(b - matvec(x))) / bnorm
-    return x, count[0], residual
+    # A breakdown (a preconditioner that is not positive definite) leaves NaNs: no result.
+    return x, count[0], residual if math.isfinite(residual) else math.inf

@@ -27,8 +27,54 @@ import scipy.sparse as sp
 
 from lemsim.linear import Factorization
 
+#: What fetches ahead: a function giving the bonds likeliest to change next.
+Ahead = Callable[[], np.ndarray]
 
-class LowRankSolver:
+
+class HeldChange:
+    """The change ``G S G^T`` held against ``A0``: the bonds changed since, and ``S``.
+
+    The bookkeeping that :class:`LowRankSolver` and :class:`lemsim.krylov.KrylovSolver`
+    share: ``bonds`` (distinct, in the order they joined), ``s`` their stiffness changes,
+    ``capacity`` the bonds held before a new ``A0`` is needed.
+    """
+
+    capacity: int
+
+    def _clear(self) -> None:
+        self.bonds = np.zeros(0, dtype=np.int64)
+        self.s = np.zeros(0)
+
+    @property
+    def rank(self) -> int:
+        """Columns held."""
+        return self.bonds.size
+
+    def fits(self, bonds: np.ndarray) -> bool:
+        """Whether modifying ``bonds`` stays within the capacity."""
+        return self.rank + np.setdiff1d(bonds, self.bonds).size <= self.capacity
+
+    def _add_to_held(self, bonds: np.ndarray, dk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Add ``dk`` to the held ones of ``bonds``.
+
+        Returns their positions (-1 for the others) and which of ``bonds`` were held.
+        """
+        pos = np.full(bonds.size, -1)
+        old = np.isin(bonds, self.bonds)
+        if old.any():
+            pos[old] = held_positions(self.bonds, bonds[old])
+            np.add.at(self.s, pos[old], dk[old])
+        return pos, old
+
+    def _append(self, new: np.ndarray, dk: np.ndarray) -> np.ndarray:
+        """Hold the bonds ``new`` (none held) with the changes ``dk``; their positions."""
+        r = self.rank
+        self.bonds = np.concatenate([self.bonds, new])
+        self.s = np.concatenate([self.s, dk])
+        return np.arange(r, r + new.size)
+
+
+class LowRankSolver(HeldChange):
     """Inverse of ``A0 + G S G^T`` from a factorization of ``A0`` and r held columns.
 
     ``G`` has one column per modified bond: its row of the elongation operator restricted
@@ -53,7 +99,12 @@ class LowRankSolver:
     carried, reused
         Columns carried across refactorizations, and cached columns (carried or fetched
         ahead) taken back into ``W``.
+    cg_iterations, worst
+        Always 0 (every solve is exact: kept for the fracture loop's record, as
+        :class:`lemsim.krylov.KrylovSolver` has them).
     """
+
+    exact = True
 
     def __init__(
         self,
@@ -74,23 +125,19 @@ class LowRankSolver:
         self._slot_bond = np.full(capacity, -1, dtype=np.int64)
         self._slot_of = np.full(elongation.shape[0], -1, dtype=np.int64)
         self._next = 0
-        self.bonds = np.zeros(0, dtype=np.int64)
-        self.s = np.zeros(0)
+        self._clear()
         self._lu = None
         self.factorizations = 0
         self.pairs = 0
         self.carried = 0
         self.reused = 0
+        self.cg_iterations = 0
+        self.worst = 0.0
 
     @property
     def cached(self) -> np.ndarray:
         """Bonds whose columns ``A0^-1 g`` are cached (carried or fetched ahead)."""
         return self._slot_bond[self._slot_bond >= 0]
-
-    @property
-    def rank(self) -> int:
-        """Columns held."""
-        return self.bonds.size
 
     def reset(self, data: np.ndarray, keep: np.ndarray | None = None) -> None:
         """Factorize ``A0`` (CSR values) and drop every held column.
@@ -102,8 +149,7 @@ class LowRankSolver:
         bonds, cols = self._current(keep) if keep is not None else (self.bonds[:0], None)
         self._f.factor(data)
         self.factorizations += 1
-        self.bonds = np.zeros(0, dtype=np.int64)
-        self.s = np.zeros(0)
+        self._clear()
         self._lu = None
         self._slot_of[self.cached] = -1
         self._slot_bond[:] = -1
@@ -142,28 +188,14 @@ class LowRankSolver:
         x[:, h:] = -self.s[:, None] * (self._b[self.bonds] @ start[:, h:])
         return bonds, start + self._w[:, :r] @ sla.lu_solve(self._lu, x)
 
-    def fits(self, bonds: np.ndarray) -> bool:
-        """Whether modifying ``bonds`` stays within the capacity."""
-        return self.rank + np.setdiff1d(bonds, self.bonds).size <= self.capacity
-
-    def add(
-        self,
-        bonds: np.ndarray,
-        dk: np.ndarray,
-        ahead: Callable[[], np.ndarray] | None = None,
-    ) -> np.ndarray:
+    def add(self, bonds: np.ndarray, dk: np.ndarray, ahead: Ahead | None = None) -> np.ndarray:
         """Add the stiffness changes ``dk`` of ``bonds``; returns their column positions.
 
         New columns come from the cache or from one multi-right-hand-side solve; where one
         is needed, it also fetches ahead the columns of the first bonds that ``ahead()``
         returns (held or cached ones skipped) into the cache, ``batch`` columns in all.
         """
-        pos = np.full(bonds.size, -1)
-        old = np.isin(bonds, self.bonds)
-        if old.any():
-            where = self._positions(bonds[old])
-            np.add.at(self.s, where, dk[old])
-            pos[old] = where
+        pos, old = self._add_to_held(bonds, dk)
         new = bonds[~old]
         r, m = self.rank, new.size
         if m:
@@ -181,24 +213,19 @@ class LowRankSolver:
                 self._w[:, r + solve] = w[:, : solve.size]
                 if extra.size:
                     self._store(extra, w[:, solve.size :])
-            self.bonds = np.concatenate([self.bonds, new])
-            self.s = np.concatenate([self.s, dk[~old]])
+            pos[~old] = self._append(new, dk[~old])
             rows = self._gtw(new, r + m)
             self._h[r : r + m, : r + m] = rows
             self._h[: r + m, r : r + m] = rows.T
-            pos[~old] = np.arange(r, r + m)
         n = self.rank
         self._lu = sla.lu_factor(np.eye(n) + self.s[:, None] * self._h[:n, :n])
         return pos
 
     def _positions(self, bonds: np.ndarray) -> np.ndarray:
         """The columns of ``W`` that the held ``bonds`` occupy."""
-        order = np.argsort(self.bonds)
-        return order[np.searchsorted(self.bonds[order], bonds)]
+        return held_positions(self.bonds, bonds)
 
-    def _ahead(
-        self, ahead: Callable[[], np.ndarray] | None, new: np.ndarray, room: int
-    ) -> np.ndarray:
+    def _ahead(self, ahead: Ahead | None, new: np.ndarray, room: int) -> np.ndarray:
         """Up to ``room`` distinct bonds of ``ahead()`` neither held, cached nor in ``new``."""
         room = min(room, self.capacity)
         if ahead is None or room <= 0:
@@ -219,8 +246,8 @@ class LowRankSolver:
         cols, vals = b.indices[where], np.where(valid, b.data[where], 0.0)
         return np.einsum("bk,bkr->br", vals, self._w[cols, :r])
 
-    def solve(self, v: np.ndarray) -> np.ndarray:
-        """``(A0 + G S G^T)^-1 v`` (one triangular-solve pair)."""
+    def solve(self, v: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+        """``(A0 + G S G^T)^-1 v`` (one triangular-solve pair; exact, whatever ``rtol``)."""
         y = self._f.solve(v)
         self.pairs += 1
         if self.rank == 0:
@@ -228,8 +255,14 @@ class LowRankSolver:
         t = sla.lu_solve(self._lu, self.s * (self._b[self.bonds] @ y))
         return y - self._w[:, : self.rank] @ t
 
-    def solve_columns(self, pos: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def solve_columns(self, pos: np.ndarray, c: np.ndarray, rtol: float = 0.0) -> np.ndarray:
         """``(A0 + G S G^T)^-1 G_J c`` for the held columns ``pos`` (no triangular solve)."""
         e = np.zeros(self.rank)
         np.add.at(e, pos, c)
         return self._w[:, : self.rank] @ sla.lu_solve(self._lu, e)
+
+
+def held_positions(held: np.ndarray, bonds: np.ndarray) -> np.ndarray:
+    """Where in ``held`` (distinct bond indices) each of ``bonds`` (all held) is."""
+    order = np.argsort(held)
+    return order[np.searchsorted(held[order], bonds)]

@@ -284,12 +284,17 @@ def solve_estimate(n_dofs: int, backend: str = "pardiso", dimension: int = 2) ->
     return SOLVE_BYTES_PER_DOF_3D[backend] * growth * float(n_dofs)
 
 
-def fracture_estimate(n_dofs: int, refactor_period: int, dimension: int = 2) -> float:
+def fracture_estimate(
+    n_dofs: int, refactor_period: int, dimension: int = 2, backend: str = "pardiso"
+) -> float:
     """Peak bytes of a fracture run: the solve's and the low-rank columns (8 bytes each).
 
     ``refactor_period`` columns held, as many cached, and a batch's right-hand sides. In
-    3D the held factor is the 3D solve's (:func:`solve_estimate`), the rest as in 2D.
+    3D the held factor is the 3D solve's (:func:`solve_estimate`), the rest as in 2D. On
+    the iterative path (``amg``) no columns are held: the iterative solve's bytes.
     """
+    if backend == "amg":
+        return solve_estimate(n_dofs, "amg", dimension)
     columns = 8.0 * (2 * refactor_period + 2) * float(n_dofs)
     if dimension == 2:
         return FRACTURE_BYTES_PER_DOF * float(n_dofs) + columns

@@ -55,23 +55,36 @@ def gray_levels(label: np.ndarray, params: ScanParams) -> np.ndarray:
     return np.clip(np.round(level), 0, 255).astype(np.uint8)
 
 
-def write_volume(volume: np.ndarray, path: str) -> None:
-    """Write a volume (image) atomically as ``.npy`` (numpy) or ``.tif``/``.tiff`` (a stack).
+def volume_suffix(path: str) -> str:
+    """The volume format of ``path`` by its suffix (``.npy``, ``.tif`` or ``.tiff``).
 
     Raises
     ------
     ValueError
-        Naming ``--out`` where the suffix is neither.
+        Naming ``--out`` where the suffix is none of them.
     """
     from pathlib import Path
 
-    from lemsim import io as lio
     from lemsim.segment import VOLUME_SUFFIXES
 
     suffix = Path(path).suffix.lower()
     if suffix not in VOLUME_SUFFIXES:
         raise ValueError(f"--out {path}: expected a file ending in "
                          f"{', '.join(VOLUME_SUFFIXES)}")  # fmt: skip
+    return suffix
+
+
+def write_volume(volume: np.ndarray, path: str) -> None:
+    """Write a volume (image) atomically as ``.npy`` (numpy) or ``.tif``/``.tiff`` (a stack).
+
+    Raises
+    ------
+    ValueError
+        Naming ``--out`` where the suffix is neither (:func:`volume_suffix`).
+    """
+    from lemsim import io as lio
+
+    suffix = volume_suffix(path)
     with lio.atomic_path(path, need=volume.nbytes + 4096) as tmp:
         if suffix == ".npy":
             np.save(tmp, volume, allow_pickle=False)

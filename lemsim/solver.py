@@ -57,7 +57,14 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from lemsim.lattice import BOND_PP, VOID, Lattice, bond_weight
-from lemsim.linear import Factorization, SolverError, full_matrix, pcg, upper_matrix
+from lemsim.linear import (
+    Factorization,
+    SolverError,
+    choose_backend,
+    full_matrix,
+    pcg,
+    upper_matrix,
+)
 from lemsim.newton import HYSTERESIS, iterate, step_length
 from lemsim.params import SolveParams
 
@@ -669,8 +676,19 @@ def _set_up(
         ):
             raise ValueError(f"factorization: made for another pattern than the system of {name}")
         return problem, factorization
-    near_null = rigid_body_modes(lattice.positions) if params.solver == "amg" else None
-    return problem, Factorization(system.pattern, params.solver, near_null, block=system.dim)
+    return problem, factorization_for(lattice, system, params.solver)
+
+
+def factorization_for(lattice: Lattice, system: LatticeSystem, backend: str) -> Factorization:
+    """A :class:`lemsim.linear.Factorization` of ``system``'s pattern by ``backend``.
+
+    The backend is resolved here (``auto`` by the dofs and the dimension,
+    :func:`lemsim.linear.choose_backend`), so that ``amg`` gets the rigid-body modes of
+    ``lattice``'s nodes as its near-null space whichever way it was chosen.
+    """
+    chosen = choose_backend(backend, system.pattern.shape[0], system.dim)
+    near_null = rigid_body_modes(lattice.positions) if chosen == "amg" else None
+    return Factorization(system.pattern, chosen, near_null, block=system.dim)
 
 
 def rigid_body_modes(pos: np.ndarray) -> np.ndarray:

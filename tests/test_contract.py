@@ -191,6 +191,8 @@ OTHER_ROUTES = {
     **{(kind, "particle_z"): _like("particle_y") for kind in ("lattice", "run", "fracture")},
     ("run", "u_z"): _like("u_y"),
     ("fracture", "event_z"): _like("event_y"),
+    # Written on the iterative path only (tests/test_fracture.py runs it).
+    ("fracture", "event_cg_iterations"): _like("event_contacts_changed"),
     **{("run", f"sigma_{c}"): _like("sigma_yy") for c in ("zz", "yz", "xz")},
     **{("run", f"{v}_z"): _like(f"{v}_y") for v in ("branch", "normal")},
     **{("run", f"grain_sigma_{c}"): _like("grain_sigma_yy") for c in ("zz", "yz", "xz", "3")},

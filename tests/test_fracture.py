@@ -12,6 +12,7 @@ from test_solver import homogeneous_lattice
 
 from lemsim import cli
 from lemsim.fracture import fracture
+from lemsim.krylov import KrylovSolver
 from lemsim.lattice import (
     BOND_M,
     BOND_P,
@@ -27,7 +28,13 @@ from lemsim.lowrank import LowRankSolver
 from lemsim.packing import make_packing
 from lemsim.params import FractureParams, PackingParams, SolveParams
 from lemsim.sawtooth import equivalent_end, sawtooth_dissipation
-from lemsim.solver import LatticeSystem, bond_geometry, connected_to_both, solve
+from lemsim.solver import (
+    LatticeSystem,
+    bond_geometry,
+    connected_to_both,
+    factorization_for,
+    solve,
+)
 
 STRONG = 1.0  # a threshold no bond of these samples reaches
 
@@ -440,8 +447,14 @@ def low_rank_system(lat, capacity, batch=1):
     return system, k, bf, lr
 
 
-def test_low_rank_solver_matches_a_factorization_of_the_modified_matrix(lattice_05):
+@pytest.mark.parametrize("path", ["low-rank", "krylov"])
+def test_low_rank_solver_matches_a_factorization_of_the_modified_matrix(lattice_05, path):
+    # The Woodbury update of a factorization and CG on an AMG hierarchy of the unmodified
+    # matrix both solve the modified one: against SuperLU of that matrix, assembled.
     system, k, bf, lr = low_rank_system(lattice_05, capacity=40)
+    if path == "krylov":
+        lr = KrylovSolver(factorization_for(lattice_05, system, "amg"), bf, 40, 500)
+        lr.reset(system.values(k, 1e-6))
     free, eps = system.free, 1e-6
     rng = np.random.default_rng(5)
     kk = k.copy()
@@ -456,13 +469,18 @@ def test_low_rank_solver_matches_a_factorization_of_the_modified_matrix(lattice_
     pos = lr.add(again, dk)
     a = system.matrix(system.values(kk, eps))
     v = np.where(free, rng.standard_normal(free.size), 0.0)
-    x = lr.solve(v)
+    tol = 1e-8 if path == "low-rank" else 1e-6  # CG asked for a residual of 1e-9
+    x = lr.solve(v, 1e-9)
     ref = spla.spsolve(a.tocsc(), v)
-    assert np.linalg.norm(x - ref) <= 1e-8 * np.linalg.norm(ref)
+    assert np.linalg.norm(x - ref) <= tol * np.linalg.norm(ref)
     c = rng.standard_normal(again.size)
-    y = lr.solve_columns(pos, c)
+    y = lr.solve_columns(pos, c, 1e-9)
     ref = spla.spsolve(a.tocsc(), bf[again].T @ c)
-    assert np.linalg.norm(y - ref) <= 1e-8 * np.linalg.norm(ref)
+    assert np.linalg.norm(y - ref) <= tol * np.linalg.norm(ref)
+    if path == "krylov":  # asked for less, it does less, and says so
+        coarse = lr.solve(v, 1e-3)
+        assert 1e-8 < np.linalg.norm(a @ coarse - v) <= 1e-3 * np.linalg.norm(v)
+        assert lr.pairs == 3 and lr.cg_iterations > 0 and lr.worst <= 1e-3
 
 
 def test_cached_low_rank_columns_are_exact_and_cost_no_solve(lattice_05):
@@ -604,9 +622,56 @@ def test_active_set_cycling_after_an_event_raises_with_the_event_and_the_residua
     assert max(out_of_balance) <= params.tolerance
 
 
-def test_fracture_refuses_amg(lattice_05):
-    with pytest.raises(ValueError, match="solver: fracture needs an exact"):
-        fracture(lattice_05, SolveParams(solver="amg"), FractureParams(max_events=1))
+@pytest.mark.parametrize(
+    ("dimension", "loading", "events"), [(2, "compression", 60), (3, "compression", 30)]
+)
+def test_the_iterative_path_breaks_the_same_bonds_as_the_direct_one(lattice_05, lattice_3d,
+                                                                   dimension, loading,
+                                                                   events):  # fmt: skip
+    # CG on an AMG hierarchy (rebuilt every 16 changes, so several times here), each step
+    # solved only as far as the Newton tolerance needs, against the held factorization:
+    # the same bonds at the same teeth, the load factors and forces to 1e-6. (In tension
+    # this 2D sample has two bonds that reach their threshold together at event 7, which
+    # either path may take first.)
+    lat = lattice_05 if dimension == 2 else lattice_3d
+    fp = FractureParams(max_events=events, teeth=5, crack_strain=6e-3,
+                        tooth_spacing="geometric", stop_fraction=0.0)  # fmt: skip
+    direct = fracture(lat, SolveParams(loading=loading, solver="superlu"), fp)
+    krylov = fracture(lat, SolveParams(loading=loading, solver="amg"), fp)
+    assert direct.backend == "superlu" and krylov.backend == "amg"
+    assert krylov.bond.size == direct.bond.size == events
+    assert np.array_equal(krylov.bond, direct.bond)
+    assert np.array_equal(krylov.tooth, direct.tooth) and (direct.tooth > 1).any()
+    assert direct.contacts_changed.sum() > 0  # contacts opened or closed on the way
+    np.testing.assert_allclose(krylov.load_factor, direct.load_factor, rtol=1e-6)
+    np.testing.assert_allclose(krylov.bond_force, direct.bond_force, rtol=0,
+                               atol=1e-6 * np.abs(direct.bond_force).max())  # fmt: skip
+    assert np.all(krylov.residual <= 1e-9) and np.all(krylov.cg_iterations > 0)
+    assert not direct.cg_iterations.any() and krylov.cg_residual < 0.1
+    assert krylov.factorizations > 2  # hierarchies rebuilt on the way
+
+
+def test_a_stalling_iterative_fracture_solve_raises_with_its_figures(lattice_05, monkeypatch,
+                                                                    caplog):  # fmt: skip
+    # The intact solve converges; the events' CG runs are then capped at 3 iterations. A
+    # run on a hierarchy holding changes rebuilds it first, then the error names the run,
+    # the event, the cap and the residual.
+    from lemsim import fracture as fr
+
+    class Capped(KrylovSolver):
+        def __init__(self, *args):
+            super().__init__(*args[:-1], 3)
+
+    monkeypatch.setattr(fr, "KrylovSolver", Capped)
+    with caplog.at_level("INFO", logger="lemsim.fracture"), pytest.raises(SolverError) as err:
+        fracture(lattice_05, SolveParams(loading="tension", solver="amg"),
+                 FractureParams(max_events=5), name="s.nc")  # fmt: skip
+    message = str(err.value)
+    assert message.startswith("s.nc (tension, fracture): after event 1: CG on the AMG")
+    assert "3 iterations (max_cg_iterations 3)" in message and "Newton step 1" in message
+    assert float(message.split("relative residual ")[1].split(" ")[0]) > 1e-3
+    rebuilt = [r.message for r in caplog.records if "rebuilding it" in r.message]
+    assert len(rebuilt) == 1 and "1 changed bonds old stopped at 3 iterations" in rebuilt[0]
 
 
 def test_fracture_cli_rejects_a_packing_and_leaves_no_output(tmp_path, capsys):
@@ -787,6 +852,20 @@ def test_3d_fracture_cli_writes_the_event_positions_and_its_crack_map(tmp_path, 
     broken = mesh.cell_data["bond_broken"][0]
     with xr.open_dataset(out) as ds:
         np.testing.assert_array_equal(broken, ds["bond_broken"].values)
+        direct = ds.load()
+    # The iterative path's file: the same first events, each with its CG iterations.
+    krylov = str(tmp_path / "k.nc")
+    assert cli.main(["fracture", "-q", lat, "--loading", "tension", "--max-events", "8",
+                     "--solver", "amg", "--out", krylov]) == 0  # fmt: skip
+    with xr.open_dataset(krylov) as ds:
+        assert ds.attrs["solver_backend"] == "amg" and direct.attrs["solver_backend"] != "amg"
+        assert "event_cg_iterations" not in direct and "cg_iterations" not in direct.attrs
+        its = ds["event_cg_iterations"].values
+        assert its.size == 8 and its.min() > 0 and ds.attrs["cg_iterations"] == its.sum()
+        assert 0 < ds.attrs["max_cg_residual"] < 0.1
+        np.testing.assert_array_equal(ds["event_bond"].values, direct["event_bond"][:8])
+        np.testing.assert_allclose(ds["event_load_factor"].values,
+                                   direct["event_load_factor"][:8], rtol=1e-6)  # fmt: skip
 
 
 def test_a_lost_low_rank_step_is_taken_again_from_a_fresh_factorization(lattice_3d, caplog,

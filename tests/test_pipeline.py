@@ -366,7 +366,8 @@ def test_ci_grid_runs_the_3d_fracture_corner(ci_grid):
 
 def test_ci_grid_runs_the_ct_corner(ci_grid):
     # The CT corner (config/ci.yaml, ct): each 3D packing rendered into a scan, segmented
-    # back into grains with no knowledge of them, and its lattice solved along z.
+    # back into grains with no knowledge of them, its lattice solved along z, and the
+    # first scan's grains broken in tension and compression.
     import tifffile
 
     cfg = yaml.safe_load((ROOT / "config/ci.yaml").read_text())
@@ -409,6 +410,21 @@ def test_ci_grid_runs_the_ct_corner(ci_grid):
     for loading in cfg["solve"]["loadings"]:
         check_png(base / f"figures/section_{loading}.png", (7, None), 150)
     check_png(base / "figures/pdfs.png", (12, 4.6), 150)
+    # The segmented grains broken along z, in both loadings, with the fracture section's law.
+    fr, peak = ct["fracture"], {}
+    for loading in cfg["fracture"]["loadings"]:
+        path = base / (f"fracture/n{n}_s{fr['seeds'][0]}/nd{fr['nodes_per_diameter']}_rho_m"
+                       f"{fr['rho_m']}/{loading}_kp25_pm{fr['tension_pm']:g}.nc")  # fmt: skip
+        with xr.open_dataset(path) as f:
+            assert f.attrs["dimension"] == 3 and f.attrs["grain_shape"] == "image"
+            assert f.attrs["teeth"] == cfg["fracture"]["teeth"] and "event_z" in f
+            assert f.attrs["status"] in ("softened", "disconnected") and f.sizes["event"] > 20
+            stress = f["event_stress"].values
+            assert float(f["peak_stress"]) == stress[np.argmax(np.abs(stress))]
+            assert np.sign(stress).max() == (1 if loading == "tension" else -1)
+            peak[loading] = abs(float(f["peak_stress"]))
+        check_png(base / f"figures/cracks_{loading}.png", (7, None), 150)
+    assert peak["compression"] > 3 * peak["tension"]
 
 
 def test_fig4_draws_the_pdfs_of_the_runs_summaries(ci_grid):
@@ -558,7 +574,9 @@ def test_full_grid_plans(tmp_path):
     for rule, count in (("voxelize", scans), ("segment", scans), ("discretize", n_ct),
                         ("solve", 2 * n_ct), ("summarize", 2 * n_ct), ("aggregate", 1),
                         ("segmentation_figure", 1), ("section_figure", 2),
-                        ("pdfs_figure", 1)):  # fmt: skip
+                        ("pdfs_figure", 1), ("fracture_discretize", len(ct["fracture"]["seeds"])),
+                        ("fracture", len(ct["fracture"]["seeds"]) * len(cfg["fracture"]["loadings"])),
+                        ("crack_figure", len(cfg["fracture"]["loadings"]))):  # fmt: skip
         assert f"ct_{rule} {count}" in out, rule
     listed = re.search(
         r"CONVERGENCE_OBSERVABLES = (\{.*?\n\})",
@@ -682,6 +700,13 @@ def _convergence_fracture(**extra: object) -> dict:
     return {"convergence": {"contact_gap": [0.0], "loadings": ["tension"], "fracture": part}}
 
 
+def _ct_fracture(**fracture):
+    """The CI config's ct section with its fracture part's entries replaced."""
+    ct = yaml.safe_load((ROOT / "config/ci.yaml").read_text())["ct"]
+    ct["fracture"].update(fracture)
+    return {"ct": ct}
+
+
 @pytest.mark.parametrize(
     ("config", "key"),
     [
@@ -753,6 +778,8 @@ def _convergence_fracture(**extra: object) -> dict:
             "kp_over_km",
         ),
         ({"convergence": {"contact_gap": [1.5], "loadings": ["tension"]}}, "contact_gap"),
+        (_ct_fracture(seeds=[7]), "ct.fracture.seeds"),
+        (_ct_fracture(nodes_per_diameter=1), "nodes_per_diameter"),
         (_convergence_fracture(loadings=["shear"]), "loadings"),
         (
             _convergence_fracture(laws=[{"teeth": 1}, {"critical_distance": 0.0, "teeth": 1}]),

@@ -260,3 +260,35 @@ def test_grain_volume_contract_refuses_a_wrong_depth(tmp_path, capsys):
     rc = main(["discretize", "-q", str(tmp_path / "bad2.nc"), "--out", str(tmp_path / "l.nc")])
     err = capsys.readouterr().err
     assert rc == 2 and "variable 'label'" in err and "dims ('row', 'col')" in err
+
+
+def test_voxelize_renders_the_packing_and_refuses_a_wrong_suffix_before_rendering(
+    tmp_path, capsys, monkeypatch
+):
+    from lemsim import scan
+
+    packing = str(tmp_path / "p.nc")
+    assert main(["pack", "-q", "--dimension", "3", "--n-particles", "50", "--seed", "4",
+                 "--out", packing]) == 0  # fmt: skip
+    out = tmp_path / "labels.npy"
+    assert main(["voxelize", "-q", packing, "--voxels-per-diameter", "8", "--out",
+                 str(out)]) == 0  # fmt: skip
+    label = np.load(out)
+    with xr.open_dataset(packing) as p:
+        phi, box = float(p.attrs["solid_fraction"]), float(p.attrs["width"])
+        centre = np.column_stack([p[a].values for a in "xyz"])
+    # The solid fraction of the voxels is the packing's to the voxels' resolution, and a
+    # voxel at each sphere's centre is a grain's: (plane, row, col) = (z, top-down y, x).
+    assert abs(float(np.mean(label > 0)) - phi) < 0.03
+    n = label.shape[0]
+    ijk = np.floor(centre / box * n).astype(int) % n
+    assert np.all(label[ijk[:, 2], n - 1 - ijk[:, 1], ijk[:, 0]] > 0)
+
+    def render(*args):
+        raise AssertionError("rendered before the output's suffix was checked")
+
+    monkeypatch.setattr(scan, "render", render)
+    rc = main(["voxelize", "-q", packing, "--out", str(tmp_path / "scan.png")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--out" in err and "scan.png" in err and ".npy, .tif" in err, err
+    assert not (tmp_path / "scan.png").exists()

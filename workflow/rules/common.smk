@@ -557,6 +557,8 @@ CT_GRAINS = "results/ct/grains/n{n}_s{seed}.nc"
 CT_LATTICE = "results/ct/lattices/n{n}_s{seed}/nd{nd}_rho_m{rho}.nc"
 CT_RUN = "results/ct/runs/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
 CT_SUMMARY = "results/ct/summaries/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}.nc"
+CT_FRACTURE_LATTICE = "results/ct/fracture/n{n}_s{seed}/lattice_nd{nd}_rho_m{rho}.nc"
+CT_FRACTURE = "results/ct/fracture/n{n}_s{seed}/nd{nd}_rho_m{rho}/{loading}_kp{kp}_pm{pm}.nc"
 
 
 def ct_section(key):
@@ -589,14 +591,38 @@ def ct_map(pattern, loading="compression"):
                           loading=loading, kp=fmt(ct_section("solve")["kp_over_km"]))  # fmt: skip
 
 
+def ct_fracture_files(pattern, loading=None, seed=None):
+    """``pattern`` over the scans' fracture runs (their seeds, the fracture section's
+    loadings), or for one ``loading`` and ``seed``; none without a ct fracture part."""
+    frac = config.get("ct", {}).get("fracture")
+    if frac is None:
+        return []
+    return sorted(expand(pattern, n=ct_section("n_particles"),
+                         seed=frac["seeds"] if seed is None else [seed],
+                         nd=frac["nodes_per_diameter"], rho=fmt(frac["rho_m"]),
+                         loading=config["fracture"]["loadings"] if loading is None else [loading],
+                         kp=fmt(config["fracture"]["kp_over_km"]),
+                         pm=fmt(frac["tension_pm"])))  # fmt: skip
+
+
+def ct_fracture_run(wildcards):
+    """The first fractured scan's run in the wildcards' loading (a crack map's input)."""
+    seed = ct_section("fracture")["seeds"][0]
+    return ct_fracture_files(CT_FRACTURE, wildcards.loading, seed)[0]
+
+
 def ct_outputs():
     """The CT target's files; none when the config has no ct section."""
     if "ct" not in config:
         return []
     sections = [f"results/ct/figures/section_{loading}.{e}"
                 for loading in config["solve"]["loadings"] for e in ("png", "pdf")]  # fmt: skip
+    cracks = []
+    if "fracture" in config["ct"]:
+        cracks = [f"results/ct/figures/cracks_{loading}.png"
+                  for loading in config["fracture"]["loadings"]]  # fmt: skip
     return ["results/ct/study.nc", "results/ct/figures/segmentation.png",
-            "results/ct/figures/pdfs.png", *sections]
+            "results/ct/figures/pdfs.png", *sections, *ct_fracture_files(CT_FRACTURE), *cracks]
 
 
 def check_ct():
@@ -618,6 +644,17 @@ def check_ct():
     if lat["rho_m_map"] not in lat["rho_m"]:
         raise WorkflowError(f"config ct.lattice.rho_m_map: expected one of rho_m "
                             f"{lat['rho_m']}, got {lat['rho_m_map']}")  # fmt: skip
+    frac = ct.get("fracture")
+    if frac is not None:
+        unknown = sorted(set(frac["seeds"]) - set(ct["seeds"]))
+        if unknown:
+            raise WorkflowError(f"config ct.fracture.seeds: expected seeds of ct.seeds "
+                                f"{ct['seeds']}, got {unknown}")  # fmt: skip
+        try:
+            LatticeParams(nodes_per_diameter=frac["nodes_per_diameter"], rho_m=frac["rho_m"],
+                          contact_gap=float(lat.get("contact_gap", 0.0)))  # fmt: skip
+        except ValueError as exc:
+            raise WorkflowError(f"config ct.fracture: {exc}") from None
 
 
 check_config()

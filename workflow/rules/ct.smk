@@ -1,5 +1,6 @@
 # A CT volume end to end (config/ct.yaml): sphere packings -> synthetic CT scans -> grains
-# segmented from them -> FCC lattices -> runs along z -> study -> figures, under results/ct/.
+# segmented from them -> FCC lattices -> runs along z -> study -> figures, and the grains
+# broken in tension and compression with their crack maps, under results/ct/.
 # The packings are the 3D study's own files (rule spheres_pack).
 
 
@@ -128,3 +129,41 @@ use rule gravel_pdfs_figure as ct_pdfs_figure with:
         "logs/ct/pdfs_figure.log",
     message:
         "Drawing the node and grain stress pdfs of the scans"
+
+
+use rule gravel_fracture_discretize as ct_fracture_discretize with:
+    input:
+        CT_GRAINS,
+    output:
+        CT_FRACTURE_LATTICE,
+    log:
+        "logs/ct/fracture_discretize/n{n}_s{seed}_nd{nd}_rho_m{rho}.log",
+    params:
+        options=ct_lattice_options,
+    message:
+        "Discretizing the grains of scan n{wildcards.n} s{wildcards.seed} for fracture at {wildcards.nd} nodes per diameter"
+
+
+use rule gravel_fracture as ct_fracture with:
+    input:
+        CT_FRACTURE_LATTICE,
+    output:
+        CT_FRACTURE,
+    log:
+        "logs/ct/fracture/n{n}_s{seed}_nd{nd}_rho_m{rho}_{loading}_kp{kp}_pm{pm}.log",
+    params:
+        options=fracture_options,
+    message:
+        "Fracture of scan n{wildcards.n} s{wildcards.seed}'s grains in {wildcards.loading} along z"
+
+
+use rule gravel_crack_figure as ct_crack_figure with:
+    input:
+        ct_fracture_run,
+    output:
+        report("results/ct/figures/cracks_{loading}.png", caption="../report/ct.rst",
+               category="CT"),
+    log:
+        "logs/ct/crack_figure_{loading}.log",
+    message:
+        "Drawing the crack map of the first scan's grains in {wildcards.loading}"

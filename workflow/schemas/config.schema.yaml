@@ -541,7 +541,8 @@ properties:
       (lemsim pack --dimension 3, the packing section's settings) rendered into synthetic CT
       scans (lemsim voxelize), segmented back into grains (lemsim segment), cemented at each
       rho_m on FCC lattices, solved along z in the solve section's loadings, summarized
-      into results/ct/study.nc with its figures; under results/ct/.
+      into results/ct/study.nc with its figures, and (its fracture part) broken in tension and
+      compression with crack maps; under results/ct/.
     type: object
     additionalProperties: false
     required: [n_particles, seeds, voxelize, segment, lattice, solve]
@@ -594,6 +595,24 @@ properties:
         required: [kp_over_km]
         properties:
           kp_over_km: {type: number, exclusiveMinimum: 0, description: k_p / k_m.}
+      fracture:
+        description: >
+          Fracture of the segmented grains (optional): the first seeds' grain maps cemented
+          at one rho_m on an FCC lattice and broken in the fracture section's loadings, with
+          its bond law and k_p / k_m (lemsim fracture), and their crack maps.
+        type: object
+        additionalProperties: false
+        required: [seeds, nodes_per_diameter, rho_m, tension_pm]
+        properties:
+          seeds:
+            description: Which scans (of the seeds above) are fractured.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: integer, minimum: 0}
+          nodes_per_diameter: {type: integer, minimum: 2, description: Lattice nodes per mean grain diameter of the fracture lattices.}
+          rho_m: {description: Their matrix fraction; max fills every pore., oneOf: [{type: number, minimum: 0}, {const: max}]}
+          tension_pm: {type: number, exclusiveMinimum: 0, description: The interface's tensile threshold (k_m a).}
   convergence:
     description: >
       The resolution-convergence study (snakemake convergence): the same samples at a ladder
