@@ -159,6 +159,6 @@ ct:
     kp_over_km: 25
   fracture:
     seeds: [1]
-    nodes_per_diameter: 4
+    nodes_per_diameter: 5
     rho_m: 0.08
     tension_pm: 1.0e-3
