@@ -100,6 +100,9 @@ from lemsim.solver import (
 
 log = logging.getLogger(__name__)
 
+#: What holds the change since the last factorization (or AMG hierarchy) and solves with it.
+Held = LowRankSolver | KrylovSolver
+
 #: Top-platen force, relative to the intact sample's, below which connectivity is checked.
 DISCONNECTED = 1e-6
 #: Bond forces, relative to the intact sample's largest, below which a bond carries nothing.
@@ -121,7 +124,8 @@ SUSPECT_STEP = 2.0**-20
 STEP_ERROR = 1e-6
 #: On the iterative path the AMG hierarchy is rebuilt once it holds this many changes (or
 #: ``refactor_period``, if fewer): a build costs about 20 CG iterations, and CG on a
-#: hierarchy holding 128 took 30 % more iterations than on a fresh one (3D, 2.6e4 dofs).
+#: hierarchy holding 110-128 took 45 % more iterations than on one holding 0-10 (3D, 2.6e4
+#: dofs).
 HIERARCHY_PERIOD = 16
 #: On the iterative path a Newton step is solved to the relative residual FORCING times
 #: the tolerance over the out-of-balance force, within [MIN_RTOL, MAX_RTOL]: one step then
@@ -302,7 +306,7 @@ class _State:
 
 def _set_up(
     lattice: Lattice, params: SolveParams, fparams: FractureParams, name: str
-) -> tuple[_Setup, Solution, LowRankSolver, _State]:
+) -> tuple[_Setup, Solution, Held, _State]:
     """Solve the intact sample and factorize its matrix: the run's fixed part and start."""
     if lattice.dimension == 3 and fparams.critical_distance > lattice.spacing:
         raise ValueError("critical_distance: expected at most the lattice spacing (the local "
@@ -400,7 +404,7 @@ class _Settling:
     nodal forces follow the changes incrementally until a step is taken.
     """
 
-    def __init__(self, setup: _Setup, lowrank: LowRankSolver, state: _State,
+    def __init__(self, setup: _Setup, lowrank: Held, state: _State,
                  bonds: np.ndarray, dk: np.ndarray, event: int,
                  ahead: np.ndarray | None = None) -> None:  # fmt: skip
         self.setup, self.lowrank, self.state = setup, lowrank, state
@@ -512,7 +516,7 @@ class _Settling:
 
 def _settle(
     setup: _Setup,
-    lowrank: LowRankSolver,
+    lowrank: Held,
     state: _State,
     bonds: np.ndarray,
     dk: np.ndarray,
@@ -531,7 +535,7 @@ def _settle(
     return new, iterations, s.total
 
 
-def _refactor_when_full(setup: _Setup, lowrank: LowRankSolver, state: _State) -> None:
+def _refactor_when_full(setup: _Setup, lowrank: Held, state: _State) -> None:
     """Refactorize between events once the held columns near the capacity.
 
     Refactorizing here rather than when an event overflows the capacity lets the
@@ -625,7 +629,7 @@ def _disconnected(setup: _Setup, state: _State, n0: float) -> bool:
 
 def _break(
     setup: _Setup,
-    lowrank: LowRankSolver,
+    lowrank: Held,
     state: _State,
     b: int,
     compressive: bool,
@@ -804,7 +808,7 @@ class _Watch:
 
 def _result(
     setup: _Setup,
-    lowrank: LowRankSolver,
+    lowrank: Held,
     intact: Solution,
     state: _State,
     events: list[_Event],
