@@ -19,8 +19,10 @@ spheres:
   # 3D fracture (snakemake fracture3d): 50-sphere packings at 5 nodes per diameter (2.2e4
   # dofs), thin and thick bridges, two interface thresholds, both loadings, three seeds,
   # with the fracture section's bond law (5 geometric teeth, the local criterion; in 3D the
-  # thresholds hold per elongation strain, docs/model.md, "Fracture"). The ladder at 4, 5
-  # and 6 nodes per diameter gives the strength's resolution error (5 to 6).
+  # thresholds hold per elongation strain, docs/model.md, "Fracture"). The ladder gives the
+  # strength's resolution error at thin and thick bridges: compression at 4, 5 and 6 nodes
+  # per diameter, tension, which converges more slowly and needs a fifth of the events,
+  # on to 8 (9e4 dofs).
   fracture:
     n_particles: 50
     seeds: [1, 2, 3]
@@ -29,6 +31,6 @@ spheres:
     tension_pm: [5.0e-4, 1.0e-3]
     ladder:
       seeds: [1]
-      nodes_per_diameter: [4, 5, 6]
-      rho_m: [0.04]
+      nodes_per_diameter: {tension: [4, 5, 6, 7, 8], compression: [4, 5, 6]}
+      rho_m: [0.04, 0.16]
       tension_pm: [5.0e-4]

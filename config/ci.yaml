@@ -121,7 +121,7 @@ spheres:
     rho_m: [0.08]
     kp_over_km: [25]
   # The 3D fracture corner: one 50-sphere packing at 4 nodes per diameter, both loadings,
-  # and a ladder from 3.
+  # and a ladder from 3 (tension on to 5).
   fracture:
     n_particles: 50
     seeds: [1]
@@ -130,7 +130,7 @@ spheres:
     tension_pm: [5.0e-4]
     ladder:
       seeds: [1]
-      nodes_per_diameter: [3, 4]
+      nodes_per_diameter: {tension: [3, 4, 5], compression: [3, 4]}
       rho_m: [0.08]
       tension_pm: [5.0e-4]
 # The CT corner: two 50-sphere scans at 12 voxels per diameter, segmented and solved at 6

@@ -226,7 +226,8 @@ def assemble(
     parts = []
     for entries in (stress, fracture, dem):
         if entries:
-            parts.append(xr.combine_by_coords(entries, combine_attrs="drop"))
+            # Outer: a ladder may run one loading at more resolutions than another.
+            parts.append(xr.combine_by_coords(entries, combine_attrs="drop", join="outer"))
     if not parts:
         raise ValueError("convergence: no run summaries, fracture runs or comparisons given")
     ds = xr.merge(parts, combine_attrs="drop", join="outer")

@@ -117,9 +117,13 @@ HEADROOM = 8
 #: are fetched ahead for the bonds nearest their thresholds and the contacts nearest to
 #: opening or closing (a batch of 8 costs about 3.5 single solves).
 AHEAD = 8
+#: The runners-up are sought first among the bonds whose force over threshold is within
+#: these fractions of the next break's, in turn (:func:`_runners_up`).
+NEAR_FRACTIONS = (0.5, 0.1)
 #: A damped Newton step shorter than this has its direction checked against the matrix it
-#: solves; one off by more than STEP_ERROR (relative to the out-of-balance force) is
-#: taken again from a fresh factorization (:meth:`_Settling.advance`).
+#: solves; one off by more than STEP_ERROR (relative to the out-of-balance force), or ten
+#: times what an inexact solve was allowed, is taken again from a fresh factorization
+#: (:meth:`_Settling.advance`).
 SUSPECT_STEP = 2.0**-20
 STEP_ERROR = 1e-6
 #: On the iterative path the AMG hierarchy is rebuilt once it holds this many changes (or
@@ -487,7 +491,7 @@ class _Settling:
         if damped:
             t = step_length(self.d, dstep, self.state.stiffness, self.uni, float(self.g @ step))
             error = self._step_error(step, dstep) if t < SUSPECT_STEP else 0.0
-            if error > (STEP_ERROR if self.lowrank.exact else max(STEP_ERROR, 10 * self.rtol)):
+            if error > max(STEP_ERROR, 10 * self.lowrank.accuracy(self.rtol)):
                 # The low-rank update loses its accuracy where the changes leave a part held
                 # by eps alone (a grain whose bonds and contacts have all gone): the step
                 # then is no descent. Refactorize with the current bonds and take it again.
@@ -541,9 +545,13 @@ def _refactor_when_full(setup: _Setup, lowrank: Held, state: _State) -> None:
     Refactorizing here rather than when an event overflows the capacity lets the
     columns of the bonds likely to change again be carried across (no triangular solve
     when they do): the softening bonds with teeth left, nearest their next threshold first,
-    then the contacts.
+    then the contacts. A solver that carries no columns (the iterative path's) just starts
+    afresh.
     """
     if lowrank.rank + max(1, lowrank.capacity // HEADROOM) <= lowrank.capacity:
+        return
+    if not lowrank.carries:
+        lowrank.reset(setup.system.values(state.keff, setup.eps))
         return
     known = np.union1d(lowrank.bonds, lowrank.cached)
     known = known[~state.broken[known]]
@@ -584,11 +592,21 @@ def _runners_up(ratio: np.ndarray, b: int) -> np.ndarray:
     """The bonds likeliest to step down or break after ``b``.
 
     The ``2 AHEAD`` loaded bonds nearest their thresholds (``ratio``: force over threshold)
-    after ``b``, nearest first.
+    after ``b``, nearest first (ties by index).
+
+    The selection runs over the bonds within a factor of ``b``'s ratio first (a comparison
+    costs a tenth of a selection over every bond) and over all of them only where too few
+    are that near.
     """
     m = min(2 * AHEAD + 1, ratio.size)
-    top = np.argpartition(-ratio, m - 1)[:m]
-    top = top[np.argsort(-ratio[top], kind="stable")]
+    for fraction in NEAR_FRACTIONS:
+        near = np.flatnonzero(ratio >= fraction * ratio[b])
+        if near.size >= m:
+            break
+    else:
+        near = np.arange(ratio.size)
+    top = near[np.argpartition(-ratio[near], m - 1)[:m]]
+    top = top[np.lexsort((top, -ratio[top]))]
     return top[(top != b) & (ratio[top] > 0.0)]
 
 

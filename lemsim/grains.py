@@ -72,13 +72,16 @@ class GrainStats:
     coordination: float
 
 
-def pixel_centres(shape: tuple[int, ...]) -> np.ndarray:
+def pixel_centres(shape: tuple[int, ...], which: np.ndarray | None = None) -> np.ndarray:
     """Pixel (voxel) centres ``(n, D)`` in pixels, columns x, y (, z), in C order of ``shape``.
 
     ``shape`` is ``(rows, cols)`` or ``(planes, rows, cols)`` (module conventions: x along
-    the columns, y up the rows from the last row, z up the planes).
+    the columns, y up the rows from the last row, z up the planes). ``which``: the flat (C
+    order) indices of the pixels wanted, in that order; every pixel if None.
     """
-    index = np.indices(shape).reshape(len(shape), -1)
+    if which is None:
+        which = np.arange(math.prod(shape))
+    index = np.unravel_index(which, shape)
     x = index[-1] + 0.5
     y = shape[-2] - index[-2] - 0.5
     return np.column_stack([x, y] + ([index[0] + 0.5] if len(shape) == 3 else []))
@@ -96,7 +99,7 @@ def grain_stats(label: np.ndarray) -> GrainStats:
     flat = label.ravel()
     solid = np.flatnonzero(flat)
     g = flat[solid]
-    pos = pixel_centres(label.shape)[solid]
+    pos = pixel_centres(label.shape, solid)
 
     def per_grain(w: np.ndarray | None = None) -> np.ndarray:
         return np.bincount(g, w, minlength=n + 1)[1:]
@@ -211,9 +214,9 @@ def render_particles(
     tree = cKDTree(x)
     k = min(8, radius.size)
     label = np.empty(math.prod(shape), dtype=np.int32)
-    centres = pixel_centres(shape)
     for start in range(0, label.size, RENDER_BLOCK):  # blocks: the queries' memory is k n
-        pts = centres[start : start + RENDER_BLOCK] * pixel
+        block = np.arange(start, min(start + RENDER_BLOCK, label.size))
+        pts = pixel_centres(shape, block) * pixel
         dist, idx = tree.query(pts, k=k, workers=-1)
         dist, idx = dist.reshape(-1, k), idx.reshape(-1, k)
         inside = dist < radius[idx]
@@ -230,7 +233,6 @@ def boundary_points(label: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     each point. In 2D these are the vertices of the grain's marching-squares contour at half
     height (module docstring).
     """
-    centres = pixel_centres(label.shape).reshape(*label.shape, label.ndim)
     points, owners = [], []
     for axis, (column, direction) in enumerate(_physical_axes(label.ndim)):
         for sign in (1, -1):
@@ -240,7 +242,7 @@ def boundary_points(label: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             end = [slice(None)] * label.ndim
             end[axis] = slice(-1, None) if sign == 1 else slice(0, 1)
             edge[tuple(end)] = False
-            p = centres[edge]
+            p = pixel_centres(label.shape, np.flatnonzero(edge))
             p[:, column] += 0.5 * sign * direction
             points.append(p)
             owners.append(label[edge])

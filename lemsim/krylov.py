@@ -65,11 +65,10 @@ class KrylovSolver(HeldChange):
     cg_iterations, worst
         CG iterations in all (cut-off runs included), and the largest relative residual an
         accepted solve ended at.
-    carried, reused
-        Always 0 (no columns are held: kept for the fracture loop's record).
     """
 
     exact = False
+    carries = False
 
     def __init__(
         self,
@@ -92,23 +91,11 @@ class KrylovSolver(HeldChange):
         self.cg_iterations = 0
         self.worst = 0.0
         self._per_digit: float | None = None
-        self.carried = 0
-        self.reused = 0
 
-    @property
-    def cached(self) -> np.ndarray:
-        """No columns are cached on this path."""
-        return self.bonds[:0]
-
-    def reset(self, data: np.ndarray, keep: np.ndarray | None = None) -> None:
-        """Build the hierarchy of ``A0`` (CSR values of the pattern) and drop the change.
-
-        ``keep`` is accepted for :class:`lemsim.lowrank.LowRankSolver`'s signature: no
-        columns are carried, since none are held.
-        """
-        self._f.factor(data)
+    def reset(self, data: np.ndarray) -> None:
+        """Build the hierarchy of ``A0`` (CSR values of the pattern) and drop the change."""
+        self._factor(data)
         self._a0 = self._f.matvec(data)
-        self.factorizations += 1
         self._clear()
         self._g = self._b[:0]
 
@@ -128,6 +115,10 @@ class KrylovSolver(HeldChange):
         if self.rank:
             y = y + self._g.T @ (self.s * (self._g @ x))
         return y
+
+    def accuracy(self, rtol: float) -> float:
+        """The relative residual a solve asked for ``rtol`` may leave: ``rtol``."""
+        return rtol
 
     def solve(self, v: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
         """``(A0 + G S G^T)^-1 v`` to the relative residual ``rtol`` (one CG run).

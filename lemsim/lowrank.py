@@ -40,10 +40,21 @@ class HeldChange:
     """
 
     capacity: int
+    #: Whether solves are exact, and whether columns are carried across a new ``A0``.
+    exact: bool
+    carries: bool
+    _f: Factorization
+    factorizations: int
 
     def _clear(self) -> None:
         self.bonds = np.zeros(0, dtype=np.int64)
         self.s = np.zeros(0)
+
+    def _factor(self, data: np.ndarray) -> None:
+        """Factorize ``A0`` (CSR values) and count it, unless it is the matrix factorized last."""
+        before = self._f.factorizations
+        self._f.factor(data)
+        self.factorizations += self._f.factorizations - before
 
     @property
     def rank(self) -> int:
@@ -105,6 +116,7 @@ class LowRankSolver(HeldChange):
     """
 
     exact = True
+    carries = True
 
     def __init__(
         self,
@@ -147,8 +159,7 @@ class LowRankSolver(HeldChange):
         the new ``A0``: ``data`` must then be the values of ``K`` itself (``A0 + G S G^T``).
         """
         bonds, cols = self._current(keep) if keep is not None else (self.bonds[:0], None)
-        self._f.factor(data)
-        self.factorizations += 1
+        self._factor(data)
         self._clear()
         self._lu = None
         self._slot_of[self.cached] = -1
@@ -245,6 +256,10 @@ class LowRankSolver(HeldChange):
         where = np.where(valid, where, 0)
         cols, vals = b.indices[where], np.where(valid, b.data[where], 0.0)
         return np.einsum("bk,bkr->br", vals, self._w[cols, :r])
+
+    def accuracy(self, rtol: float) -> float:
+        """The relative residual a solve asked for ``rtol`` may leave: none (exact solves)."""
+        return 0.0
 
     def solve(self, v: np.ndarray, rtol: float = 0.0) -> np.ndarray:
         """``(A0 + G S G^T)^-1 v`` (one triangular-solve pair; exact, whatever ``rtol``)."""

@@ -355,9 +355,18 @@ def test_ci_grid_runs_the_3d_fracture_corner(ci_grid):
                     assert int(np.argmax(fraction)) == 2  # p, m, pm, pp
         assert peak["compression"] > 5 * peak["tension"]  # the thresholds' 10x, blunted
     with xr.open_dataset(base / "fracture_convergence.nc") as conv:
-        assert list(conv["nodes_per_diameter"].values) == fr["ladder"]["nodes_per_diameter"]
+        rungs = {lo: _rungs(fr["ladder"], lo) for lo in cfg["fracture"]["loadings"]}
+        assert conv["nodes_per_diameter"].values.tolist() == sorted(set().union(*rungs.values()))
         grid = conv["fracture_peak_stress"].sel(nodes_per_diameter=nd).squeeze()
         assert sorted(np.abs(grid.values).ravel()) == sorted(peak.values())
+        # Each loading holds its own rungs, and the resolutions it was not run at are NaN.
+        for loading, nds in rungs.items():
+            series = conv["fracture_peak_stress"].sel(loading=loading).squeeze()
+            ran = np.isfinite(series.values)
+            assert series["nodes_per_diameter"].values[ran].tolist() == nds
+            last = series.sel(nodes_per_diameter=nds[-2:]).values
+            change = conv["fracture_peak_stress_last_change"].sel(loading=loading).squeeze()
+            assert float(change) == pytest.approx((last[1] - last[0]) / abs(last[0]), rel=1e-12)
     for name in ("strength", "response"):
         assert (base / f"figures/{name}.png").stat().st_size > 10_000
     crack = base / f"figures/cracks/n{n}_s1/nd{nd}_rho_m{rho}/tension_kp{kp}_pm{pm:g}.png"
@@ -546,8 +555,10 @@ def test_full_grid_plans(tmp_path):
     f_lattices = {(seed, fr["nodes_per_diameter"], str(rho)) for seed in fr["seeds"]
                   for rho in fr["rho_m"]}  # fmt: skip
     f_ladder = fr["ladder"]
+    loadings = cfg["fracture"]["loadings"]
+    f_rungs = {lo: _rungs(f_ladder, lo) for lo in loadings}
     f_lattices |= {(seed, nd, str(rho)) for seed in f_ladder["seeds"]
-                   for nd in f_ladder["nodes_per_diameter"]
+                   for lo in loadings for nd in f_rungs[lo]
                    for rho in f_ladder["rho_m"]}  # fmt: skip
     packs = len({*sp["seeds"], *lad["seeds"]}) + len({*fr["seeds"], *fr["ladder"]["seeds"]})
     for rule, count in (("pack", packs),
@@ -557,12 +568,12 @@ def test_full_grid_plans(tmp_path):
                         ("convergence_figure", 3)):  # fmt: skip
         assert f"spheres_{rule} {count}" in out, rule
     assert "dimensions_figure 1" in out
-    grid3 = {(seed, fr["nodes_per_diameter"], str(rho), pm) for seed in fr["seeds"]
-             for rho in fr["rho_m"] for pm in fr["tension_pm"]}  # fmt: skip
-    grid3 |= {(seed, nd, str(rho), pm) for seed in fr["ladder"]["seeds"]
-              for nd in fr["ladder"]["nodes_per_diameter"] for rho in fr["ladder"]["rho_m"]
-              for pm in fr["ladder"]["tension_pm"]}  # fmt: skip
-    n_f3 = len(grid3) * len(cfg["fracture"]["loadings"])
+    grid3 = {(seed, fr["nodes_per_diameter"], str(rho), pm, lo) for seed in fr["seeds"]
+             for rho in fr["rho_m"] for pm in fr["tension_pm"] for lo in loadings}  # fmt: skip
+    grid3 |= {(seed, nd, str(rho), pm, lo) for seed in f_ladder["seeds"] for lo in loadings
+              for nd in f_rungs[lo] for rho in f_ladder["rho_m"]
+              for pm in f_ladder["tension_pm"]}  # fmt: skip
+    n_f3 = len(grid3)
     for rule, count in (("fracture", n_f3), ("fracture_summary", 1), ("strength_figure", 1),
                         ("response_figure", 1), ("fracture_convergence", 1),
                         ("fracture_convergence_figure", 3),
@@ -571,11 +582,12 @@ def test_full_grid_plans(tmp_path):
         assert f"spheres_{rule} {count}" in out, rule
     ct = yaml.safe_load((ROOT / "config/ct.yaml").read_text())["ct"]
     scans, n_ct = len(ct["seeds"]), len(ct["seeds"]) * len(ct["lattice"]["rho_m"])
+    n_ct_fracture = len(ct["fracture"]["seeds"]) * len(cfg["fracture"]["loadings"])
     for rule, count in (("voxelize", scans), ("segment", scans), ("discretize", n_ct),
                         ("solve", 2 * n_ct), ("summarize", 2 * n_ct), ("aggregate", 1),
                         ("segmentation_figure", 1), ("section_figure", 2),
                         ("pdfs_figure", 1), ("fracture_discretize", len(ct["fracture"]["seeds"])),
-                        ("fracture", len(ct["fracture"]["seeds"]) * len(cfg["fracture"]["loadings"])),
+                        ("fracture", n_ct_fracture),
                         ("crack_figure", len(cfg["fracture"]["loadings"]))):  # fmt: skip
         assert f"ct_{rule} {count}" in out, rule
     listed = re.search(
@@ -584,6 +596,12 @@ def test_full_grid_plans(tmp_path):
         flags=re.S,
     ).group(1)
     assert ast.literal_eval(listed) == OBSERVABLES  # the workflow's copy of the names
+
+
+def _rungs(ladder, loading):
+    """A 3D fracture ladder's resolutions in ``loading`` (one list, or one per loading)."""
+    rungs = ladder["nodes_per_diameter"]
+    return rungs[loading] if isinstance(rungs, dict) else rungs
 
 
 def _is_the_files(cell, path, name, transform=float):
@@ -700,6 +718,13 @@ def _convergence_fracture(**extra: object) -> dict:
     return {"convergence": {"contact_gap": [0.0], "loadings": ["tension"], "fracture": part}}
 
 
+def _fracture_ladder(rungs):
+    """config/3d.yaml's spheres section with its fracture ladder at the resolutions ``rungs``."""
+    sp = yaml.safe_load((ROOT / "config/3d.yaml").read_text())["spheres"]
+    sp["fracture"]["ladder"]["nodes_per_diameter"] = rungs
+    return {"spheres": sp}
+
+
 def _ct_fracture(**fracture):
     """The CI config's ct section with its fracture part's entries replaced."""
     ct = yaml.safe_load((ROOT / "config/ci.yaml").read_text())["ct"]
@@ -779,6 +804,11 @@ def _ct_fracture(**fracture):
         ),
         ({"convergence": {"contact_gap": [1.5], "loadings": ["tension"]}}, "contact_gap"),
         (_ct_fracture(seeds=[7]), "ct.fracture.seeds"),
+        (_fracture_ladder({"tension": [4, 5, 6]}), "nodes_per_diameter.compression"),
+        (_fracture_ladder({"tension": [6, 5], "compression": [4, 5]}), "increasing"),
+        (_fracture_ladder({"tension": [4, 6], "compression": [4, 5]}), "holding the grid's 5"),
+        (_fracture_ladder({"tension": [4, 5], "shear": [4, 5]}), "shear"),
+        (_fracture_ladder({"tension": [5], "compression": [4, 5]}), "nodes_per_diameter"),
         (_ct_fracture(nodes_per_diameter=1), "nodes_per_diameter"),
         (_convergence_fracture(loadings=["shear"]), "loadings"),
         (

@@ -476,17 +476,28 @@ SPHERE_FRACTURE_OBSERVABLES = ("fracture_peak_stress", "fracture_peak_strain",
                                "fracture_broken_fraction")
 
 
+def fracture_ladder_rungs(loading):
+    """The 3D fracture ladder's resolutions in ``loading``: its list, or the loading's entry
+    where the config gives one list per loading."""
+    rungs = spheres_section("fracture")["ladder"]["nodes_per_diameter"]
+    return rungs[loading] if isinstance(rungs, dict) else rungs
+
+
 def sphere_fracture_files(pattern, ladder=False, first_seed=False):
-    """``pattern`` over the 3D fracture grid, or its ladder (``ladder``), or the grid's first
-    seed (``first_seed``), in the fracture section's loadings and k_p / k_m, sorted."""
+    """``pattern`` over the 3D fracture grid, or its ladder (``ladder``: each loading at its
+    rungs), or the grid's first seed (``first_seed``), in the fracture section's loadings and
+    k_p / k_m, sorted."""
     fr = spheres_section("fracture")
     part = fr["ladder"] if ladder else fr
     seeds = part["seeds"][:1] if first_seed else part["seeds"]
-    return sorted(set(expand(pattern, n=fr["n_particles"], seed=seeds,
-                             nd=part["nodes_per_diameter"], rho=[fmt(r) for r in part["rho_m"]],
-                             loading=config["fracture"]["loadings"],
-                             kp=fmt(config["fracture"]["kp_over_km"]),
-                             pm=[fmt(p) for p in part["tension_pm"]])))  # fmt: skip
+    files = set()
+    for loading in config["fracture"]["loadings"]:
+        nds = fracture_ladder_rungs(loading) if ladder else part["nodes_per_diameter"]
+        files.update(expand(pattern, n=fr["n_particles"], seed=seeds, nd=nds,
+                            rho=[fmt(r) for r in part["rho_m"]], loading=loading,
+                            kp=fmt(config["fracture"]["kp_over_km"]),
+                            pm=[fmt(p) for p in part["tension_pm"]]))  # fmt: skip
+    return sorted(files)
 
 
 def fracture3d_outputs():
@@ -532,11 +543,21 @@ def check_spheres():
     fr = sp.get("fracture")
     if fr is None:
         return
-    rungs = fr["ladder"]["nodes_per_diameter"]
-    if rungs != sorted(rungs) or fr["nodes_per_diameter"] not in rungs:
-        raise WorkflowError(f"config spheres.fracture.ladder.nodes_per_diameter: expected "
-                            f"increasing values holding the grid's {fr['nodes_per_diameter']}, "
-                            f"got {rungs}")  # fmt: skip
+    given = fr["ladder"]["nodes_per_diameter"]
+    for loading in config["fracture"]["loadings"]:
+        where = "spheres.fracture.ladder.nodes_per_diameter"
+        if isinstance(given, dict):
+            where = f"{where}.{loading}"
+            if loading not in given:
+                raise WorkflowError(f"config {where}: expected the rungs of every loading of "
+                                    f"the fracture section, {config['fracture']['loadings']}, "
+                                    f"got {sorted(given)}")  # fmt: skip
+        rungs = fracture_ladder_rungs(loading)
+        if rungs != sorted(rungs) or fr["nodes_per_diameter"] not in rungs:
+            raise WorkflowError(f"config {where}: expected increasing values holding the "
+                                f"grid's {fr['nodes_per_diameter']}, got {rungs}")  # fmt: skip
+    rungs = sorted({nd for loading in config["fracture"]["loadings"]
+                    for nd in fracture_ladder_rungs(loading)})  # fmt: skip
     for seed in {*fr["seeds"], *fr["ladder"]["seeds"]}:
         try:
             dataclasses.replace(packing_params(fr["n_particles"], seed), dimension=3)

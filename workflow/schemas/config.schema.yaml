@@ -481,11 +481,18 @@ properties:
                 uniqueItems: true
                 items: {type: integer, minimum: 0}
               nodes_per_diameter:
-                description: At least 2 increasing resolutions.
-                type: array
-                minItems: 2
-                uniqueItems: true
-                items: {type: integer, minimum: 2}
+                description: >
+                  At least 2 increasing resolutions holding the grid's, for every loading; or
+                  one such list per loading of the fracture section (tension's strength
+                  converges more slowly than compression's and is cheaper to refine).
+                oneOf:
+                  - $ref: "#/$defs/fracture_rungs"
+                  - type: object
+                    additionalProperties: false
+                    minProperties: 1
+                    properties:
+                      tension: {$ref: "#/$defs/fracture_rungs"}
+                      compression: {$ref: "#/$defs/fracture_rungs"}
               rho_m:
                 type: array
                 minItems: 1
@@ -714,6 +721,12 @@ $defs:
         minItems: 1
         uniqueItems: true
         items: {enum: [tension, compression]}
+  fracture_rungs:
+    description: At least 2 increasing resolutions (lattice nodes per mean diameter).
+    type: array
+    minItems: 2
+    uniqueItems: true
+    items: {type: integer, minimum: 2}
   stiffness_set:
     type: object
     additionalProperties: false
