@@ -21,8 +21,7 @@ spheres:
   # with the fracture section's bond law (5 geometric teeth, the local criterion; in 3D the
   # thresholds hold per elongation strain, docs/model.md, "Fracture"). The ladder gives the
   # strength's resolution error at thin and thick bridges: compression at 4, 5 and 6 nodes
-  # per diameter, tension, which converges more slowly and needs a fifth of the events,
-  # on to 8 (9e4 dofs).
+  # per diameter, tension, which converges more slowly, on to 7 (6e4 dofs).
   fracture:
     n_particles: 50
     seeds: [1, 2, 3]
@@ -31,6 +30,6 @@ spheres:
     tension_pm: [5.0e-4, 1.0e-3]
     ladder:
       seeds: [1]
-      nodes_per_diameter: {tension: [4, 5, 6, 7, 8], compression: [4, 5, 6]}
+      nodes_per_diameter: {tension: [4, 5, 6, 7], compression: [4, 5, 6]}
       rho_m: [0.04, 0.16]
       tension_pm: [5.0e-4]

@@ -605,7 +605,10 @@ def _runners_up(ratio: np.ndarray, b: int) -> np.ndarray:
             break
     else:
         near = np.arange(ratio.size)
-    top = near[np.argpartition(-ratio[near], m - 1)[:m]]
+    vals = ratio[near]
+    kth = -np.partition(-vals, m - 1)[m - 1]
+    above = near[vals > kth]
+    top = np.concatenate([above, near[vals == kth][: m - above.size]])  # ties: lowest first
     top = top[np.lexsort((top, -ratio[top]))]
     return top[(top != b) & (ratio[top] > 0.0)]
 

@@ -902,3 +902,21 @@ def test_a_lost_low_rank_step_is_taken_again_from_a_fresh_factorization(lattice_
     np.testing.assert_array_equal(caught.bond, clean.bond)
     np.testing.assert_array_equal(caught.tooth, clean.tooth)
     np.testing.assert_allclose(caught.load_factor, clean.load_factor, rtol=1e-7)
+
+
+@pytest.mark.parametrize("spread", [0.01, 1.0, 30.0])
+def test_runners_up_are_a_full_sorts_nearest_after_the_break(spread):
+    # The selection over the bonds near the next break (and over all where too few are
+    # near) against a stable sort of every bond: the same bonds in the same order, ties
+    # by index, unloaded ones left out.
+    from lemsim import fracture as fr
+
+    rng = np.random.default_rng(3)
+    for n in (5, 40, 5000):
+        ratio = rng.lognormal(0.0, spread, n) * rng.choice([-1.0, 0.0, 1.0], n)
+        ratio[rng.integers(n, size=n // 5)] = ratio.max() / 3  # ties, some near the top
+        b = int(np.argmax(ratio))
+        m = min(2 * fr.AHEAD + 1, n)
+        full = np.argsort(-ratio, kind="stable")[:m]
+        expected = full[(full != b) & (ratio[full] > 0.0)]
+        np.testing.assert_array_equal(fr._runners_up(ratio, b), expected)
