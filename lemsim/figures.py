@@ -709,7 +709,8 @@ def convergence_figure(conv: xr.Dataset, observable: str) -> plt.Figure:
             _convergence_panel(axes[ri, ci], conv, observable, sel, dims)
             title = (f"{loading}, " if loading else "") + f"contact_gap {gap:g}"
             axes[ri, ci].set_title(title, fontsize=9)
-    fig.suptitle(f"{observable} against resolution: seed mean ± std; (relative change at the "
+    # Two lines: one panel wide (a single contact gap) holds neither half of it alone.
+    fig.suptitle(f"{observable} against resolution: seed mean ± std\n(relative change at the "
                  "last refinement); dashes: extrapolated limit", fontsize=9)  # fmt: skip
     return fig
 
