@@ -10,12 +10,14 @@ On one lattice (a packing of ``--n`` disks, or spheres with ``--dimension 3``, `
 ``--nd`` nodes per diameter,
 ρ^m ``--rho``, contact zones 0.05), with the pipeline's bond law (the local criterion, 5
 geometric teeth, crack strain 6e-3; ``config/config.yaml``), unilateral contacts, k_p = 25
-k_m, one MKL thread as the pipeline's rules run it, ``--events`` events of
+k_m, one MKL thread as the pipeline's rules run it (``--threads``), ``--events`` events of
 ``lemsim.fracture.fracture``. Each measurement runs in a fresh process, this checkout's and
 (``--against``, a checkout of another commit, e.g. ``git worktree add /tmp/old REV``) the
 other's, alternating, ``--repeat`` times (``--solver`` and ``--against-solver`` pick each
 side's backend: ``amg`` is the iterative path; an ``--against-solver`` alone compares two
-backends of this checkout); the tables give medians over the repeats of:
+backends of this checkout; ``--threads`` and ``--against-threads`` each side's MKL and
+BLAS threads, and an ``--against-threads`` alone compares two thread counts); the tables
+give medians over the repeats of:
 
 - the time of one event (from the callback's timestamps, so the intact solve is left out):
   median and mean, and events per second (one over the mean);
@@ -156,8 +158,10 @@ def start(code: str, lattice: Path, events: int, period: int | None, log: Path,
     call = (f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
             f"from bench_fracture import measure; print(json.dumps(measure({str(lattice)!r}, "
             f"{events}, {period!r}, {str(log)!r}, {loading!r}, {solver!r})))")  # fmt: skip
+    # Run in the code's own directory: ``python -c`` puts the working directory first on
+    # sys.path, before PYTHONPATH, so from another checkout it would import that one.
     return subprocess.Popen([sys.executable, "-c", call], env=env, stdout=subprocess.PIPE,
-                            text=True)  # fmt: skip
+                            text=True, cwd=code)  # fmt: skip
 
 
 def result(proc: subprocess.Popen) -> dict:
@@ -169,9 +173,10 @@ def result(proc: subprocess.Popen) -> dict:
 
 
 def run_one(code: str, lattice: Path, args: argparse.Namespace, period: int | None,
-            log: Path, solver: str = "auto") -> dict:  # fmt: skip
+            log: Path, solver: str = "auto", threads: int = 1) -> dict:  # fmt: skip
     """One measurement of ``args.events`` events, in a fresh process (:func:`start`)."""
-    return result(start(code, lattice, args.events, period, log, solver=solver))
+    return result(start(code, lattice, args.events, period, log, solver=solver,
+                        threads=threads))  # fmt: skip
 
 
 def main() -> None:
@@ -191,26 +196,36 @@ def main() -> None:
     ap.add_argument("--solver", default="auto", help="this side's backend (amg: iterative)")
     ap.add_argument("--against-solver", default=None,
                     help="the other side's backend (default: --solver)")  # fmt: skip
+    ap.add_argument("--threads", type=int, default=1, help="this side's MKL and BLAS threads")
+    ap.add_argument("--against-threads", type=int, default=None,
+                    help="the other side's (default: --threads)")  # fmt: skip
     ap.add_argument("--cache", default=tempfile.gettempdir(), help="where the lattice is kept")
     args = ap.parse_args()
     here = str(Path(__file__).resolve().parents[1])
     lattice, dofs = lattice_file(args, Path(args.cache))
-    codes = [(f"this checkout, {args.solver}", here, args.period, args.solver)]
-    if args.against or args.against_solver:
+
+    def threads(n: int) -> str:
+        return f"{n} thread{'s' * (n > 1)}"
+
+    codes = [(f"this checkout, {args.solver}, {threads(args.threads)}", here, args.period,
+              args.solver, args.threads)]  # fmt: skip
+    if args.against or args.against_solver or args.against_threads:
         other = args.against_solver or args.solver
+        n = args.against_threads or args.threads
         codes.append((f"{'against ' + args.against if args.against else 'this checkout'}, "
-                      f"{other}", args.against or here, args.against_period, other))  # fmt: skip
+                      f"{other}, {threads(n)}", args.against or here, args.against_period,
+                      other, n))  # fmt: skip
     runs: dict[str, list[dict]] = {label: [] for label, *_ in codes}
     logs: dict[str, Path] = {}
     for _ in range(args.repeat):
-        for i, (label, code, period, solver) in enumerate(codes):
+        for i, (label, code, period, solver, n) in enumerate(codes):
             logs[label] = Path(args.cache) / f"bench_fracture_log_{i}.npz"
-            runs[label].append(run_one(code, lattice, args, period, logs[label], solver))
+            runs[label].append(run_one(code, lattice, args, period, logs[label], solver, n))
     kind = ("disks", "spheres")[args.dimension - 2]
     print(f"{args.n} {kind} (seed {args.seed}), {args.nd} nodes/d, rho_m {args.rho}, contact zones "
           f"0.05: {dofs} dofs; compression, unilateral, k_p = 25 k_m, 5 geometric teeth, "
           f"crack strain 6e-3; {args.events} events; {platform.machine()}, {os.cpu_count()} "
-          f"cores, one MKL thread; {time.strftime('%Y-%m-%d')}; medians of {args.repeat} "
+          f"cores; {time.strftime('%Y-%m-%d')}; medians of {args.repeat} "
           "runs each, alternating\n")  # fmt: skip
     print(
         "| code | event, median | event, mean | events/s | pairs / event | "

@@ -54,10 +54,10 @@ same loop runs on :class:`lemsim.krylov.KrylovSolver`: the matrices are the same
 ``A0 + G S G^T``, solved by CG preconditioned with an AMG hierarchy of ``A0``, rebuilt
 every ``HIERARCHY_PERIOD`` changes. Each Newton step is solved from the last equilibrium
 (CG's zero start on the increment) only to ``FORCING`` times the tolerance over the
-out-of-balance force, so that one step meets the tolerance; the residual that ends an
-equilibrium is the same exact out-of-balance force as on the direct path, so the events
-are the same to that tolerance (a tie between two bonds may go either way). Every
-event's CG iterations are logged.
+out-of-balance force (:func:`lemsim.newton.step_tolerance`), so that one step meets the
+tolerance; the residual that ends an equilibrium is the same exact out-of-balance force as
+on the direct path, so the events are the same to that tolerance (a tie between two bonds
+may go either way). Every event's CG iterations are logged.
 
 The regularization ``eps`` of :mod:`lemsim.solver` is proximal here too: each Newton step
 is ``(K + eps I) p = -grad E(u)``, so floppy fragments left by the breaks stay put and the
@@ -85,13 +85,12 @@ from lemsim.krylov import KrylovSolver, StaleHierarchy
 from lemsim.lattice import BOND_PP, Lattice, bond_span, bond_weight, cross_section
 from lemsim.linear import SolverError
 from lemsim.lowrank import LowRankSolver
-from lemsim.newton import HYSTERESIS, iterate, step_length
+from lemsim.newton import HYSTERESIS, iterate, step_length, step_tolerance
 from lemsim.params import FractureParams, SolveParams
 from lemsim.sawtooth import check_crack_opening, equivalent_end, teeth_of
 from lemsim.solver import (
     LatticeSystem,
     Solution,
-    bond_geometry,
     bond_stiffness_of,
     connected_to_both,
     factorization_for,
@@ -131,13 +130,10 @@ STEP_ERROR = 1e-6
 #: hierarchy holding 110-128 took 45 % more iterations than on one holding 0-10 (3D, 2.6e4
 #: dofs).
 HIERARCHY_PERIOD = 16
-#: On the iterative path a Newton step is solved to the relative residual FORCING times
-#: the tolerance over the out-of-balance force, within [MIN_RTOL, MAX_RTOL]: one step then
-#: meets the tolerance where the contacts do not change, unless that asks for more than CG
-#: reaches in double precision (about 1e-10 here), where the next step does the rest.
-FORCING = 0.1
+#: The tightest relative residual a Newton step asks of CG on the iterative path
+#: (:func:`lemsim.newton.step_tolerance`): above what CG reaches in double precision
+#: (about 1e-10 here).
 MIN_RTOL = 1e-8
-MAX_RTOL = 0.1
 
 
 @dataclass(frozen=True)
@@ -327,7 +323,7 @@ def _set_up(
     # Thresholds (k_m a) and the crack opening are stated for a bond of length a and unit
     # weight, every 2D bond; a 3D bond of weight w and length s a has its forces times
     # w s and its lengths times s: every bond of a class yields at one elongation strain.
-    length, _ = bond_geometry(lattice)
+    length = system.length
     span = np.broadcast_to(bond_span(length, lattice.spacing, lattice.dimension), k.shape)
     unit = params.k_m * lattice.spacing * bond_weight(length, lattice.spacing,
                                                       lattice.dimension) * span  # fmt: skip
@@ -464,9 +460,7 @@ class _Settling:
 
     def direction(self, iteration: int, residual: float) -> np.ndarray:
         lowrank = self.lowrank
-        # What an inexact solve must reach: FORCING of the tolerance after one step.
-        wanted = FORCING * self.setup.params.tolerance / max(residual, 1e-300)
-        self.rtol = min(max(wanted, MIN_RTOL), MAX_RTOL)
+        self.rtol = step_tolerance(self.setup.params.tolerance, residual, MIN_RTOL)
         try:
             try:
                 if self.cheap:

@@ -67,7 +67,6 @@ class KrylovSolver(HeldChange):
         accepted solve ended at.
     """
 
-    exact = False
     carries = False
 
     def __init__(

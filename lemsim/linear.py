@@ -43,6 +43,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import glob
+import hashlib
 import logging
 import math
 import os
@@ -212,8 +213,10 @@ def choose_backend(name: str, n: int, dimension: int = 2) -> str:
     by speed at every size measured (1e4 to 1e7 dofs, docs/benchmarks.md). In 3D ``auto``
     takes the best exact backend where its factor's estimated peak
     (:func:`lemsim.resources.solve_estimate`) fits in the memory available, and ``amg``
-    otherwise: a 3D direct factor is faster where it fits (PARDISO 24 s at 4e5 dofs,
-    docs/benchmarks.md, "3D solves"), but its fill grows as ``n^(4/3)``.
+    otherwise. One bilateral solve of 4e5 dofs or more is faster on ``amg``
+    (docs/benchmarks.md, "3D solves"), but the fracture loop reuses one factorization for
+    thousands of solves, where ``amg`` pays CG iterations for each; the factor's fill grows
+    as ``n^(4/3)``.
     """
     if name == "auto" and dimension == 3:
         exact = choose_backend("direct", n)
@@ -371,9 +374,25 @@ class _SuperLU:
 #: Rows of the coarsest AMG matrix, which pyamg inverts densely (a pseudo-inverse: the
 #: coarse Galerkin matrix can be singular where aggregates have fewer modes than dofs).
 COARSE_DOFS = 500
+_FORWARD, _BACKWARD = {"sweep": "forward"}, {"sweep": "backward"}
 
 
 class _AMG:
+    """Smoothed aggregation of nodes (the pattern's D x D blocks), applied as one V-cycle.
+
+    In 3D the finest level is relaxed dof by dof on the CSR matrix, one forward
+    Gauss-Seidel sweep before the coarse correction and one backward after (the cycle stays
+    symmetric, as CG needs), where pyamg's default is a symmetric block sweep on each side:
+    a central bond couples the dofs along its direction only, so the 3 x 3 blocks a block
+    sweep visits hold 2.8 times the matrix's entries. The rigid-body modes are exact
+    near-null vectors of a lattice of central springs, so they are not smoothed first
+    (pyamg's ``improve_candidates``, half of the set-up). Together with the step tolerances
+    of :func:`lemsim.newton.step_tolerance`: 2.9-3.8 times faster at 8.2e5 dofs
+    (docs/benchmarks.md, "3D solves"). In 2D pyamg's defaults stay: the floppy modes of
+    nodes hung on one bond are common there, and only a block sweep resolves them (dof by
+    dof, CG took 1.7 times the iterations on a 100-disk lattice).
+    """
+
     exact = False
 
     def __init__(self, pattern: sp.csr_matrix, near_null: np.ndarray | None, block: int) -> None:
@@ -381,13 +400,16 @@ class _AMG:
         self._near_null = near_null
         self._block = block
         self._m = None
+        self._finest = None  # the hierarchy's finest matrix, and a digest of its values
+        self._digest = b""
 
     def factor(self, data: np.ndarray) -> None:
         import pyamg
+        from pyamg.relaxation.smoothing import change_smoothers
 
         a = full_matrix(upper_matrix(self._pattern, data))
-        if self._block > 1:  # aggregate nodes, not dofs: the D x D blocks of the lattice
-            a = a.tobsr(blocksize=(self._block, self._block))
+        blocks = a.tobsr(blocksize=(self._block, self._block)) if self._block > 1 else a
+        three = self._block == 3
         # pyamg's spectral-radius estimates start from numpy's global random state: seeded
         # here (and restored) so that the same inputs give the same bytes.
         state = np.random.get_state()  # noqa: NPY002 (pyamg's, the legacy global)
@@ -398,15 +420,36 @@ class _AMG:
             # that the coarsest matrix, which it inverts densely, has about COARSE_DOFS rows.
             modes = 1 if self._near_null is None else self._near_null.shape[1]
             ml = pyamg.smoothed_aggregation_solver(
-                a, B=self._near_null, symmetry="symmetric", strength="symmetric",
+                blocks, B=self._near_null, symmetry="symmetric", strength="symmetric",
                 max_coarse=max(1, COARSE_DOFS // modes),
+                **({"improve_candidates": None} if three else {}),
             )  # fmt: skip
         finally:
             np.random.set_state(state)  # noqa: NPY002
+        if three:
+            ml.levels[0].A = a
+            below = len(ml.levels) - 1
+            change_smoothers(
+                ml,
+                [("gauss_seidel", _FORWARD)] + [("block_gauss_seidel", _FORWARD)] * below,
+                [("gauss_seidel", _BACKWARD)] + [("block_gauss_seidel", _BACKWARD)] * below,
+            )
         self._m = ml.aspreconditioner(cycle="V")
+        self._finest, self._digest = ml.levels[0].A, _digest(data)
+
+    def product(self, data: np.ndarray) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The product with the hierarchy's own matrix if it has the values ``data``."""
+        if self._finest is None or _digest(data) != self._digest:
+            return None
+        return self._finest.dot
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         return self._m.matvec(b)
+
+
+def _digest(data: np.ndarray) -> bytes:
+    """A digest of an array's values (equal values, equal digests)."""
+    return hashlib.blake2b(np.ascontiguousarray(data).view(np.uint8), digest_size=16).digest()
 
 
 class Factorization:
@@ -472,8 +515,14 @@ class Factorization:
         return self._impl.solve(b)
 
     def matvec(self, data: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-        """The product with the whole symmetric matrix of values ``data``."""
-        return symmetric_matvec(upper_matrix(self.pattern, data))
+        """The product with the whole symmetric matrix of values ``data``.
+
+        On the iterative path, where CG makes hundreds of products with the matrix it last
+        coarsened, the hierarchy's own copy of the whole matrix serves when it has these
+        values (one pass over it takes a third of the time of two over the upper triangle).
+        """
+        held = None if self.exact else self._impl.product(data)
+        return held or symmetric_matvec(upper_matrix(self.pattern, data))
 
 
 def upper_matrix(pattern: sp.csr_matrix, data: np.ndarray) -> sp.csr_matrix:

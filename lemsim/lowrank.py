@@ -40,8 +40,7 @@ class HeldChange:
     """
 
     capacity: int
-    #: Whether solves are exact, and whether columns are carried across a new ``A0``.
-    exact: bool
+    #: Whether columns are carried across a new ``A0``.
     carries: bool
     _f: Factorization
     factorizations: int
@@ -51,10 +50,9 @@ class HeldChange:
         self.s = np.zeros(0)
 
     def _factor(self, data: np.ndarray) -> None:
-        """Factorize ``A0`` (CSR values) and count it, unless it is the matrix factorized last."""
-        before = self._f.factorizations
+        """Factorize ``A0`` (CSR values) and count it."""
         self._f.factor(data)
-        self.factorizations += self._f.factorizations - before
+        self.factorizations += 1
 
     @property
     def rank(self) -> int:
@@ -115,7 +113,6 @@ class LowRankSolver(HeldChange):
         :class:`lemsim.krylov.KrylovSolver` has them).
     """
 
-    exact = True
     carries = True
 
     def __init__(

@@ -39,6 +39,22 @@ STALL_FACTOR = 0.95
 STALL_STEPS = 4
 #: Contacts with ``|elongation|`` below this times strain x spacing keep their state.
 HYSTERESIS = 1e-7
+#: On the iterative path a Newton step is solved to the relative residual FORCING times
+#: the tolerance over the out-of-balance force, within [floor, MAX_RTOL]
+#: (:func:`step_tolerance`): one step then meets the tolerance where the contacts do not
+#: change, unless that asks for more than the floor, where the next step does the rest.
+FORCING = 0.1
+MAX_RTOL = 0.1
+
+
+def step_tolerance(tolerance: float, residual: float, floor: float) -> float:
+    """The relative residual an inexact (CG) solve of a Newton step must reach.
+
+    ``tolerance`` is the iteration's (relative out-of-balance force), ``residual`` the
+    current one; ``floor`` is the tightest the caller asks of one step.
+    """
+    wanted = FORCING * tolerance / max(residual, 1e-300)
+    return min(max(wanted, floor), MAX_RTOL)
 
 
 class ActiveSet(Protocol):

@@ -65,7 +65,7 @@ from lemsim.linear import (
     pcg,
     upper_matrix,
 )
-from lemsim.newton import HYSTERESIS, iterate, step_length
+from lemsim.newton import HYSTERESIS, iterate, step_length, step_tolerance
 from lemsim.params import SolveParams
 
 log = logging.getLogger(__name__)
@@ -247,7 +247,9 @@ class LatticeSystem:
         self.n_nodes = n
         #: Dofs per node, the dimension D (the last is along the loading axis).
         self.dim = dim
-        _, e = bond_geometry(lattice)
+        length, e = bond_geometry(lattice)
+        #: Bond lengths (the positions' units).
+        self.length = length
         self.k = np.asarray(k, dtype=float)
         self.bond_i, self.bond_j = lattice.bond_i, lattice.bond_j
         self.bottom, self.top = platen_rows(lattice)
@@ -741,7 +743,14 @@ class _Contacts:
         return self.residual, self.changed == 0 and iteration > 1
 
     def direction(self, iteration: int, residual: float) -> np.ndarray:
-        return self.newton.solve(self.closed, -self.g, NEWTON_TOLERANCE, iteration, residual)
+        newton = self.newton
+        tol = NEWTON_TOLERANCE
+        if not newton.solver.exact:
+            # CG stops once the step meets the tolerance, at NEWTON_TOLERANCE at the
+            # tightest: a last step from a residual of 1e-7 asks for 1e-3 of its own, where
+            # 1e-7 took 150 iterations (3D, 8.2e5 dofs).
+            tol = step_tolerance(newton.params.tolerance, residual, NEWTON_TOLERANCE)
+        return newton.solve(self.closed, -self.g, tol, iteration, residual)
 
     def advance(self, step: np.ndarray, damped: bool) -> float:
         t = 1.0

@@ -26,11 +26,19 @@ from lemsim.lattice import (
     solid_bonds,
     to_dataset,
 )
+from lemsim.newton import MAX_RTOL
 from lemsim.packing import make_packing
 from lemsim.params import PackingParams, SolveParams
 from lemsim.run import run
 from lemsim.run import to_dataset as run_dataset
-from lemsim.solver import bond_geometry, bond_stiffness_of, solve
+from lemsim.solver import (
+    NEWTON_TOLERANCE,
+    LatticeSystem,
+    bond_geometry,
+    bond_stiffness_of,
+    factorization_for,
+    solve,
+)
 from lemsim.stress import component_names, components, node_stress
 
 #: Young's modulus and Poisson's ratio of the isotropic FCC lattice, unit class stiffness
@@ -225,6 +233,27 @@ def test_iterative_path_agrees_with_the_direct_solve(sphere_lattice):
     assert amg.f_top == pytest.approx(direct.f_top, rel=1e-6)
 
 
+def test_the_3d_v_cycle_is_symmetric_positive_definite_and_reproducible(sphere_lattice):
+    # CG needs a symmetric positive definite preconditioner: the 3D cycle relaxes the finest
+    # level forward before the coarse correction and backward after (forward on both sides
+    # would not be symmetric), and gives the same bytes from the same matrix.
+    lat = sphere_lattice
+    params = SolveParams(loading="compression", kp_over_km=5.0)
+    k = bond_stiffness_of(lat, params.class_stiffness())
+    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
+    rng = np.random.default_rng(3)
+    x, y = (np.where(system.free, rng.standard_normal(system.free.size), 0.0) for _ in "xy")
+    cycles = []
+    for _ in range(2):
+        f = factorization_for(lat, system, "amg")
+        f.factor(system.values(k, 1e-6))
+        cycles.append((f.solve(x), f.solve(y)))
+    mx, my = cycles[0]
+    assert x @ my == pytest.approx(y @ mx, rel=1e-10)
+    assert x @ mx > 0 and y @ my > 0
+    assert np.array_equal(cycles[1][0], mx) and np.array_equal(cycles[1][1], my)
+
+
 def test_three_d_files_round_trip_through_the_contract(sphere_lattice, tmp_path):
     lat = sphere_lattice
     params = LatticeParams(nodes_per_diameter=6, rho_m=0.04, contact_gap=0.05)
@@ -303,7 +332,12 @@ def test_auto_takes_the_direct_factor_where_it_fits_and_amg_beyond(monkeypatch):
 def test_the_iterative_path_records_each_cg_run(sphere_lattice):
     sol = solve(sphere_lattice, SolveParams(loading="tension", kp_over_km=5.0, solver="amg"))
     assert len(sol.cg_runs) == sol.newton_iterations - 1  # the last iteration only checks
-    assert all(its > 0 and res <= 1e-7 for its, res in sol.cg_runs)
+    # Steps far from equilibrium are solved to NEWTON_TOLERANCE; the last, from a residual
+    # near the tolerance, only as far as the tolerance needs (step_tolerance), and the
+    # solve still ends below it.
+    (*early, last) = sol.cg_runs
+    assert all(its > 0 and res <= NEWTON_TOLERANCE for its, res in early)
+    assert NEWTON_TOLERANCE < last[1] <= MAX_RTOL and sol.residual <= SolveParams().tolerance
     assert sum(its for its, _ in sol.cg_runs) < sol.cg_iterations  # the probe comes on top
     with pytest.raises(Exception, match=r"did not converge \(amg, 5 CG iterations"):
         solve(sphere_lattice, SolveParams(loading="tension", kp_over_km=5.0, solver="amg",
