@@ -553,9 +553,9 @@ class _NewtonMatrices:
         """
         params, solver = self.params, self.solver
         values = self.values(closed)
-        a = solver.matvec(values)
         if not solver.exact:
-            return self._iterate(closed, values, a, rhs, tol, step, residual)
+            return self._iterate(closed, values, rhs, tol, step, residual)
+        a = solver.matvec(values)
         held = self.held
         same = held is not None and np.array_equal(closed, held)
         if held is not None and not same:
@@ -595,7 +595,6 @@ class _NewtonMatrices:
         self,
         closed: np.ndarray,
         values: np.ndarray,
-        a,
         rhs: np.ndarray,
         tol: float,
         step: int,
@@ -612,6 +611,8 @@ class _NewtonMatrices:
         if self.held is None or not np.array_equal(closed, self.held):
             self._factor(values, step, residual)
             self.held = closed.copy()
+        # Taken after the hierarchy is built: it then serves CG's products with its own copy.
+        a = solver.matvec(values)
         x, its, res = pcg(a, rhs, solver.solve, tol, params.max_cg_iterations)
         self.cg_iterations += its
         self.iterations.append((its, res))
