@@ -49,12 +49,16 @@ import math
 import os
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from lemsim import resources
+
+if TYPE_CHECKING:
+    import pyamg
 
 log = logging.getLogger(__name__)
 
@@ -386,7 +390,9 @@ class _AMG:
     a central bond couples the dofs along its direction only, so the 3 x 3 blocks a block
     sweep visits hold 2.8 times the matrix's entries. The rigid-body modes are exact
     near-null vectors of a lattice of central springs, so they are not smoothed first
-    (pyamg's ``improve_candidates``, half of the set-up). Together with the step tolerances
+    (pyamg's ``improve_candidates``, half of the set-up), and the finest level is built on
+    the CSR matrix (:func:`_lean_hierarchy`: the same level as pyamg's, in less memory).
+    Together with the step tolerances
     of :func:`lemsim.newton.step_tolerance`: 2.9-3.8 times faster at 8.2e5 dofs
     (docs/benchmarks.md, "3D solves"). In 2D pyamg's defaults stay: the floppy modes of
     nodes hung on one bond are common there, and only a block sweep resolves them (dof by
@@ -407,9 +413,8 @@ class _AMG:
         import pyamg
         from pyamg.relaxation.smoothing import change_smoothers
 
-        a = full_matrix(upper_matrix(self._pattern, data))
-        blocks = a.tobsr(blocksize=(self._block, self._block)) if self._block > 1 else a
         three = self._block == 3
+        a = full_matrix(upper_matrix(self._pattern, data))
         # pyamg's spectral-radius estimates start from numpy's global random state: seeded
         # here (and restored) so that the same inputs give the same bytes.
         state = np.random.get_state()  # noqa: NPY002 (pyamg's, the legacy global)
@@ -419,11 +424,15 @@ class _AMG:
             # finest level and one aggregate's near-null modes below: the bound is set so
             # that the coarsest matrix, which it inverts densely, has about COARSE_DOFS rows.
             modes = 1 if self._near_null is None else self._near_null.shape[1]
-            ml = pyamg.smoothed_aggregation_solver(
-                blocks, B=self._near_null, symmetry="symmetric", strength="symmetric",
-                max_coarse=max(1, COARSE_DOFS // modes),
-                **({"improve_candidates": None} if three else {}),
-            )  # fmt: skip
+            max_coarse = max(1, COARSE_DOFS // modes)
+            if three:
+                ml = _lean_hierarchy(a, self._block, self._near_null, max_coarse)
+            else:
+                blocks = a.tobsr(blocksize=(self._block, self._block)) if self._block > 1 else a
+                ml = pyamg.smoothed_aggregation_solver(
+                    blocks, B=self._near_null, symmetry="symmetric", strength="symmetric",
+                    max_coarse=max_coarse,
+                )  # fmt: skip
         finally:
             np.random.set_state(state)  # noqa: NPY002
         if three:
@@ -445,6 +454,74 @@ class _AMG:
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         return self._m.matvec(b)
+
+
+def _lean_hierarchy(
+    a: sp.csr_matrix, block: int, near_null: np.ndarray, max_coarse: int
+) -> pyamg.MultilevelSolver:
+    """Smoothed aggregation (pyamg's) of ``a``, its finest level built in less memory.
+
+    The finest level is pyamg's (the strength of connection at ``theta = 0``, i.e. the node
+    graph; standard aggregation; the tentative prolongator ``T`` of the near-null modes; one
+    Jacobi smoothing step ``P = T - omega / rho(D^-1 A) D^-1 A T`` with ``omega = 4/3``;
+    ``R = P^T``; ``A_1 = R A P``), built on the CSR matrix rather than on its node blocks
+    (a central bond couples the dofs along its direction only, so the 3 x 3 blocks hold
+    2.8 times the entries in 3D), and without forming ``D^-1 A`` (pyamg's smoother holds
+    two scaled copies of the matrix beside it): the spectral radius is estimated with the
+    product ``x -> D^-1 (A x)``, and ``D^-1`` scales the rows of ``A T`` in place. ``R``
+    is ``P``'s transposed view, not a copy. The coarser levels are pyamg's, from ``A_1``
+    in blocks of the modes, without candidate smoothing.
+
+    ``a`` is the whole matrix (dofs node by node, ``block`` per node); ``near_null`` the
+    modes, one column each; ``max_coarse`` the block rows below which no level is
+    coarsened further.
+    """
+    import pyamg
+    from pyamg.aggregation import fit_candidates, standard_aggregation
+    from pyamg.multilevel import MultilevelSolver
+    from pyamg.util.linalg import approximate_spectral_radius
+    from pyamg.util.utils import scale_rows
+
+    n = a.shape[0]
+    options = {"symmetry": "symmetric", "strength": "symmetric", "max_coarse": max_coarse,
+               "improve_candidates": None}  # fmt: skip
+    if n // block <= max_coarse:
+        return pyamg.smoothed_aggregation_solver(a.tobsr((block, block)), B=near_null, **options)
+    # The node graph, each node's neighbours in the order of their first entry in its
+    # rows, as in pyamg's node blocks of ``a`` (its aggregation is order-sensitive: sorted
+    # neighbours, CG took 1.4 times the iterations on a 60-sphere lattice).
+    nodes = n // block
+    node_of = np.repeat(np.arange(nodes), np.diff(a.indptr[::block]))
+    first = np.unique(node_of * nodes + a.indices // block, return_index=True)[1]
+    first.sort()
+    graph = sp.csr_matrix(
+        (np.ones(first.size), a.indices[first] // block,
+         np.concatenate(([0], np.cumsum(np.bincount(node_of[first], minlength=nodes))))),
+        shape=(nodes, nodes),
+    )  # fmt: skip
+    del node_of, first
+    t, coarse_modes = fit_candidates(standard_aggregation(graph)[0], near_null)
+    del graph
+    t = t.tocsr()
+    diagonal = a.diagonal()
+    d_inv = np.divide(1.0, diagonal, out=np.zeros_like(diagonal), where=diagonal != 0)
+    del diagonal
+    jacobi = spla.LinearOperator((n, n), matvec=lambda x, d=d_inv: d * (a @ x.ravel()), dtype=float)
+    rho = approximate_spectral_radius(jacobi)
+    del jacobi
+    p = a @ t
+    scale_rows(p, (-4.0 / 3.0 / rho) * d_inv, copy=False)
+    del d_inv
+    p = p + t
+    del t
+    modes = coarse_modes.shape[1]
+    coarse = (a @ p).T @ p
+    coarse = coarse.T.tobsr((modes, modes))
+    coarse.symmetry = "symmetric"
+    below = pyamg.smoothed_aggregation_solver(coarse, B=coarse_modes, **options)
+    finest = MultilevelSolver.Level()
+    finest.A, finest.B, finest.P, finest.R = a, near_null, p, p.T
+    return MultilevelSolver([finest, *below.levels], coarse_solver="pinv")
 
 
 def _digest(data: np.ndarray) -> bytes:
