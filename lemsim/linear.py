@@ -378,6 +378,8 @@ class _SuperLU:
 #: Rows of the coarsest AMG matrix, which pyamg inverts densely (a pseudo-inverse: the
 #: coarse Galerkin matrix can be singular where aggregates have fewer modes than dofs).
 COARSE_DOFS = 500
+#: Row blocks in which the 3D set-up forms the first coarse matrix.
+_COARSE_PIECES = 8
 _FORWARD, _BACKWARD = {"sweep": "forward"}, {"sweep": "backward"}
 
 
@@ -414,6 +416,7 @@ class _AMG:
         from pyamg.relaxation.smoothing import change_smoothers
 
         three = self._block == 3
+        self._m, self._finest, self._digest = None, None, b""  # not held beside the new one
         a = full_matrix(upper_matrix(self._pattern, data))
         # pyamg's spectral-radius estimates start from numpy's global random state: seeded
         # here (and restored) so that the same inputs give the same bytes.
@@ -515,8 +518,14 @@ def _lean_hierarchy(
     p = p + t
     del t
     modes = coarse_modes.shape[1]
-    coarse = (a @ p).T @ p
-    coarse = coarse.T.tobsr((modes, modes))
+    # A_1 = P^T A P by blocks of its rows, (P^T)[rows] A P, so that no product the size of
+    # A P is ever held (it was the set-up's peak).
+    pt = p.T.tocsr()
+    step = -(-pt.shape[0] // _COARSE_PIECES)
+    coarse = sp.vstack([(pt[lo : lo + step] @ a) @ p for lo in range(0, pt.shape[0], step)],
+                       format="csr")  # fmt: skip
+    del pt
+    coarse = coarse.tobsr((modes, modes))
     coarse.symmetry = "symmetric"
     below = pyamg.smoothed_aggregation_solver(coarse, B=coarse_modes, **options)
     finest = MultilevelSolver.Level()
