@@ -491,8 +491,9 @@ def _lean_hierarchy(
     if n // block <= max_coarse:
         return pyamg.smoothed_aggregation_solver(a.tobsr((block, block)), B=near_null, **options)
     # The node graph, each node's neighbours in the order of their first entry in its
-    # rows, as in pyamg's node blocks of ``a`` (its aggregation is order-sensitive: sorted
-    # neighbours, CG took 1.4 times the iterations on a 60-sphere lattice).
+    # rows, as in pyamg's node blocks of ``a``: its standard aggregation depends on that
+    # order, and this one gives pyamg's own aggregates (sorted, CG took 91 iterations
+    # against 89 on a 60-sphere lattice: docs/benchmarks.md, "3D solves").
     nodes = n // block
     node_of = np.repeat(np.arange(nodes), np.diff(a.indptr[::block]))
     first = np.unique(node_of * nodes + a.indices // block, return_index=True)[1]
