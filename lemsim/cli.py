@@ -283,9 +283,13 @@ def _read_lattice(
         log.info("solver: auto chose %s for %.3g dofs in %dD", backend, dofs, dim)
     estimate = (resources.solve_estimate(dofs, backend, dim) if refactor_period is None
                 else resources.fracture_estimate(dofs, refactor_period, dim, backend))  # fmt: skip
-    resources.require(estimate, f"{path}: its {dofs:.3g} dofs",
-                      "coarsen the lattice (lemsim discretize --nodes-per-diameter)",
-                      solver=True)  # fmt: skip
+    hint = "coarsen the lattice (lemsim discretize --nodes-per-diameter)"
+    if refactor_period is None and backend != "amg":
+        iterative = resources.solve_estimate(dofs, "amg", dim)
+        if iterative < estimate:
+            hint += (f", or solve it on the iterative path in less memory (--solver amg: about "
+                     f"{resources.format_bytes(iterative)})")  # fmt: skip
+    resources.require(estimate, f"{path}: its {dofs:.3g} dofs", hint, solver=True)
     ds = ds.drop_vars("node_d2", errors="ignore")  # the matrix placement: no output keeps it
     return ds, llat.from_dataset(ds), Path(path).name, dataclasses.replace(params, solver=backend)
 

@@ -386,19 +386,21 @@ _FORWARD, _BACKWARD = {"sweep": "forward"}, {"sweep": "backward"}
 class _AMG:
     """Smoothed aggregation of nodes (the pattern's D x D blocks), applied as one V-cycle.
 
-    In 3D the finest level is relaxed dof by dof on the CSR matrix, one forward
-    Gauss-Seidel sweep before the coarse correction and one backward after (the cycle stays
-    symmetric, as CG needs), where pyamg's default is a symmetric block sweep on each side:
-    a central bond couples the dofs along its direction only, so the 3 x 3 blocks a block
-    sweep visits hold 2.8 times the matrix's entries. The rigid-body modes are exact
+    The hierarchy is :func:`_lean_hierarchy`'s (pyamg's smoothed aggregation, its finest
+    level built on the CSR matrix, in less memory). The rigid-body modes are exact
     near-null vectors of a lattice of central springs, so they are not smoothed first
-    (pyamg's ``improve_candidates``, half of the set-up), and the finest level is built on
-    the CSR matrix (:func:`_lean_hierarchy`: the same level as pyamg's, in less memory).
-    Together with the step tolerances
-    of :func:`lemsim.newton.step_tolerance`: 2.9-3.8 times faster at 8.2e5 dofs
-    (docs/benchmarks.md, "3D solves"). In 2D pyamg's defaults stay: the floppy modes of
-    nodes hung on one bond are common there, and only a block sweep resolves them (dof by
-    dof, CG took 1.7 times the iterations on a 100-disk lattice).
+    (pyamg's ``improve_candidates``, half of the set-up). Each level is relaxed by one
+    forward Gauss-Seidel sweep before the coarse correction and one backward after (the
+    cycle stays symmetric, as CG needs; pyamg's default is a symmetric sweep on each side,
+    twice the work for fewer iterations than it costs). In 3D the finest level is relaxed
+    dof by dof on the CSR matrix: a central bond couples the dofs along its direction only,
+    so the 3 x 3 blocks a block sweep visits hold 2.8 times the matrix's entries. In 2D it
+    is relaxed node by node (2 x 2 blocks): the floppy modes of nodes hung on one bond are
+    common there, and only a block sweep resolves them (dof by dof, CG took 1.7 times the
+    iterations on a 100-disk lattice). Against pyamg's defaults: 2.9-3.8 times faster at
+    8.2e5 dofs in 3D (with the step tolerances of :func:`lemsim.newton.step_tolerance`),
+    1.4 times at 4e5-2e6 dofs in 2D with a 16 % lower peak (docs/benchmarks.md, "3D
+    solves" and "2D solves on the iterative path").
     """
 
     exact = False
@@ -412,7 +414,6 @@ class _AMG:
         self._digest = b""
 
     def factor(self, data: np.ndarray) -> None:
-        import pyamg
         from pyamg.relaxation.smoothing import change_smoothers
 
         three = self._block == 3
@@ -428,24 +429,19 @@ class _AMG:
             # that the coarsest matrix, which it inverts densely, has about COARSE_DOFS rows.
             modes = 1 if self._near_null is None else self._near_null.shape[1]
             max_coarse = max(1, COARSE_DOFS // modes)
-            if three:
-                ml = _lean_hierarchy(a, self._block, self._near_null, max_coarse)
-            else:
-                blocks = a.tobsr(blocksize=(self._block, self._block)) if self._block > 1 else a
-                ml = pyamg.smoothed_aggregation_solver(
-                    blocks, B=self._near_null, symmetry="symmetric", strength="symmetric",
-                    max_coarse=max_coarse,
-                )  # fmt: skip
+            ml = _lean_hierarchy(a, self._block, self._near_null, max_coarse)
         finally:
             np.random.set_state(state)  # noqa: NPY002
-        if three:
-            ml.levels[0].A = a
-            below = len(ml.levels) - 1
-            change_smoothers(
-                ml,
-                [("gauss_seidel", _FORWARD)] + [("block_gauss_seidel", _FORWARD)] * below,
-                [("gauss_seidel", _BACKWARD)] + [("block_gauss_seidel", _BACKWARD)] * below,
-            )
+        finest = "gauss_seidel" if three else "block_gauss_seidel"
+        if not three:
+            ml.levels[0].A = a.tobsr((self._block, self._block))  # the block sweep's matrix
+            del a
+        below = len(ml.levels) - 1
+        change_smoothers(
+            ml,
+            [(finest, _FORWARD)] + [("block_gauss_seidel", _FORWARD)] * below,
+            [(finest, _BACKWARD)] + [("block_gauss_seidel", _BACKWARD)] * below,
+        )
         self._m = ml.aspreconditioner(cycle="V")
         self._finest, self._digest = ml.levels[0].A, _digest(data)
 
@@ -489,7 +485,9 @@ def _lean_hierarchy(
     options = {"symmetry": "symmetric", "strength": "symmetric", "max_coarse": max_coarse,
                "improve_candidates": None}  # fmt: skip
     if n // block <= max_coarse:
-        return pyamg.smoothed_aggregation_solver(a.tobsr((block, block)), B=near_null, **options)
+        ml = pyamg.smoothed_aggregation_solver(a.tobsr((block, block)), B=near_null, **options)
+        ml.levels[0].A = a
+        return ml
     # The node graph, each node's neighbours in the order of their first entry in its
     # rows, as in pyamg's node blocks of ``a``: its standard aggregation depends on that
     # order, and this one gives pyamg's own aggregates (sorted, CG took 91 iterations

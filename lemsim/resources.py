@@ -35,14 +35,15 @@ IMAGE_BYTES_PER_PIXEL = 200
 #: Peak bytes per dof of ``lemsim solve`` by backend, above the imports (measured with
 #: benchmarks/bench_scale.py: PARDISO 980-1450 from 1e5 to 8.9e6 dofs, CHOLMOD 1300-1900
 #: from 1e5 to 4e6; SuperLU, whose ordering fills more, not re-measured since the lean
-#: system: its old figure, a third above PARDISO's then, is kept).
-SOLVE_BYTES_PER_DOF = {"pardiso": 1600, "cholmod": 2100, "superlu": 3200, "amg": 2100}
+#: system: its old figure, a third above PARDISO's then, is kept; AMG, 2026-12-24, 1070 at
+#: 4e5 dofs and 980 at 2e6 in 2D).
+SOLVE_BYTES_PER_DOF = {"pardiso": 1600, "cholmod": 2100, "superlu": 3200, "amg": 1200}
 #: The same on the 3D lattice at :data:`SIZE_3D` dofs (measured with benchmarks/bench_3d.py,
-#: 2026-12-19: PARDISO 7800 at 1.7e5 dofs, 8300 at 4.0e5, 9700 at 8.2e5; AMG 3300 at 4.0e5
-#: and 2900 at 8.2e5; CHOLMOD and SuperLU not measured in 3D: PARDISO's times their 2D
-#: ratio to it).
+#: 2026-12-19: PARDISO 7800 at 1.7e5 dofs, 8300 at 4.0e5, 9700 at 8.2e5; AMG, 2026-12-24,
+#: 2290 at 8.2e5 and 1995 at 1.0e7; CHOLMOD and SuperLU not measured in 3D: PARDISO's times
+#: their 2D ratio to it).
 SIZE_3D = 4.0e5
-SOLVE_BYTES_PER_DOF_3D = {"pardiso": 8300, "cholmod": 10900, "superlu": 16600, "amg": 3300}
+SOLVE_BYTES_PER_DOF_3D = {"pardiso": 8300, "cholmod": 10900, "superlu": 16600, "amg": 2600}
 #: Peak bytes per dof of ``lemsim fracture`` besides its low-rank columns (measured: 3040
 #: in all at refactor_period 64, 4e5 dofs).
 FRACTURE_BYTES_PER_DOF = 2900

@@ -1,4 +1,4 @@
-"""Independent checks that several test modules share: force balance and written figures.
+"""Independent checks that several test modules share: force balance, written figures, AMG.
 
 Each recomputes what it checks from the raw arrays or pixels, by a route other than the
 code under test takes, so that a wrong solver residual or a blank figure cannot pass.
@@ -160,3 +160,37 @@ def shared_pair_ks(run_path: str | Path, dem_path: str | Path) -> tuple[dict, in
         cdf = [np.searchsorted(np.sort(x), grid, side="right") / x.size for x in pair]
         out[name] = (float(np.abs(cdf[0] - cdf[1]).max()), tuple(pair))
     return out, len(shared)
+
+
+def lean_hierarchy_matches_pyamg(lat) -> None:
+    """The iterative path's finest level against pyamg's smoothed aggregation of node blocks.
+
+    :func:`lemsim.linear._lean_hierarchy` builds it on the CSR matrix without pyamg's
+    copies: it must give the same aggregates (pyamg's are order-sensitive), the same
+    smoothed prolongator and the same first coarse matrix as pyamg's own set-up on the
+    D x D node blocks, on the Newton matrix of a compression solve of ``lat``.
+    """
+    import pyamg
+
+    from lemsim.linear import _lean_hierarchy, full_matrix, upper_matrix
+    from lemsim.params import SolveParams
+    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
+
+    params = SolveParams(loading="compression", kp_over_km=25.0)
+    k = bond_stiffness_of(lat, params.class_stiffness())
+    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
+    a = full_matrix(upper_matrix(system.pattern, system.values(k, 1e-6)))
+    modes, block = rigid_body_modes(lat.positions), lat.dimension
+    np.random.seed(0)  # noqa: NPY002 (pyamg's spectral-radius estimate)
+    theirs = pyamg.smoothed_aggregation_solver(
+        a.tobsr((block, block)), B=modes, symmetry="symmetric", strength="symmetric",
+        max_coarse=10, improve_candidates=None, max_levels=2,
+    )  # fmt: skip
+    np.random.seed(0)  # noqa: NPY002
+    ours = _lean_hierarchy(a, block, modes, max_coarse=10)
+    p, q = theirs.levels[0].P.tocsr(), ours.levels[0].P.tocsr()
+    assert p.shape == q.shape and p.shape[1] < a.shape[0] / 4
+    assert abs(p - q).max() <= 1e-10 * abs(p).max()
+    c, d = theirs.levels[1].A.tocsr(), ours.levels[1].A.tocsr()
+    assert abs(c - d).max() <= 1e-10 * abs(c).max()
+    assert ours.levels[0].A is a and abs(ours.levels[0].R - q.T).max() == 0

@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 import pytest
+from checks import lean_hierarchy_matches_pyamg
 from snakerun import unavailable
 
 from lemsim import io, linear
@@ -155,6 +156,10 @@ def test_amg_within_its_cap_gives_the_direct_bond_forces(lattice_60):
     amg = solve(lattice_60, SolveParams(loading="tension", solver="amg", max_cg_iterations=400))
     assert amg.cg_iterations <= 400 * amg.linear_solves
     assert relative(amg.bond_force, direct.bond_force) <= 1e-6
+
+
+def test_the_lean_2d_set_up_builds_pyamgs_own_finest_level(lattice_60):
+    lean_hierarchy_matches_pyamg(lattice_60)
 
 
 def test_the_cli_without_mkl_solves_with_cholmod(tmp_path, lattice_60, pardiso):

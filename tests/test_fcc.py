@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from checks import balance
+from checks import balance, lean_hierarchy_matches_pyamg
 
 from lemsim import fcc
 from lemsim import io as lio
@@ -26,7 +26,6 @@ from lemsim.lattice import (
     solid_bonds,
     to_dataset,
 )
-from lemsim.linear import _lean_hierarchy, full_matrix, upper_matrix
 from lemsim.newton import MAX_RTOL
 from lemsim.packing import make_packing
 from lemsim.params import PackingParams, SolveParams
@@ -38,7 +37,6 @@ from lemsim.solver import (
     bond_geometry,
     bond_stiffness_of,
     factorization_for,
-    rigid_body_modes,
     solve,
 )
 from lemsim.stress import component_names, components, node_stress
@@ -257,30 +255,7 @@ def test_the_3d_v_cycle_is_symmetric_positive_definite_and_reproducible(sphere_l
 
 
 def test_the_lean_3d_set_up_builds_pyamgs_own_finest_level(sphere_lattice):
-    # The 3D hierarchy's finest level is built on the CSR matrix without pyamg's copies of
-    # it: the same aggregates (pyamg's are order-sensitive), the same smoothed prolongator
-    # and the same first coarse matrix as pyamg's smoothed aggregation of the node blocks.
-    import pyamg
-
-    lat = sphere_lattice
-    params = SolveParams(loading="compression", kp_over_km=25.0)
-    k = bond_stiffness_of(lat, params.class_stiffness())
-    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
-    a = full_matrix(upper_matrix(system.pattern, system.values(k, 1e-6)))
-    modes = rigid_body_modes(lat.positions)
-    np.random.seed(0)  # noqa: NPY002 (pyamg's spectral-radius estimate)
-    theirs = pyamg.smoothed_aggregation_solver(
-        a.tobsr((3, 3)), B=modes, symmetry="symmetric", strength="symmetric", max_coarse=10,
-        improve_candidates=None, max_levels=2,
-    )  # fmt: skip
-    np.random.seed(0)  # noqa: NPY002
-    ours = _lean_hierarchy(a, 3, modes, max_coarse=10)
-    p, q = theirs.levels[0].P.tocsr(), ours.levels[0].P.tocsr()
-    assert p.shape == q.shape and p.shape[1] < a.shape[0] / 4
-    assert abs(p - q).max() <= 1e-10 * abs(p).max()
-    c, d = theirs.levels[1].A.tocsr(), ours.levels[1].A.tocsr()
-    assert abs(c - d).max() <= 1e-10 * abs(c).max()
-    assert ours.levels[0].A is a and abs(ours.levels[0].R - q.T).max() == 0
+    lean_hierarchy_matches_pyamg(sphere_lattice)
 
 
 def test_three_d_files_round_trip_through_the_contract(sphere_lattice, tmp_path):

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from lemsim import resources
+from lemsim import linear, resources
 from lemsim.cli import main
 
 PACKING = "packings/n100_s1.nc"
@@ -85,6 +85,26 @@ def test_each_command_checks_its_estimate_against_the_limit(
     assert rc == 2 and len(err.splitlines()) == 1, err
     assert names in err and f"({resources.ENV_LIMIT})" in err, err
     assert not list(tmp_path.iterdir()), "an output was written"
+
+
+def test_a_solve_refused_for_its_factor_names_the_iterative_path_that_fits(
+    tmp_path, capsys, monkeypatch, results
+):
+    # Between the two estimates the factor is refused with the way out, which then runs.
+    import xarray as xr
+
+    with xr.open_dataset(results / LATTICE) as ds:
+        dofs = 2 * int((ds["node_phase"].values != 0).sum())
+    direct = resources.solve_estimate(dofs, linear.choose_backend("direct", dofs))
+    iterative = resources.solve_estimate(dofs, "amg")
+    assert iterative < 0.9 * direct
+    monkeypatch.setenv(resources.ENV_LIMIT, str(int((iterative + direct) / 2)))
+    argv = _argv(results, tmp_path, "solve")
+    assert main([argv[0], "-q", *argv[1:]]) == 2
+    err = capsys.readouterr().err
+    assert "--nodes-per-diameter" in err and "--solver amg: about" in err, err
+    assert main([argv[0], "-q", *argv[1:], "--solver", "amg"]) == 0, capsys.readouterr().err
+    assert (tmp_path / "out.nc").is_file()
 
 
 def test_below_the_limit_the_command_runs(tmp_path, capsys, monkeypatch, results):
