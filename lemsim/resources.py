@@ -47,6 +47,10 @@ SOLVE_BYTES_PER_DOF_3D = {"pardiso": 8300, "cholmod": 10900, "superlu": 16600, "
 #: Peak bytes per dof of ``lemsim fracture`` besides its low-rank columns (measured: 3040
 #: in all at refactor_period 64, 4e5 dofs).
 FRACTURE_BYTES_PER_DOF = 2900
+#: The same on the iterative path, by dimension: the hierarchy and the event loop's arrays
+#: (measured in 2D, 2026-12-24: 1560 above the imports in the first events at 4e5 dofs,
+#: where the solve alone takes 1070).
+FRACTURE_BYTES_PER_DOF_AMG = {2: 2100, 3: 3300}
 #: Fixed and per-particle peak bytes of ``lemsim pack`` and ``lemsim dem`` (measured: 63
 #: and 64 MiB at 500 and 5000 particles: the compiled kernels, then well under 1 KB each).
 PARTICLE_FIXED = 128 * 2**20
@@ -292,10 +296,10 @@ def fracture_estimate(
 
     ``refactor_period`` columns held, as many cached, and a batch's right-hand sides. In
     3D the held factor is the 3D solve's (:func:`solve_estimate`), the rest as in 2D. On
-    the iterative path (``amg``) no columns are held: the iterative solve's bytes.
+    the iterative path (``amg``) no columns are held: :data:`FRACTURE_BYTES_PER_DOF_AMG`.
     """
     if backend == "amg":
-        return solve_estimate(n_dofs, "amg", dimension)
+        return FRACTURE_BYTES_PER_DOF_AMG[dimension] * float(n_dofs)
     columns = 8.0 * (2 * refactor_period + 2) * float(n_dofs)
     if dimension == 2:
         return FRACTURE_BYTES_PER_DOF * float(n_dofs) + columns
