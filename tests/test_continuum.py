@@ -24,10 +24,11 @@ CENTRES = np.array([[x, y, z] for x in (0.5, 1.5) for y in (0.5, 1.5) for z in (
 NU = 0.25
 
 
-def in_sphere(points: np.ndarray, radius: float) -> np.ndarray:
-    """Whether each of ``points`` ``(n, 3)`` lies inside one of the spheres."""
+def nearest_sphere(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each of ``points`` ``(n, 3)`` lies inside a sphere, and its nearest sphere."""
     d = np.linalg.norm(points[:, None, :] - CENTRES[None], axis=2)
-    return d.min(axis=1) < radius
+    nearest = d.argmin(axis=1)
+    return d[np.arange(len(d)), nearest] < radius, nearest
 
 
 def lattice_modulus(nodes_per_diameter: int, kp: float) -> tuple[float, float]:
@@ -41,14 +42,14 @@ def lattice_modulus(nodes_per_diameter: int, kp: float) -> tuple[float, float]:
     a = 1.0 / nodes_per_diameter
     lat = block((SIZE, SIZE, SIZE), a)
     pos = lat.positions
-    inside = in_sphere(pos, RADIUS)
-    grain = np.linalg.norm(pos[:, None, :] - CENTRES[None], axis=2).argmin(axis=1)
+    inside, grain = nearest_sphere(pos, RADIUS)
     moduli = []
     for phase, part in ((np.where(inside, PARTICLE, MATRIX), np.where(inside, grain, -1)),
                         (np.full(pos.shape[0], MATRIX), np.full(pos.shape[0], -1))):  # fmt: skip
+        phase = phase.astype(np.int8)
         one = dataclasses.replace(
-            lat, node_phase=phase.astype(np.int8), node_particle=part,
-            bond_class=bond_classes(phase.astype(np.int8), part, lat.bond_i, lat.bond_j),
+            lat, node_phase=phase, node_particle=part,
+            bond_class=bond_classes(phase, part, lat.bond_i, lat.bond_j),
         )  # fmt: skip
         sol = solve(one, SolveParams(kp_over_km=kp, loading="tension", contact_law="bilateral"))
         moduli.append(sol.f_top / cross_section(lat.shape, a, lat.size) / sol.strain)
@@ -65,7 +66,7 @@ def continuum_modulus(cells: int, kp: float, radius: float) -> float:
 
     mesh = skfem.MeshTet.init_tensor(*[np.linspace(0.0, SIZE, cells + 1)] * 3)
     points = np.asarray(skfem.Basis(mesh, skfem.ElementTetP1(), intorder=4).global_coordinates())
-    share = in_sphere(points.reshape(3, -1).T, radius).reshape(points.shape[1:]).mean(axis=1)
+    share = nearest_sphere(points.reshape(3, -1).T, radius)[0].reshape(points.shape[1:]).mean(1)
     scale = 1.0 / (share / kp + (1.0 - share))
     basis = skfem.Basis(mesh, skfem.ElementVector(skfem.ElementTetP1()), intorder=1)
     lam, mu = NU / ((1 + NU) * (1 - 2 * NU)), 1.0 / (2 * (1 + NU))  # E_m = 1
@@ -87,10 +88,11 @@ def continuum_modulus(cells: int, kp: float, radius: float) -> float:
     u = np.zeros(k.shape[0])
     u[dof[2, top]] = strain * SIZE
     free = np.setdiff1d(np.arange(k.shape[0]), fixed)
-    upper = sp.triu(k[free][:, free], format="csr")
+    rows = k[free]
+    upper = sp.triu(rows[:, free], format="csr")
     solver = Factorization(upper, "direct")
     solver.factor(upper.data)
-    u[free] = solver.solve(-(k[free][:, fixed] @ u[fixed]))
+    u[free] = solver.solve(-(rows[:, fixed] @ u[fixed]))
     force = (k @ u)[dof[2, top]].sum()
     return force / SIZE**2 / strain
 
