@@ -380,7 +380,6 @@ class _SuperLU:
 COARSE_DOFS = 500
 #: Row blocks in which the 3D set-up forms the first coarse matrix.
 _COARSE_PIECES = 8
-_FORWARD, _BACKWARD = {"sweep": "forward"}, {"sweep": "backward"}
 
 
 class _AMG:
@@ -414,9 +413,8 @@ class _AMG:
         self._digest = b""
 
     def factor(self, data: np.ndarray) -> None:
-        from pyamg.relaxation.smoothing import change_smoothers
+        from lemsim import multigrid
 
-        three = self._block == 3
         self._m, self._finest, self._digest = None, None, b""  # not held beside the new one
         a = full_matrix(upper_matrix(self._pattern, data))
         # pyamg's spectral-radius estimates start from numpy's global random state: seeded
@@ -432,18 +430,16 @@ class _AMG:
             ml = _lean_hierarchy(a, self._block, self._near_null, max_coarse)
         finally:
             np.random.set_state(state)  # noqa: NPY002
-        finest = "gauss_seidel" if three else "block_gauss_seidel"
-        if not three:
-            ml.levels[0].A = a.tobsr((self._block, self._block))  # the block sweep's matrix
-            del a
-        below = len(ml.levels) - 1
-        change_smoothers(
-            ml,
-            [(finest, _FORWARD)] + [("block_gauss_seidel", _FORWARD)] * below,
-            [(finest, _BACKWARD)] + [("block_gauss_seidel", _BACKWARD)] * below,
-        )
-        self._m = ml.aspreconditioner(cycle="V")
-        self._finest, self._digest = ml.levels[0].A, _digest(data)
+        # The finest level is relaxed node by node in 2D, dof by dof in 3D (the class's
+        # docstring); the coarser ones by aggregate (their modes).
+        blocks = [1 if self._block == 3 else self._block] + [modes] * (len(ml.levels) - 1)
+        hierarchy = multigrid.levels([lv.A for lv in ml.levels], blocks,
+                                     [lv.P for lv in ml.levels[:-1]],
+                                     [lv.R for lv in ml.levels[:-1]])  # fmt: skip
+        coarsest, coarse_solver = hierarchy[-1].a, ml.coarse_solver
+        del ml, a
+        self._m = multigrid.v_cycle(hierarchy, lambda b: coarse_solver(coarsest, b))
+        self._finest, self._digest = hierarchy[0].a, _digest(data)
 
     def product(self, data: np.ndarray) -> Callable[[np.ndarray], np.ndarray] | None:
         """The product with the hierarchy's own matrix if it has the values ``data``."""
@@ -452,7 +448,7 @@ class _AMG:
         return self._finest.dot
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        return self._m.matvec(b)
+        return self._m(b)
 
 
 def _lean_hierarchy(

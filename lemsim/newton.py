@@ -45,16 +45,21 @@ HYSTERESIS = 1e-7
 #: change, unless that asks for more than the floor, where the next step does the rest.
 FORCING = 0.1
 MAX_RTOL = 0.1
+#: A step taken while contacts still change only has to find the next contact state: it is
+#: solved to this relative residual at the tightest (2D, 5000 disks at 10 nodes per
+#: diameter: 283 CG iterations in 10 Newton steps against 473 in 7 at the floor 1e-7).
+CHANGING_RTOL = 1e-2
 
 
-def step_tolerance(tolerance: float, residual: float, floor: float) -> float:
+def step_tolerance(tolerance: float, residual: float, floor: float, changed: int = 0) -> float:
     """The relative residual an inexact (CG) solve of a Newton step must reach.
 
     ``tolerance`` is the iteration's (relative out-of-balance force), ``residual`` the
-    current one; ``floor`` is the tightest the caller asks of one step.
+    current one; ``floor`` is the tightest the caller asks of one step, raised to
+    ``CHANGING_RTOL`` where ``changed`` contacts changed state in the last update.
     """
     wanted = FORCING * tolerance / max(residual, 1e-300)
-    return min(max(wanted, floor), MAX_RTOL)
+    return min(max(wanted, CHANGING_RTOL if changed else floor), MAX_RTOL)
 
 
 class ActiveSet(Protocol):

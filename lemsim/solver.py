@@ -748,9 +748,11 @@ class _Contacts:
         tol = NEWTON_TOLERANCE
         if not newton.solver.exact:
             # CG stops once the step meets the tolerance, at NEWTON_TOLERANCE at the
-            # tightest: a last step from a residual of 1e-7 asks for 1e-3 of its own, where
-            # 1e-7 took 150 iterations (3D, 8.2e5 dofs).
-            tol = step_tolerance(newton.params.tolerance, residual, NEWTON_TOLERANCE)
+            # tightest (a last step from a residual of 1e-7 asks for 1e-3 of its own, where
+            # 1e-7 took 150 iterations: 3D, 8.2e5 dofs), and at CHANGING_RTOL while the
+            # contacts change.
+            tol = step_tolerance(newton.params.tolerance, residual, NEWTON_TOLERANCE,
+                                 self.changed)  # fmt: skip
         return newton.solve(self.closed, -self.g, tol, iteration, residual)
 
     def advance(self, step: np.ndarray, damped: bool) -> float:

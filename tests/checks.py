@@ -194,3 +194,45 @@ def lean_hierarchy_matches_pyamg(lat) -> None:
     c, d = theirs.levels[1].A.tocsr(), ours.levels[1].A.tocsr()
     assert abs(c - d).max() <= 1e-10 * abs(c).max()
     assert ours.levels[0].A is a and abs(ours.levels[0].R - q.T).max() == 0
+
+
+def v_cycle_matches_pyamg(lat) -> None:
+    """The iterative path's V-cycle against pyamg's own cycle on the same hierarchy.
+
+    :mod:`lemsim.multigrid` sweeps the CSR matrix of every level with its own compiled
+    block Gauss-Seidel; pyamg's cycle, on the same levels held in node (finest, 2D) and
+    aggregate blocks, with pyamg's ``block_gauss_seidel`` (its pointwise ``gauss_seidel``
+    on the 3D finest level), forward before and backward after the coarse correction, must
+    give the same vector. The cycle must also be symmetric and positive definite, as CG needs.
+    """
+    from pyamg.relaxation.smoothing import change_smoothers
+
+    from lemsim.linear import Factorization, _lean_hierarchy, full_matrix, upper_matrix
+    from lemsim.params import SolveParams
+    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
+
+    params = SolveParams(loading="compression", kp_over_km=25.0)
+    k = bond_stiffness_of(lat, params.class_stiffness())
+    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
+    data = system.values(k, 1e-6)
+    a = full_matrix(upper_matrix(system.pattern, data))
+    modes, dim = rigid_body_modes(lat.positions), lat.dimension
+    ours = Factorization(system.pattern, "amg", modes, block=dim)
+    ours.factor(data)
+    np.random.seed(0)  # noqa: NPY002 (as the set-up seeds pyamg's spectral-radius estimate)
+    ml = _lean_hierarchy(a, dim, modes, max_coarse=500 // modes.shape[1])
+    assert len(ml.levels) >= 3  # a coarse level between the finest and the coarsest
+    if dim == 2:
+        ml.levels[0].A = a.tobsr((2, 2))
+    finest = "gauss_seidel" if dim == 3 else "block_gauss_seidel"
+    below = len(ml.levels) - 1
+    sweeps = {side: [(finest, {"sweep": side})] + [("block_gauss_seidel", {"sweep": side})] * below
+              for side in ("forward", "backward")}  # fmt: skip
+    change_smoothers(ml, sweeps["forward"], sweeps["backward"])
+    theirs = ml.aspreconditioner(cycle="V")
+    rng = np.random.default_rng(1)
+    u, v = rng.standard_normal((2, a.shape[0]))
+    mu, mv = ours.solve(u), ours.solve(v)
+    assert np.linalg.norm(mu - theirs.matvec(u)) <= 1e-10 * np.linalg.norm(mu)
+    assert abs(u @ mv - v @ mu) <= 1e-10 * np.linalg.norm(u) * np.linalg.norm(mv)
+    assert u @ mu > 0 and v @ mv > 0

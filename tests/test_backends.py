@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 import pytest
-from checks import lean_hierarchy_matches_pyamg
+from checks import lean_hierarchy_matches_pyamg, v_cycle_matches_pyamg
 from snakerun import unavailable
 
 from lemsim import io, linear
@@ -188,3 +188,7 @@ def test_a_whole_symmetric_matrix_is_refused_as_a_pattern():
     with pytest.raises(ValueError, match="upper triangle"):
         linear.Factorization(no_diagonal, "direct")
     linear.Factorization(sp.triu(full, format="csr"), "direct").factor(np.array([2.0, 1.0, 2.0]))
+
+
+def test_the_2d_v_cycle_is_pyamgs_cycle(lattice_60):
+    v_cycle_matches_pyamg(lattice_60)

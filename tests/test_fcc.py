@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from checks import balance, lean_hierarchy_matches_pyamg
+from checks import balance, lean_hierarchy_matches_pyamg, v_cycle_matches_pyamg
 
 from lemsim import fcc
 from lemsim import io as lio
@@ -26,7 +26,7 @@ from lemsim.lattice import (
     solid_bonds,
     to_dataset,
 )
-from lemsim.newton import MAX_RTOL
+from lemsim.newton import CHANGING_RTOL, MAX_RTOL
 from lemsim.packing import make_packing
 from lemsim.params import PackingParams, SolveParams
 from lemsim.run import run
@@ -336,11 +336,15 @@ def test_auto_takes_the_direct_factor_where_it_fits_and_amg_beyond(monkeypatch):
 def test_the_iterative_path_records_each_cg_run(sphere_lattice):
     sol = solve(sphere_lattice, SolveParams(loading="tension", kp_over_km=5.0, solver="amg"))
     assert len(sol.cg_runs) == sol.newton_iterations - 1  # the last iteration only checks
-    # Steps far from equilibrium are solved to NEWTON_TOLERANCE; the last, from a residual
+    # Steps far from equilibrium are solved to NEWTON_TOLERANCE, or to CHANGING_RTOL where
+    # contacts have just changed (the update before each run); the last, from a residual
     # near the tolerance, only as far as the tolerance needs (step_tolerance), and the
     # solve still ends below it.
     (*early, last) = sol.cg_runs
-    assert all(its > 0 and res <= NEWTON_TOLERANCE for its, res in early)
+    changed = sol.contacts_changed[: len(early)]
+    assert changed[0] > 0 and all(its > 0 for its, _ in early)
+    for (_, res), c in zip(early, changed, strict=True):
+        assert NEWTON_TOLERANCE < res <= CHANGING_RTOL if c else res <= NEWTON_TOLERANCE
     assert NEWTON_TOLERANCE < last[1] <= MAX_RTOL and sol.residual <= SolveParams().tolerance
     assert sum(its for its, _ in sol.cg_runs) < sol.cg_iterations  # the probe comes on top
     with pytest.raises(Exception, match=r"did not converge \(amg, 5 CG iterations"):
@@ -473,3 +477,7 @@ def test_laminate_modulus_converges_to_the_exact_series_and_parallel_values(norm
         deviation.append(modulus / exact - 1.0)
     assert abs(deviation[1]) < 0.04
     assert abs(deviation[1]) <= max(0.65 * abs(deviation[0]), 0.005)
+
+
+def test_the_3d_v_cycle_is_pyamgs_cycle(sphere_lattice):
+    v_cycle_matches_pyamg(sphere_lattice)
