@@ -438,7 +438,7 @@ class _AMG:
                                      [lv.R for lv in ml.levels[:-1]])  # fmt: skip
         coarsest, coarse_solver = hierarchy[-1].a, ml.coarse_solver
         del ml, a
-        self._m = multigrid.v_cycle(hierarchy, lambda b: coarse_solver(coarsest, b))
+        self._m = multigrid.VCycle(hierarchy, functools.partial(coarse_solver, coarsest))
         self._finest, self._digest = hierarchy[0].a, _digest(data)
 
     def product(self, data: np.ndarray) -> Callable[[np.ndarray], np.ndarray] | None:

@@ -39,18 +39,30 @@ def _sweep(
     b: np.ndarray,
     block: int,
     forward: bool,
+    r: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    blocks = x.size // block
-    r = np.empty(block)
-    for step in range(blocks):
-        i = step if forward else blocks - 1 - step
-        lo = i * block
-        hi = lo + block
+    # Unsigned indices: numba then drops the check for negative ones (wraparound), a third
+    # of the sweep's time.
+    if block == 1:  # the 3D finest level: no block to gather
+        for step in range(x.size):
+            i = np.uint64(step if forward else x.size - 1 - step)
+            s = b[i]
+            for k in range(np.uint64(indptr[i]), np.uint64(indptr[i + np.uint64(1)])):
+                j = np.uint64(indices[k])
+                if j != i:
+                    s -= data[k] * x[j]
+            x[i] = s * d_inv[i, 0, 0]
+        return
+    size = np.uint64(block)
+    for step in range(x.size // block):
+        i = np.uint64(step if forward else x.size // block - 1 - step)
+        lo = i * size
+        hi = lo + size
         for p in range(block):
-            row = lo + p
+            row = lo + np.uint64(p)
             s = b[row]
-            for k in range(indptr[row], indptr[row + 1]):
-                j = indices[k]
+            for k in range(np.uint64(indptr[row]), np.uint64(indptr[row + np.uint64(1)])):
+                j = np.uint64(indices[k])
                 if j < lo or j >= hi:
                     s -= data[k] * x[j]
             r[p] = s
@@ -58,7 +70,20 @@ def _sweep(
             v = 0.0
             for q in range(block):
                 v += d_inv[i, p, q] * r[q]
-            x[lo + p] = v
+            x[lo + np.uint64(p)] = v
+
+
+@njit(cache=True)
+def _diagonal_blocks(
+    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, block: int
+) -> np.ndarray:  # pragma: no cover - compiled
+    d = np.zeros(((indptr.size - 1) // block, block, block))
+    for row in range(indptr.size - 1):
+        i = row // block
+        for k in range(indptr[row], indptr[row + 1]):
+            if indices[k] // block == i:
+                d[i, row % block, indices[k] % block] += data[k]
+    return d
 
 
 def diagonal_inverses(a: sp.csr_matrix, block: int, pseudo: bool) -> np.ndarray:
@@ -68,17 +93,15 @@ def diagonal_inverses(a: sp.csr_matrix, block: int, pseudo: bool) -> np.ndarray:
     singular where an aggregate has fewer dofs than modes; otherwise inverses (8 times
     faster), for the finest level, whose blocks the proximal term makes positive definite.
     """
-    n = a.shape[0]
-    rows = np.repeat(np.arange(n), np.diff(a.indptr))
-    inside = a.indices // block == rows // block
-    d = np.zeros((n // block, block, block))
-    d[rows[inside] // block, rows[inside] % block, a.indices[inside] % block] = a.data[inside]
+    d = _diagonal_blocks(a.indptr, a.indices, a.data, block)
     return np.linalg.pinv(d) if pseudo else np.linalg.inv(d)
 
 
 def sweep(a: sp.csr_matrix, d_inv: np.ndarray, x: np.ndarray, b: np.ndarray, forward: bool) -> None:
     """One block Gauss-Seidel sweep on ``a x = b`` in place (the blocks of ``d_inv``)."""
-    _sweep(a.indptr, a.indices, a.data, d_inv, x, b, d_inv.shape[1], forward)
+    unsigned = np.dtype(f"u{a.indices.dtype.itemsize}")
+    _sweep(a.indptr.view(unsigned), a.indices.view(unsigned), a.data, d_inv, x, b,
+           d_inv.shape[1], forward, np.empty(d_inv.shape[1]))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -112,25 +135,30 @@ def levels(
     return out
 
 
-def v_cycle(
-    hierarchy: Sequence[Level], coarse_solve: Callable[[np.ndarray], np.ndarray]
-) -> Callable[[np.ndarray], np.ndarray]:
+class VCycle:
     """``b -> M b``, one V-cycle from zero over ``hierarchy`` (see the module's docstring).
 
-    ``coarse_solve`` solves the coarsest level's system.
+    ``coarse_solve`` solves the coarsest level's system. (A class, not a recursive
+    closure: a closure that calls itself is a reference cycle, which would keep each
+    hierarchy alive until Python's cyclic collector happens to run.)
     """
 
-    def cycle(b: np.ndarray, level: int = 0) -> np.ndarray:
-        if level == len(hierarchy) - 1:
-            return coarse_solve(b)
-        lv = hierarchy[level]
+    def __init__(
+        self, hierarchy: Sequence[Level], coarse_solve: Callable[[np.ndarray], np.ndarray]
+    ) -> None:
+        self.hierarchy = list(hierarchy)
+        self.coarse_solve = coarse_solve
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        """``M b`` (a new vector)."""
+        return self._cycle(np.ascontiguousarray(b, dtype=float).ravel(), 0)
+
+    def _cycle(self, b: np.ndarray, level: int) -> np.ndarray:
+        if level == len(self.hierarchy) - 1:
+            return self.coarse_solve(b)
+        lv = self.hierarchy[level]
         x = np.zeros_like(b)
         sweep(lv.a, lv.d_inv, x, b, forward=True)
-        x += lv.p @ cycle(lv.r @ (b - lv.a @ x), level + 1)
+        x += lv.p @ self._cycle(lv.r @ (b - lv.a @ x), level + 1)
         sweep(lv.a, lv.d_inv, x, b, forward=False)
         return x
-
-    def apply(b: np.ndarray) -> np.ndarray:
-        return cycle(np.ascontiguousarray(b, dtype=float).ravel())
-
-    return apply

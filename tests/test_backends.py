@@ -192,3 +192,26 @@ def test_a_whole_symmetric_matrix_is_refused_as_a_pattern():
 
 def test_the_2d_v_cycle_is_pyamgs_cycle(lattice_60):
     v_cycle_matches_pyamg(lattice_60)
+
+
+def test_a_new_hierarchy_frees_the_old_one_without_the_cyclic_collector(lattice_60):
+    # Each Newton step of the iterative path builds a hierarchy: one kept alive by a
+    # reference cycle until Python's collector runs held several at once at 1.6e7 dofs.
+    import gc
+    import weakref
+
+    from lemsim.linear import Factorization
+    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
+
+    params = SolveParams(loading="compression")
+    k = bond_stiffness_of(lattice_60, params.class_stiffness())
+    system = LatticeSystem(lattice_60, k, -params.strain, params.platens, "x")
+    f = Factorization(system.pattern, "amg", rigid_body_modes(lattice_60.positions), block=2)
+    gc.disable()
+    try:
+        f.factor(system.values(k, 1e-6))
+        old = weakref.ref(f._impl._m)
+        f.factor(system.values(k, 2e-6))
+        assert old() is None and f._impl._m is not None
+    finally:
+        gc.enable()
