@@ -867,7 +867,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
-    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
+    # The level is lemsim's: -v must not turn on the libraries' own debug logs (numba's
+    # compiler passes, matplotlib's font search).
+    logging.basicConfig(level=logging.WARNING, format="%(message)s", stream=sys.stderr)
+    log.setLevel(level)
     # A terminated run (Snakemake, a cluster scheduler) unwinds like an interrupt, so that
     # no temporary output file is left behind.
     signal.signal(signal.SIGTERM, _terminate)

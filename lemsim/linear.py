@@ -388,18 +388,18 @@ class _AMG:
     The hierarchy is :func:`_lean_hierarchy`'s (pyamg's smoothed aggregation, its finest
     level built on the CSR matrix, in less memory). The rigid-body modes are exact
     near-null vectors of a lattice of central springs, so they are not smoothed first
-    (pyamg's ``improve_candidates``, half of the set-up). Each level is relaxed by one
-    forward Gauss-Seidel sweep before the coarse correction and one backward after (the
-    cycle stays symmetric, as CG needs; pyamg's default is a symmetric sweep on each side,
-    twice the work for fewer iterations than it costs). In 3D the finest level is relaxed
+    (pyamg's ``improve_candidates``, half of the set-up). The cycle is
+    :class:`lemsim.multigrid.VCycle`: each level is relaxed by one forward Gauss-Seidel
+    sweep before the coarse correction and one backward after (the cycle stays symmetric,
+    as CG needs; pyamg's default is a symmetric sweep on each side, twice the work for
+    fewer iterations than it costs), compiled, on CSR matrices. In 3D the finest level is relaxed
     dof by dof on the CSR matrix: a central bond couples the dofs along its direction only,
     so the 3 x 3 blocks a block sweep visits hold 2.8 times the matrix's entries. In 2D it
     is relaxed node by node (2 x 2 blocks): the floppy modes of nodes hung on one bond are
     common there, and only a block sweep resolves them (dof by dof, CG took 1.7 times the
     iterations on a 100-disk lattice). Against pyamg's defaults: 2.9-3.8 times faster at
-    8.2e5 dofs in 3D (with the step tolerances of :func:`lemsim.newton.step_tolerance`),
-    1.4 times at 4e5-2e6 dofs in 2D with a 16 % lower peak (docs/benchmarks.md, "3D
-    solves" and "2D solves on the iterative path").
+    8.2e5 dofs in 3D (with the step tolerances of :func:`lemsim.newton.step_tolerance`);
+    in 2D see docs/benchmarks.md, "2D solves on the iterative path".
     """
 
     exact = False
@@ -433,11 +433,10 @@ class _AMG:
         # The finest level is relaxed node by node in 2D, dof by dof in 3D (the class's
         # docstring); the coarser ones by aggregate (their modes).
         blocks = [1 if self._block == 3 else self._block] + [modes] * (len(ml.levels) - 1)
-        hierarchy = multigrid.levels([lv.A for lv in ml.levels], blocks,
-                                     [lv.P for lv in ml.levels[:-1]],
-                                     [lv.R for lv in ml.levels[:-1]])  # fmt: skip
+        del a  # the finest level's matrix: the hierarchy holds it
+        hierarchy = multigrid.levels(ml.levels, blocks)
         coarsest, coarse_solver = hierarchy[-1].a, ml.coarse_solver
-        del ml, a
+        del ml
         self._m = multigrid.VCycle(hierarchy, functools.partial(coarse_solver, coarsest))
         self._finest, self._digest = hierarchy[0].a, _digest(data)
 

@@ -14,9 +14,10 @@ A block sweep visits the unknowns ``block`` at a time, in order (forward) or in 
 where the floppy modes of nodes hung on one bond need it; 1 in 3D: dof by dof) and one
 aggregate's near-null modes below. It is pyamg's ``block_gauss_seidel`` (the test suite
 checks that they agree), compiled by numba for the CSR matrices of every level, so that no
-level is also held in node blocks (a 2D finest level's 2 x 2 blocks hold 1.6 times its
-entries) and the sweep runs at about three times pyamg's speed on these matrices
-(docs/benchmarks.md, "2D solves on the iterative path").
+level is also held in blocks (a 2D finest level's 2 x 2 node blocks hold 1.4 times its
+entries). On a 2D lattice of 4.4e5 dofs a sweep takes a fifth of the time of pyamg's on the
+finest level and a quarter on the next, and a V-cycle 36 against 90 ms; in 3D (5.8e5 dofs)
+the sweeps run at pyamg's speed (docs/benchmarks.md, "2D solves on the iterative path").
 """
 
 from __future__ import annotations
@@ -118,20 +119,19 @@ class Level:
     r: sp.spmatrix | None
 
 
-def levels(
-    matrices: Sequence[sp.spmatrix],
-    blocks: Sequence[int],
-    prolongators: Sequence[sp.spmatrix],
-    restrictions: Sequence[sp.spmatrix],
-) -> list[Level]:
-    """The levels of a hierarchy from its matrices (CSR kept as given), blocks and transfers."""
+def levels(pyamg_levels: Sequence, blocks: Sequence[int]) -> list[Level]:
+    """The levels of a pyamg hierarchy (its ``levels``), each relaxed by ``blocks[l]``.
+
+    The matrices are taken over: each pyamg level's is converted to CSR and dropped from it
+    before the next one is converted, so that no level is held twice at any moment.
+    """
     out = []
-    for i, (a, block) in enumerate(zip(matrices, blocks, strict=True)):
+    last = len(pyamg_levels) - 1
+    for i, (lv, block) in enumerate(zip(pyamg_levels, blocks, strict=True)):
+        a, lv.A = lv.A, None
         a = a if a.format == "csr" else a.tocsr()
-        last = i == len(matrices) - 1
         d_inv = diagonal_inverses(a, block, pseudo=i > 0)
-        out.append(Level(a, d_inv, None if last else prolongators[i],
-                         None if last else restrictions[i]))  # fmt: skip
+        out.append(Level(a, d_inv, None if i == last else lv.P, None if i == last else lv.R))
     return out
 
 

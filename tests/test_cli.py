@@ -507,3 +507,14 @@ def test_export_of_a_fracture_file_shows_its_broken_bonds(ci_grid, tmp_path):
     np.testing.assert_array_equal(mesh.cell_data["bond_class"][0], cls)
     np.testing.assert_array_equal(mesh.cell_data["bond_broken"][0], broken)
     assert broken.sum() > 0
+
+
+def test_verbose_is_lemsim_s_debug_log_not_the_libraries(tmp_path):
+    # -v once set the root logger to DEBUG, and numba's compiler passes filled the log.
+    code = ("import logging, sys; from lemsim.cli import main; "
+            "rc = main(['pack', '-v', '--n-particles', '20', '--out', sys.argv[1]]); "
+            "print(rc, *(logging.getLogger(n).getEffectiveLevel() "
+            "for n in ('lemsim.packing', 'numba', 'matplotlib')))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "p.nc")],
+                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert out.split() == ["0", "10", "30", "30"]
