@@ -162,6 +162,28 @@ def shared_pair_ks(run_path: str | Path, dem_path: str | Path) -> tuple[dict, in
     return out, len(shared)
 
 
+def compression_matrix(lat, eps: float = 1e-6):
+    """The bilateral Newton matrix of a compression solve of ``lat`` (k_p = 25 k_m).
+
+    Returns the :class:`lemsim.solver.LatticeSystem`, the pattern's values with the
+    proximal term ``eps``, the whole symmetric CSR matrix and the rigid-body modes.
+    """
+    from lemsim.linear import full_matrix, upper_matrix
+    from lemsim.params import SolveParams
+    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
+
+    params = SolveParams(loading="compression", kp_over_km=25.0)
+    k = bond_stiffness_of(lat, params.class_stiffness())
+    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
+    data = system.values(k, eps)
+    return (
+        system,
+        data,
+        full_matrix(upper_matrix(system.pattern, data)),
+        rigid_body_modes(lat.positions),
+    )
+
+
 def lean_hierarchy_matches_pyamg(lat) -> None:
     """The iterative path's finest level against pyamg's smoothed aggregation of node blocks.
 
@@ -172,15 +194,10 @@ def lean_hierarchy_matches_pyamg(lat) -> None:
     """
     import pyamg
 
-    from lemsim.linear import _lean_hierarchy, full_matrix, upper_matrix
-    from lemsim.params import SolveParams
-    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
+    from lemsim.linear import _lean_hierarchy
 
-    params = SolveParams(loading="compression", kp_over_km=25.0)
-    k = bond_stiffness_of(lat, params.class_stiffness())
-    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
-    a = full_matrix(upper_matrix(system.pattern, system.values(k, 1e-6)))
-    modes, block = rigid_body_modes(lat.positions), lat.dimension
+    _, _, a, modes = compression_matrix(lat)
+    block = lat.dimension
     np.random.seed(0)  # noqa: NPY002 (pyamg's spectral-radius estimate)
     theirs = pyamg.smoothed_aggregation_solver(
         a.tobsr((block, block)), B=modes, symmetry="symmetric", strength="symmetric",
@@ -207,16 +224,10 @@ def v_cycle_matches_pyamg(lat) -> None:
     """
     from pyamg.relaxation.smoothing import change_smoothers
 
-    from lemsim.linear import Factorization, _lean_hierarchy, full_matrix, upper_matrix
-    from lemsim.params import SolveParams
-    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
+    from lemsim.linear import Factorization, _lean_hierarchy
 
-    params = SolveParams(loading="compression", kp_over_km=25.0)
-    k = bond_stiffness_of(lat, params.class_stiffness())
-    system = LatticeSystem(lat, k, -params.strain, params.platens, "x")
-    data = system.values(k, 1e-6)
-    a = full_matrix(upper_matrix(system.pattern, data))
-    modes, dim = rigid_body_modes(lat.positions), lat.dimension
+    system, data, a, modes = compression_matrix(lat)
+    dim = lat.dimension
     ours = Factorization(system.pattern, "amg", modes, block=dim)
     ours.factor(data)
     np.random.seed(0)  # noqa: NPY002 (as the set-up seeds pyamg's spectral-radius estimate)

@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 import pytest
-from checks import lean_hierarchy_matches_pyamg, v_cycle_matches_pyamg
+from checks import compression_matrix, lean_hierarchy_matches_pyamg, v_cycle_matches_pyamg
 from snakerun import unavailable
 
 from lemsim import io, linear
@@ -201,17 +201,14 @@ def test_a_new_hierarchy_frees_the_old_one_without_the_cyclic_collector(lattice_
     import weakref
 
     from lemsim.linear import Factorization
-    from lemsim.solver import LatticeSystem, bond_stiffness_of, rigid_body_modes
 
-    params = SolveParams(loading="compression")
-    k = bond_stiffness_of(lattice_60, params.class_stiffness())
-    system = LatticeSystem(lattice_60, k, -params.strain, params.platens, "x")
-    f = Factorization(system.pattern, "amg", rigid_body_modes(lattice_60.positions), block=2)
+    system, data, _, modes = compression_matrix(lattice_60)
+    f = Factorization(system.pattern, "amg", modes, block=2)
     gc.disable()
     try:
-        f.factor(system.values(k, 1e-6))
+        f.factor(data)
         old = weakref.ref(f._impl._m)
-        f.factor(system.values(k, 2e-6))
+        f.factor(compression_matrix(lattice_60, eps=2e-6)[1])
         assert old() is None and f._impl._m is not None
     finally:
         gc.enable()
